@@ -1,0 +1,58 @@
+"""Environment of the slave: hard objects (unilateral contacts) and injected torques.
+
+The external torque ``tau_e`` enters the slave as ``J_s th'' + B_s th' = u_s - tau_e``
+(eq. 39): positive when it pushes against positive motion.
+
+Obstacle table ``obstacles[i] = (joint, position [rad], side, stiffness [N*m/rad],
+damping [N*m*s/rad])`` with ``side = +1`` for an object above ``position`` (contact when
+the angle exceeds it) and ``-1`` below. A contact is a spring-damper on the
+penetration ``d >= 0`` whose force ``max(0, k d + b d')`` never pulls.
+
+Disturbance table ``disturbances[i] = (joint, kind, amplitude [N*m], frequency [Hz],
+start [s], end [s], phase [rad])`` with ``kind`` :data:`STEP` or :data:`SINE`; the torque
+is added to ``tau_e`` on ``start <= t < end``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+STEP = 0
+SINE = 1
+ABOVE = 1.0
+BELOW = -1.0
+
+
+@njit(cache=True, inline="always")
+def contact_torque(obstacles, joint, th, om):
+    """Sum of the obstacles' torques on one slave joint [N*m] (positive opposes +motion)."""
+    tau = 0.0
+    for i in range(obstacles.shape[0]):
+        if int(obstacles[i, 0]) != joint:
+            continue
+        side = obstacles[i, 2]
+        d = side * (th - obstacles[i, 1])
+        if d > 0.0:
+            f = obstacles[i, 3] * d + obstacles[i, 4] * side * om
+            if f > 0.0:
+                tau += side * f
+    return tau
+
+
+@njit(cache=True)
+def disturbance_torque(disturbances, joint, t):
+    """Sum of the injected torques on one slave joint at time ``t`` [N*m]."""
+    tau = 0.0
+    for i in range(disturbances.shape[0]):
+        if int(disturbances[i, 0]) != joint:
+            continue
+        start = disturbances[i, 4]
+        if t < start or t >= disturbances[i, 5]:
+            continue
+        if int(disturbances[i, 1]) == SINE:
+            tau += disturbances[i, 2] * np.sin(
+                2.0 * np.pi * disturbances[i, 3] * (t - start) + disturbances[i, 6])
+        else:
+            tau += disturbances[i, 2]
+    return tau

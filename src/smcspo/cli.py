@@ -1,0 +1,42 @@
+"""The ``smcspo`` command: a thin layer over the Python API.
+
+Each sub-command lives in the module that owns its idea and registers itself through an
+``add_cli(subparsers)`` function; this module only collects them and turns
+:class:`smcspo.errors.SmcspoError` into a message and an exit status (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from smcspo.errors import SmcspoError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from smcspo import gains
+
+    parser = argparse.ArgumentParser(
+        prog="smcspo",
+        description="SMCSPO bilateral teleoperation of a 3-DOF hydraulic manipulator.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    gains.add_cli(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except SmcspoError as exc:
+        print(f"smcspo: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("smcspo: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

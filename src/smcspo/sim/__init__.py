@@ -1,0 +1,1 @@
+"""Simulation: numeric parameters, the physical world, the control period, the engine."""

@@ -1,0 +1,161 @@
+"""One control period of the bilateral loop: the paper's Fig. 5, in data-flow order.
+
+    operator -> master SPO -> master controller (impedance, eq. 40-41)
+             -> channel (x_d, x_d', x_d'') -> slave controller (SMCSPO, eq. 26, 47)
+             -> actuators -> world (master, slave, environment; RK4 substeps)
+             -> observers (SPO, eq. 9-12) -> reaction-torque estimate (eq. 36-37)
+             -> channel -> master (next period)
+
+:func:`control_period` is the single implementation used offline (:func:`run`), by
+sweeps and from Python one step at a time (:class:`smcspo.sim.engine.Stepper`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from smcspo.blocks.environment import contact_torque
+from smcspo.blocks.estimate import operator_torque_hat, reaction_torque_hat
+from smcspo.blocks.master_controller import impedance_control
+from smcspo.blocks.sensors import measure, saturate
+from smcspo.blocks.slave_controller import smcspo_control
+from smcspo.blocks.spo import psi_hat, spo_rhs, spo_update
+from smcspo.sim.params import (
+    L_PERT_M, L_PERT_S, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT, L_THETA_M,
+    L_THETA_S, L_U_M, L_U_S, N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S,
+)
+from smcspo.sim.world import integrate_world, world_inputs
+
+
+@njit(cache=True)
+def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
+                   x, obs_m, obs_s, t, dt, nsub, z, stage, rk, y, u, log_row):
+    """Run one control period ``[t, t + dt)`` in place and return a status.
+
+    Parameters
+    ----------
+    P : record array (3,) of ``JOINT_PARAMS``
+    knot_t, knot_q : (3, K) float arrays; knot_n, knot_kind : (3,) int arrays
+        The operator's intended motion (see :mod:`smcspo.blocks.operator`).
+    obstacles : (N, 5) float array; disturbances : (M, 7) float array
+        See :mod:`smcspo.blocks.environment`.
+    x : (12,) float array
+        World state ``[th_m, om_m, th_s, om_s]`` (three joints each) [rad, rad/s].
+    obs_m, obs_s : (3, 3) float arrays
+        Master and slave SPO states, one row ``[xhat1, xhat2, xhat3]`` per joint.
+    t, dt : float
+        Start of the period and its length [s]; ``nsub`` RK4 substeps of the world.
+    z : (6,) float array
+        Standard normal draws for the sensor noise ``[master x3, slave x3]``.
+    stage, rk, y, u : scratch of shapes (3, 3, 2 nsub + 1), (5, 12), (2, 3), (2, 3)
+        ``y`` returns the measured angles and ``u`` the applied inputs ``[u_m, u_s]``.
+    log_row : (N_LOG, 3) float array
+        Receives the logged signals at ``t`` (:data:`smcspo.sim.params.LOG_SIGNALS`).
+
+    Returns
+    -------
+    int
+        0, or ``1 + 3 * slot + joint`` for the first state found non-finite or out of
+        its physical bounds after the period (slot indexes ``STATE_SIGNALS``).
+    """
+    world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, stage)
+    for j in range(N_JOINTS):
+        p = P[j]
+        # sensors
+        y_m = measure(x[X_TH_M + j], p.noise_std, p.resolution, z[j])
+        y_s = measure(x[X_TH_S + j], p.noise_std, p.resolution, z[3 + j])
+        # estimates from the observers (eq. 12, 36-37); tau_e_hat crosses the channel
+        psi_m = psi_hat(p.alpha3_m, obs_m[j, 1], obs_m[j, 2])
+        psi_s = psi_hat(p.alpha3_s, obs_s[j, 1], obs_s[j, 2])
+        tau_h_hat = operator_torque_hat(p.J_m, psi_m)
+        tau_e_hat = reaction_torque_hat(p.J_s, psi_s)
+        # master controller: impedance (eq. 40-41)
+        th_m_hat = obs_m[j, 0]
+        om_m_hat = obs_m[j, 1]
+        u_m = impedance_control(p.J_m, p.B_m, p.J_d, p.B_d, p.K_d, p.k_f, p.th_ref,
+                                th_m_hat, om_m_hat, tau_h_hat, tau_e_hat)
+        # channel master -> slave: the desired trajectory x_d = xhat1_m, x_d' = xhat2_m
+        # and x_d'' = xhat2_m' (eq. 10), the derivative of the x_d' sent
+        xd_ddot = spo_rhs(p.k1_m, p.k2_m, p.alpha3_m, p.eps0_m, p.J_m, p.B_m, 0.0, 0.0,
+                          th_m_hat, om_m_hat, obs_m[j, 2], y_m, u_m)[1]
+        # slave controller: SMCSPO (eq. 26, 47)
+        u_s = smcspo_control(p.k1_s, p.k2_s, p.alpha3_s, p.eps0_s, p.c, p.K, p.e,
+                             p.J_s, p.B_s, p.g_amp_s, p.g_phase_s,
+                             obs_s[j, 0], obs_s[j, 1], obs_s[j, 2], y_s,
+                             th_m_hat, om_m_hat, xd_ddot)
+        # actuators
+        u[0, j] = saturate(u_m, p.u_m_max)
+        u[1, j] = saturate(u_s, p.u_s_max)
+        y[0, j] = y_m
+        y[1, j] = y_s
+        # log at t
+        th_s = x[X_TH_S + j]
+        log_row[L_THETA_M, j] = x[X_TH_M + j]
+        log_row[L_THETA_S, j] = th_s
+        log_row[L_TAU_H, j] = p.K_h * (stage[0, j, 0] - x[X_TH_M + j]) + p.B_h * (
+            stage[1, j, 0] - x[X_OM_M + j])
+        log_row[L_TAU_E, j] = contact_torque(obstacles, j, th_s, x[X_OM_S + j]) + stage[2, j, 0]
+        log_row[L_TAU_H_HAT, j] = tau_h_hat
+        log_row[L_TAU_E_HAT, j] = tau_e_hat
+        log_row[L_PERT_M, j] = p.J_m * psi_m
+        log_row[L_PERT_S, j] = p.J_s * psi_s
+        log_row[L_U_M, j] = u[0, j]
+        log_row[L_U_S, j] = u[1, j]
+
+    # world: operator, plants and environment over the period
+    integrate_world(P, obstacles, stage, x, u[0], u[1], dt, nsub, rk)
+
+    # observers see the held measurement and input of this period
+    for j in range(N_JOINTS):
+        p = P[j]
+        spo_update(p.k1_m, p.k2_m, p.alpha3_m, p.eps0_m, p.J_m, p.B_m, 0.0, 0.0,
+                   obs_m[j], y[0, j], u[0, j], dt)
+        spo_update(p.k1_s, p.k2_s, p.alpha3_s, p.eps0_s, p.J_s, p.B_s, p.g_amp_s,
+                   p.g_phase_s, obs_s[j], y[1, j], u[1, j], dt)
+    return check_state(P, x, obs_m, obs_s)
+
+
+@njit(cache=True)
+def check_state(P, x, obs_m, obs_s):
+    """0 if every state is finite and within bounds, else ``1 + 3 * slot + joint``."""
+    for j in range(N_JOINTS):
+        p = P[j]
+        for slot in range(4):
+            v = x[3 * slot + j]
+            if not np.isfinite(v):
+                return 1 + 3 * slot + j
+            if slot % 2 == 0:
+                if v < p.th_lo or v > p.th_hi:
+                    return 1 + 3 * slot + j
+            elif abs(v) > p.om_max:
+                return 1 + 3 * slot + j
+        for i in range(3):
+            if not np.isfinite(obs_m[j, i]):
+                return 1 + 3 * 4 + j
+            if not np.isfinite(obs_s[j, i]):
+                return 1 + 3 * 5 + j
+    return 0
+
+
+@njit(cache=True)
+def run(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
+        x, obs_m, obs_s, dt, nsub, n_steps, Z, log):
+    """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
+
+    ``Z`` holds the standard normal sensor draws, one row of six per period (a single
+    row is reused when the sensors are noise-free). Returns ``(steps_done, status)``;
+    on divergence ``steps_done`` counts the periods logged, the last one included.
+    """
+    nz = Z.shape[0]
+    stage = np.empty((3, N_JOINTS, 2 * nsub + 1))
+    rk = np.empty((5, x.shape[0]))
+    y = np.empty((2, N_JOINTS))
+    u = np.empty((2, N_JOINTS))
+    for k in range(n_steps):
+        status = control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                                disturbances, x, obs_m, obs_s, k * dt, dt, nsub,
+                                Z[k % nz], stage, rk, y, u, log[k])
+        if status != 0:
+            return k + 1, status
+    return n_steps, 0

@@ -1,2 +1,25 @@
-"""smcspo: sliding mode control with sliding perturbation observer for bilateral teleoperation."""
+"""smcspo: sliding mode control with a sliding perturbation observer (SMCSPO) for
+force-sensorless bilateral teleoperation of hydraulic manipulators.
+
+The public API::
+
+    import smcspo
+    sc = smcspo.load_scenario("examples/free-motion")
+    result = smcspo.simulate(sc)
+    result.summary(); result.to_pandas(); result.plot("trajectories")
+    smcspo.design_gains(lambda_d=13, eps0_deg=1)
+"""
+
+from smcspo.config import JOINTS, Scenario, list_builtin, load_scenario, loads_scenario
+from smcspo.errors import ScenarioError, SmcspoError
+from smcspo.gains import check_gains, design_gains
+from smcspo.sim.engine import Stepper, simulate
+from smcspo.sim.result import Result
+
 __version__ = "0.1.0"
+
+__all__ = [
+    "JOINTS", "Result", "Scenario", "ScenarioError", "SmcspoError", "Stepper",
+    "check_gains", "design_gains", "list_builtin", "load_scenario", "loads_scenario",
+    "simulate",
+]

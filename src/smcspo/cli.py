@@ -15,12 +15,14 @@ from smcspo.errors import SmcspoError
 
 def build_parser() -> argparse.ArgumentParser:
     from smcspo import gains
+    from smcspo.sim import cli as sim_cli
 
     parser = argparse.ArgumentParser(
         prog="smcspo",
         description="SMCSPO bilateral teleoperation of a 3-DOF hydraulic manipulator.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sim_cli.add_cli(sub)
     gains.add_cli(sub)
     return parser
 

@@ -207,13 +207,12 @@ class ObserverGains(NamedTuple):
 
 
 def design_observer_gains(lambda_d: float, eps0: float) -> tuple[float, float, float]:
-    """Pole placement of eq. 31-32: all poles at ``-lambda_d``.
+    """Pole placement of eq. 31-32 (:func:`smcspo.gains.design_gains`): ``(k1, k2, alpha3)``
+    with ``k1`` [deg/s] and ``k2`` [deg/s^2] in the unit of ``eps0`` [deg]."""
+    from smcspo.gains import design_gains
 
-    Returns ``(k1, k2, alpha3)`` with ``k1 = 3 lambda_d eps0``,
-    ``k2 = 3 lambda_d^2 eps0``, ``alpha3 = sqrt(lambda_d / 3)``; ``k1`` and
-    ``k2`` carry the unit of ``eps0`` (deg) per s and per s^2.
-    """
-    return 3.0 * lambda_d * eps0, 3.0 * lambda_d**2 * eps0, math.sqrt(lambda_d / 3.0)
+    g = design_gains(lambda_d=lambda_d, eps0_deg=eps0)
+    return g.k1, g.k2, g.alpha3
 
 
 class ObserverConfig(_Section):
@@ -252,8 +251,40 @@ class ObserversConfig(_Section):
     master: ObserverConfig
 
 
+class PidConfig(_Section):
+    """Baseline PID slave controller (the paper's Fig. 10 comparison).
+
+    Either ``bandwidth`` (1/s: gains placing the three closed-loop poles of the model
+    plant ``J s^2 + B s`` at ``-bandwidth``, ``kp = 3 l^2 J``, ``ki = l^3 J``,
+    ``kd = max(0, 3 l J - B)``) or explicit ``kp`` [N m/rad], ``ki`` [N m/(rad s)],
+    ``kd`` [N m s/rad]. The derivative acts on the filtered error (first order,
+    ``derivative_filter_s``); the integral term is clamped to ``integral_limit_Nm`` and
+    frozen while the actuator saturates (anti-windup).
+    """
+
+    bandwidth: Optional[PosJoint3] = None
+    kp: Optional[NonNegJoint3] = None
+    ki: Optional[NonNegJoint3] = None
+    kd: Optional[NonNegJoint3] = None
+    derivative_filter_s: PosJoint3 = (0.005, 0.005, 0.005)
+    integral_limit_Nm: PosJoint3 = (2.0e4, 2.0e4, 2.0e4)
+
+    @model_validator(mode="after")
+    def _one_form(self) -> "PidConfig":
+        explicit = [k for k in ("kp", "ki", "kd") if getattr(self, k) is not None]
+        if self.bandwidth is not None and explicit:
+            raise ValueError("give either bandwidth or explicit kp, ki, kd, not both")
+        if self.bandwidth is None and len(explicit) != 3:
+            raise ValueError("give bandwidth, or all of kp, ki, kd")
+        return self
+
+
 class ControllerConfig(_Section):
-    """Slave sliding mode controller (eq. 19-27)."""
+    """Slave controller: sliding mode with SPO (eq. 19-27; ``kind = "smcspo"``, the
+    default) or the baseline PID (``kind = "pid"`` with a ``[controller.pid]`` section)."""
+
+    kind: Literal["smcspo", "pid"] = "smcspo"
+    pid: Optional[PidConfig] = None
 
     c: PosJoint3
     """Sliding surface slope, 1/s."""
@@ -261,6 +292,12 @@ class ControllerConfig(_Section):
     """Robust gain, deg/s^2."""
     boundary: PosJoint3
     """Controller boundary layer e, deg/s (> 0)."""
+
+    @model_validator(mode="after")
+    def _pid_needs_section(self) -> "ControllerConfig":
+        if self.kind == "pid" and self.pid is None:
+            raise ValueError('kind = "pid" needs a [controller.pid] section (bandwidth, or kp, ki, kd)')
+        return self
 
 
 class SensorsConfig(_Section):

@@ -18,11 +18,12 @@ from numba import njit
 from smcspo.blocks.environment import contact_torque
 from smcspo.blocks.estimate import operator_torque_hat, reaction_torque_hat
 from smcspo.blocks.master_controller import impedance_control
+from smcspo.blocks.pid import pid_control
 from smcspo.blocks.sensors import measure, saturate
 from smcspo.blocks.slave_controller import smcspo_control
 from smcspo.blocks.spo import psi_hat, spo_rhs, spo_update
 from smcspo.sim.params import (
-    L_PERT_M, L_PERT_S, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT, L_THETA_M,
+    CTRL_PID,     L_PERT_M, L_PERT_S, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT, L_THETA_M,
     L_THETA_S, L_U_M, L_U_S, N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S,
 )
 from smcspo.sim.world import integrate_world, world_inputs
@@ -30,7 +31,7 @@ from smcspo.sim.world import integrate_world, world_inputs
 
 @njit(cache=True)
 def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                   x, obs_m, obs_s, t, dt, nsub, z, stage, rk, y, u, log_row):
+                   x, obs_m, obs_s, pid, t, dt, nsub, z, stage, rk, y, u, log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
 
     Parameters
@@ -44,6 +45,8 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
         World state ``[th_m, om_m, th_s, om_s]`` (three joints each) [rad, rad/s].
     obs_m, obs_s : (3, 3) float arrays
         Master and slave SPO states, one row ``[xhat1, xhat2, xhat3]`` per joint.
+    pid : (3, 2) float array
+        State of the PID baseline (used when ``ctrl_kind`` is ``CTRL_PID``).
     t, dt : float
         Start of the period and its length [s]; ``nsub`` RK4 substeps of the world.
     z : (6,) float array
@@ -79,11 +82,15 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
         # and x_d'' = xhat2_m' (eq. 10), the derivative of the x_d' sent
         xd_ddot = spo_rhs(p.k1_m, p.k2_m, p.alpha3_m, p.eps0_m, p.J_m, p.B_m, 0.0, 0.0,
                           th_m_hat, om_m_hat, obs_m[j, 2], y_m, u_m)[1]
-        # slave controller: SMCSPO (eq. 26, 47)
-        u_s = smcspo_control(p.k1_s, p.k2_s, p.alpha3_s, p.eps0_s, p.c, p.K, p.e,
-                             p.J_s, p.B_s, p.g_amp_s, p.g_phase_s,
-                             obs_s[j, 0], obs_s[j, 1], obs_s[j, 2], y_s,
-                             th_m_hat, om_m_hat, xd_ddot)
+        # slave controller: SMCSPO (eq. 26, 47), or the PID baseline
+        if p.ctrl_kind == CTRL_PID:
+            u_s = pid_control(p.kp, p.ki, p.kd, p.tau_f, p.i_lim, p.u_s_max, pid[j],
+                              th_m_hat - y_s, dt)
+        else:
+            u_s = smcspo_control(p.k1_s, p.k2_s, p.alpha3_s, p.eps0_s, p.c, p.K, p.e,
+                                 p.J_s, p.B_s, p.g_amp_s, p.g_phase_s,
+                                 obs_s[j, 0], obs_s[j, 1], obs_s[j, 2], y_s,
+                                 th_m_hat, om_m_hat, xd_ddot)
         # actuators
         u[0, j] = saturate(u_m, p.u_m_max)
         u[1, j] = saturate(u_s, p.u_s_max)
@@ -140,7 +147,7 @@ def check_state(P, x, obs_m, obs_s):
 
 @njit(cache=True)
 def run(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-        x, obs_m, obs_s, dt, nsub, n_steps, Z, log):
+        x, obs_m, obs_s, pid, dt, nsub, n_steps, Z, log):
     """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
 
     ``Z`` holds the standard normal sensor draws, one row of six per period (a single
@@ -154,7 +161,7 @@ def run(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
     u = np.empty((2, N_JOINTS))
     for k in range(n_steps):
         status = control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                                disturbances, x, obs_m, obs_s, k * dt, dt, nsub,
+                                disturbances, x, obs_m, obs_s, pid, k * dt, dt, nsub,
                                 Z[k % nz], stage, rk, y, u, log[k])
         if status != 0:
             return k + 1, status

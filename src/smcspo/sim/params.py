@@ -28,6 +28,9 @@ JOINT_PARAMS = np.dtype([
     ("k1_s", "f8"), ("k2_s", "f8"), ("alpha3_s", "f8"), ("eps0_s", "f8"),
     # slave SMC (eq. 26): c [1/s], K [rad/s^2], boundary e [rad/s]
     ("c", "f8"), ("K", "f8"), ("e", "f8"),
+    # slave controller kind (CTRL_SMCSPO or CTRL_PID) and the PID baseline's gains
+    ("ctrl_kind", "f8"), ("kp", "f8"), ("ki", "f8"), ("kd", "f8"), ("tau_f", "f8"),
+    ("i_lim", "f8"),
     # master impedance (eq. 40): J_d, B_d, K_d, k_f, reference angle [rad]
     ("J_d", "f8"), ("B_d", "f8"), ("K_d", "f8"), ("k_f", "f8"), ("th_ref", "f8"),
     # operator's hand impedance
@@ -37,6 +40,9 @@ JOINT_PARAMS = np.dtype([
     # physical bounds for divergence detection: angle [rad], rate [rad/s]
     ("th_lo", "f8"), ("th_hi", "f8"), ("om_max", "f8"),
 ])
+
+CTRL_SMCSPO = 0.0
+CTRL_PID = 1.0
 
 #: Signals logged per control period, in this order; each has one value per joint.
 LOG_SIGNALS = (

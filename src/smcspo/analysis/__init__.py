@@ -1,0 +1,1 @@
+"""Analysis of runs: metrics, normalisation (eq. 49-50), figures."""

@@ -1,0 +1,76 @@
+"""``smcspo simulate`` and ``smcspo scenarios``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from pathlib import Path
+
+from smcspo.errors import ScenarioError
+
+
+def parse_sets(items: list[str] | None) -> dict[str, object]:
+    """``KEY=VALUE`` pairs with TOML values (``mismatch.slave_inertia=1.5``)."""
+    out: dict[str, object] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ScenarioError("<--set>", item, "expected KEY=VALUE, e.g. mismatch.slave_inertia=1.5")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value.strip()
+    return out
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from smcspo.config import load_scenario
+    from smcspo.io import write_run
+    from smcspo.sim.engine import simulate
+
+    sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
+    out = Path(args.out) if args.out else Path("runs") / sc.name.replace("/", "_").replace(" ", "_")
+    print(f"simulating {sc.name!r}: {sc.duration_s:g} s at {sc.control_rate_hz:g} Hz ...",
+          file=sys.stderr)
+    result = simulate(sc)
+    write_run(result, out, csv=args.csv, figures=not args.no_figures)
+    s = result.summary()
+    for joint in ("base", "link2", "end_effector"):
+        m = s[joint]
+        print(f"  {joint:13s} max |error| {m['max_abs_error_deg']:.3f} deg at "
+              f"{m['t_max_abs_error_s']:.2f} s, rms {m['rms_error_deg']:.3f} deg, "
+              f"max |tau_e| {m['max_abs_tau_e_Nm']:.1f} N m, "
+              f"rms tau_e error {m['rms_tau_e_error_Nm']:.2f} N m")
+    print(f"wrote {out}/ (kernel {result.wall_time_s:.3f} s)", file=sys.stderr)
+    if result.divergence is not None:
+        print(f"smcspo: error: {result.divergence}; the log up to that point is in {out}",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    from smcspo.config import list_builtin, load_scenario
+
+    for name in list_builtin():
+        try:
+            desc = load_scenario(name).description
+        except ScenarioError as exc:  # a broken built-in is a bug worth seeing
+            desc = f"(invalid: {exc})"
+        print(f"{name:40s} {desc}")
+    return 0
+
+
+def add_cli(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate a scenario file or built-in scenario",
+                       description="Simulate a scenario and write log, summary and figures.")
+    p.add_argument("scenario", help="a scenario .toml file or a built-in name (see 'smcspo scenarios')")
+    p.add_argument("--out", help="output folder (default runs/<name>)")
+    p.add_argument("--csv", action="store_true", help="also write log.csv")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set mismatch.slave_inertia=1.5")
+    p.set_defaults(handler=_simulate)
+    q = sub.add_parser("scenarios", help="list the built-in scenarios")
+    q.set_defaults(handler=_scenarios)

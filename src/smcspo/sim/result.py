@@ -1,0 +1,90 @@
+"""The result of a run: arrays in internal units, tables and figures in the paper's."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from smcspo.sim.params import JOINTS, LOG_SIGNALS
+
+DEG = np.pi / 180.0
+
+#: Log columns: (signal in LOG_SIGNALS or "error", column stem, scale from internal unit).
+COLUMNS = (
+    ("theta_m", "theta_m_deg", 1.0 / DEG),
+    ("theta_s", "theta_s_deg", 1.0 / DEG),
+    ("error", "error_deg", 1.0 / DEG),
+    ("tau_h", "tau_h_Nm", 1.0),
+    ("tau_h_hat", "tau_h_hat_Nm", 1.0),
+    ("tau_e", "tau_e_Nm", 1.0),
+    ("tau_e_hat", "tau_e_hat_Nm", 1.0),
+    ("perturbation_m", "perturbation_m_Nm", 1.0),
+    ("perturbation_s", "perturbation_s_Nm", 1.0),
+    ("u_m", "u_m", 1.0),
+    ("u_s", "u_s", 1.0),
+)
+
+
+@dataclass
+class Result:
+    """A simulated run.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The validated scenario that was run.
+    time : (n,) array
+        Start of each control period [s].
+    log : (n, N_LOG, 3) array
+        Signals per period and joint in internal units (rad, N*m), in the order of
+        :data:`smcspo.sim.params.LOG_SIGNALS`.
+    wall_time_s : float
+        Wall time of the simulation kernel.
+    divergence : Divergence or None
+        Set when the run stopped early.
+    """
+
+    scenario: Any
+    time: np.ndarray
+    log: np.ndarray
+    wall_time_s: float
+    divergence: Any = None
+    _summary: dict | None = field(default=None, repr=False)
+
+    def signal(self, name: str, joint: str | int) -> np.ndarray:
+        """One logged signal of one joint, internal units (``"error"``: slave minus master)."""
+        j = joint if isinstance(joint, int) else JOINTS.index(joint)
+        if name == "error":
+            return self.log[:, LOG_SIGNALS.index("theta_s"), j] - self.log[:, LOG_SIGNALS.index("theta_m"), j]
+        return self.log[:, LOG_SIGNALS.index(name), j]
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The log as named columns in the file units (deg, N*m): ``t`` and ``<stem>.<joint>``."""
+        out = {"t": self.time}
+        for name, stem, scale in COLUMNS:
+            for j, joint in enumerate(JOINTS):
+                out[f"{stem}.{joint}"] = self.signal(name, j) * scale
+        return out
+
+    def to_pandas(self):
+        """The log as a :class:`pandas.DataFrame` (columns as :meth:`columns`)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.columns())
+
+    def summary(self) -> dict[str, Any]:
+        """Per-joint metrics and the run's figures (see :mod:`smcspo.analysis.summary`)."""
+        if self._summary is None:
+            from smcspo.analysis.summary import summarize
+
+            self._summary = summarize(self)
+        return self._summary
+
+    def plot(self, kind: str = "trajectories", joints=None, ax=None):
+        """Draw one figure (``trajectories``, ``error``, ``torques``, ``perturbation``);
+        returns the matplotlib Figure."""
+        from smcspo.analysis import plots
+
+        return plots.figure(self, kind, joints=joints)

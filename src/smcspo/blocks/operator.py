@@ -21,16 +21,23 @@ LINEAR = 1
 
 
 @njit(cache=True)
-def intended_motion(knot_t, knot_q, n, kind, t):
-    """Intended angle [rad] and rate [rad/s] of one joint at time ``t``.
+def segment(knot_t, n, t):
+    """Index ``i`` of the knot interval ``[knot_t[i], knot_t[i+1])`` holding ``t``
+    (clipped to ``0 .. n-2``; 0 when ``n == 1``)."""
+    if n < 2:
+        return 0
+    i = np.searchsorted(knot_t[:n], t, side="right") - 1
+    return min(max(i, 0), n - 2)
 
-    ``knot_t``, ``knot_q`` are 1-D rows (length >= ``n``); ``n >= 1``.
-    """
+
+@njit(cache=True, inline="always")
+def intended_motion_in(knot_t, knot_q, n, kind, t, i):
+    """Intended angle [rad] and rate [rad/s] of one joint at ``t``, given the knot
+    interval ``i`` that holds ``t`` (see :func:`segment`)."""
     if n == 1 or t <= knot_t[0]:
         return knot_q[0], 0.0
     if t >= knot_t[n - 1]:
         return knot_q[n - 1], 0.0
-    i = np.searchsorted(knot_t[:n], t, side="right") - 1
     t0 = knot_t[i]
     T = knot_t[i + 1] - t0
     q0 = knot_q[i]
@@ -39,11 +46,19 @@ def intended_motion(knot_t, knot_q, n, kind, t):
     if kind == LINEAR:
         return q0 + dq * r, dq / T
     r2 = r * r
-    r3 = r2 * r
     # minimum-jerk blend 10 r^3 - 15 r^4 + 6 r^5 and its derivative
-    pos = q0 + dq * r3 * (10.0 - 15.0 * r + 6.0 * r2)
+    pos = q0 + dq * r2 * r * (10.0 - 15.0 * r + 6.0 * r2)
     vel = dq / T * 30.0 * r2 * (1.0 - 2.0 * r + r2)
     return pos, vel
+
+
+@njit(cache=True)
+def intended_motion(knot_t, knot_q, n, kind, t):
+    """Intended angle [rad] and rate [rad/s] of one joint at time ``t``.
+
+    ``knot_t``, ``knot_q`` are 1-D rows (length >= ``n``); ``n >= 1``.
+    """
+    return intended_motion_in(knot_t, knot_q, n, kind, t, segment(knot_t, n, t))
 
 
 @njit(cache=True, inline="always")

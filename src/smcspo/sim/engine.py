@@ -88,7 +88,6 @@ class Stepper:
         self.pid = np.zeros((N_JOINTS, 2))
         self.k = 0
         self._stage = np.empty((3, N_JOINTS, 2 * c.nsub + 1))
-        self._rk = np.empty((5, self.x.shape[0]))
         self.y = np.empty((2, N_JOINTS))
         self.u = np.empty((2, N_JOINTS))
         self.row = np.empty((N_LOG, N_JOINTS))
@@ -104,7 +103,7 @@ class Stepper:
         z = c.Z[self.k % c.Z.shape[0]]
         status = control_period(c.P, c.knot_t, c.knot_q, c.knot_n, c.knot_kind, c.obstacles,
                                 c.disturbances, self.x, self.obs_m, self.obs_s, self.pid,
-                                self.k * c.dt, c.dt, c.nsub, z, self._stage, self._rk,
+                                self.k * c.dt, c.dt, c.nsub, z, self._stage,
                                 self.y, self.u, self.row)
         self.k += 1
         if status:

@@ -31,7 +31,7 @@ from smcspo.sim.world import integrate_world, world_inputs
 
 @njit(cache=True)
 def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                   x, obs_m, obs_s, pid, t, dt, nsub, z, stage, rk, y, u, log_row):
+                   x, obs_m, obs_s, pid, t, dt, nsub, z, stage, y, u, log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
 
     Parameters
@@ -51,7 +51,7 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
         Start of the period and its length [s]; ``nsub`` RK4 substeps of the world.
     z : (6,) float array
         Standard normal draws for the sensor noise ``[master x3, slave x3]``.
-    stage, rk, y, u : scratch of shapes (3, 3, 2 nsub + 1), (5, 12), (2, 3), (2, 3)
+    stage, y, u : scratch of shapes (3, 3, 2 nsub + 1), (2, 3), (2, 3)
         ``y`` returns the measured angles and ``u`` the applied inputs ``[u_m, u_s]``.
     log_row : (N_LOG, 3) float array
         Receives the logged signals at ``t`` (:data:`smcspo.sim.params.LOG_SIGNALS`).
@@ -111,7 +111,7 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
         log_row[L_U_S, j] = u[1, j]
 
     # world: operator, plants and environment over the period
-    integrate_world(P, obstacles, stage, x, u[0], u[1], dt, nsub, rk)
+    integrate_world(P, obstacles, stage, x, u[0], u[1], dt, nsub)
 
     # observers see the held measurement and input of this period
     for j in range(N_JOINTS):
@@ -156,13 +156,12 @@ def run(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
     """
     nz = Z.shape[0]
     stage = np.empty((3, N_JOINTS, 2 * nsub + 1))
-    rk = np.empty((5, x.shape[0]))
     y = np.empty((2, N_JOINTS))
     u = np.empty((2, N_JOINTS))
     for k in range(n_steps):
         status = control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles,
                                 disturbances, x, obs_m, obs_s, pid, k * dt, dt, nsub,
-                                Z[k % nz], stage, rk, y, u, log[k])
+                                Z[k % nz], stage, y, u, log[k])
         if status != 0:
             return k + 1, status
     return n_steps, 0

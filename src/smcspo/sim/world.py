@@ -8,11 +8,10 @@ operator's intended motion, injected disturbances) are evaluated once per period
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from smcspo.blocks.environment import contact_torque, disturbance_torque
-from smcspo.blocks.operator import hand_torque, intended_motion
+from smcspo.blocks.operator import hand_torque, intended_motion_in, segment
 from smcspo.blocks.plants import identified_slave_accel, master_accel
 from smcspo.sim.params import N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S
 
@@ -22,78 +21,101 @@ def world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, s
     """Fill ``stage[0|1|2, j, m]`` with the intended angle, intended rate and injected
     torque of joint ``j`` at the RK4 stage times ``t + m dt/(2 nsub)``."""
     half = 0.5 * dt / nsub
-    for m in range(2 * nsub + 1):
-        tm = t + m * half
-        for j in range(N_JOINTS):
-            q, w = intended_motion(knot_t[j], knot_q[j], knot_n[j], knot_kind[j], tm)
-            stage[0, j, m] = q
-            stage[1, j, m] = w
-            stage[2, j, m] = disturbance_torque(disturbances, j, tm)
-
-
-#: Rows of the per-period coefficient table ``W[row, joint]`` of the world.
-W_K_H, W_B_H, W_INV_J_M, W_B_M, W_INV_J_S, W_B_S = range(6)
-
-
-@njit(cache=True)
-def world_coefficients(P, W):
-    """Copy the true plant's and the hand's coefficients into the plain table ``W``
-    (6, 3): the RK4 stages read plain floats instead of records."""
+    n_stage = 2 * nsub + 1
     for j in range(N_JOINTS):
-        p = P[j]
-        W[W_K_H, j] = p.K_h
-        W[W_B_H, j] = p.B_h
-        W[W_INV_J_M, j] = 1.0 / p.J_m_true
-        W[W_B_M, j] = p.B_m_true
-        W[W_INV_J_S, j] = 1.0 / p.J_s_true
-        W[W_B_S, j] = p.B_s_true
+        n = knot_n[j]
+        if n == 1:  # a joint the operator holds still
+            for m in range(n_stage):
+                stage[0, j, m] = knot_q[j, 0]
+                stage[1, j, m] = 0.0
+        else:
+            i = segment(knot_t[j], n, t)
+            for m in range(n_stage):
+                tm = t + m * half
+                while i < n - 2 and tm >= knot_t[j, i + 1]:
+                    i += 1
+                q, w = intended_motion_in(knot_t[j], knot_q[j], n, knot_kind[j], tm, i)
+                stage[0, j, m] = q
+                stage[1, j, m] = w
+        for m in range(n_stage):
+            stage[2, j, m] = 0.0
+        if disturbances.shape[0] > 0:
+            for m in range(n_stage):
+                stage[2, j, m] = disturbance_torque(disturbances, j, t + m * half)
 
 
 @njit(cache=True, inline="always")
-def world_rhs(W, obstacles, stage, m, x, u_m, u_s, dx):
-    """Derivative of the world state at stage ``m``: operator -> master; slave <- environment."""
-    has_contact = obstacles.shape[0] > 0
-    for j in range(N_JOINTS):
-        th_m = x[X_TH_M + j]
-        om_m = x[X_OM_M + j]
-        th_s = x[X_TH_S + j]
-        om_s = x[X_OM_S + j]
-        tau_h = hand_torque(W[W_K_H, j], W[W_B_H, j], stage[0, j, m], stage[1, j, m], th_m, om_m)
-        tau_e = stage[2, j, m]
-        if has_contact:
-            tau_e += contact_torque(obstacles, j, th_s, om_s)
-        dx[X_TH_M + j] = om_m
-        dx[X_OM_M + j] = master_accel(W[W_INV_J_M, j], W[W_B_M, j], om_m, u_m[j], tau_h)
-        dx[X_TH_S + j] = om_s
-        dx[X_OM_S + j] = identified_slave_accel(W[W_INV_J_S, j], W[W_B_S, j], om_s, u_s[j], tau_e)
+def joint_rhs(K_h, B_h, inv_J_m, B_m, inv_J_s, B_s, obstacles, with_contact, j,
+              q_int, w_int, tau_d, th_m, om_m, th_s, om_s, u_m, u_s):
+    """Derivatives ``(th_m', om_m', th_s', om_s')`` of one joint: the operator's hand
+    drives the master (eq. 38), the environment loads the slave (eq. 39)."""
+    tau_h = hand_torque(K_h, B_h, q_int, w_int, th_m, om_m)
+    tau_e = tau_d
+    if with_contact:
+        tau_e += contact_torque(obstacles, j, th_s, om_s)
+    return (om_m, master_accel(inv_J_m, B_m, om_m, u_m, tau_h),
+            om_s, identified_slave_accel(inv_J_s, B_s, om_s, u_s, tau_e))
+
+
+@njit(cache=True, inline="always")
+def integrate_joint(p, obstacles, with_contact, stage, j, x, um, us, h, nsub):
+    """``nsub`` classical RK4 steps of one joint's four states, in scalars."""
+    K_h = p.K_h
+    B_h = p.B_h
+    inv_J_m = 1.0 / p.J_m_true
+    B_m = p.B_m_true
+    inv_J_s = 1.0 / p.J_s_true
+    B_s = p.B_s_true
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    a = x[X_TH_M + j]
+    b = x[X_OM_M + j]
+    c = x[X_TH_S + j]
+    d = x[X_OM_S + j]
+    for i in range(nsub):
+        m = 2 * i
+        a1, b1, c1, d1 = joint_rhs(K_h, B_h, inv_J_m, B_m, inv_J_s, B_s, obstacles,
+                                   with_contact, j, stage[0, j, m], stage[1, j, m],
+                                   stage[2, j, m], a, b, c, d, um, us)
+        q = stage[0, j, m + 1]
+        w = stage[1, j, m + 1]
+        td = stage[2, j, m + 1]
+        a2, b2, c2, d2 = joint_rhs(K_h, B_h, inv_J_m, B_m, inv_J_s, B_s, obstacles,
+                                   with_contact, j, q, w, td, a + h2 * a1, b + h2 * b1,
+                                   c + h2 * c1, d + h2 * d1, um, us)
+        a3, b3, c3, d3 = joint_rhs(K_h, B_h, inv_J_m, B_m, inv_J_s, B_s, obstacles,
+                                   with_contact, j, q, w, td, a + h2 * a2, b + h2 * b2,
+                                   c + h2 * c2, d + h2 * d2, um, us)
+        a4, b4, c4, d4 = joint_rhs(K_h, B_h, inv_J_m, B_m, inv_J_s, B_s, obstacles,
+                                   with_contact, j, stage[0, j, m + 2], stage[1, j, m + 2],
+                                   stage[2, j, m + 2], a + h * a3, b + h * b3,
+                                   c + h * c3, d + h * d3, um, us)
+        a += h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        b += h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        c += h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+        d += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+    x[X_TH_M + j] = a
+    x[X_OM_M + j] = b
+    x[X_TH_S + j] = c
+    x[X_OM_S + j] = d
 
 
 @njit(cache=True)
-def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub, rk):
-    """Advance ``x`` (in place) over one control period: ``nsub`` RK4 steps.
+def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub):
+    """Advance ``x`` (in place) over one control period: ``nsub`` classical RK4 steps.
 
-    ``rk`` is scratch of shape ``(5, len(x))``.
+    On the identified model the joints are decoupled, so each joint's four states are
+    integrated on their own, in scalars; a joint without obstacles takes a copy of the
+    step compiled without the contact model (the mere presence of the contact loop in
+    the stages costs about 3x in speed).
     """
-    W = np.empty((6, N_JOINTS))
-    world_coefficients(P, W)
     h = dt / nsub
-    n = x.shape[0]
-    k1 = rk[0]
-    k2 = rk[1]
-    k3 = rk[2]
-    k4 = rk[3]
-    xt = rk[4]
-    for i in range(nsub):
-        m = 2 * i
-        world_rhs(W, obstacles, stage, m, x, u_m, u_s, k1)
-        for q in range(n):
-            xt[q] = x[q] + 0.5 * h * k1[q]
-        world_rhs(W, obstacles, stage, m + 1, xt, u_m, u_s, k2)
-        for q in range(n):
-            xt[q] = x[q] + 0.5 * h * k2[q]
-        world_rhs(W, obstacles, stage, m + 1, xt, u_m, u_s, k3)
-        for q in range(n):
-            xt[q] = x[q] + h * k3[q]
-        world_rhs(W, obstacles, stage, m + 2, xt, u_m, u_s, k4)
-        for q in range(n):
-            x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+    for j in range(N_JOINTS):
+        touching = False
+        for i in range(obstacles.shape[0]):
+            if int(obstacles[i, 0]) == j:
+                touching = True
+        if touching:
+            integrate_joint(P[j], obstacles, True, stage, j, x, u_m[j], u_s[j], h, nsub)
+        else:
+            integrate_joint(P[j], obstacles, False, stage, j, x, u_m[j], u_s[j], h, nsub)

@@ -1,0 +1,5 @@
+import sys
+
+from smcspo.cli import main
+
+sys.exit(main())

@@ -1,0 +1,154 @@
+"""The closed loop: integrator order, determinism, tracking, estimation, force feedback."""
+
+import math
+
+import numpy as np
+import pytest
+
+import smcspo
+from smcspo.sim.compile import compile_scenario
+from smcspo.sim.params import N_LOG, X_OM_M, X_TH_M
+from smcspo.sim.world import integrate_world, world_inputs
+
+DEG = math.pi / 180
+
+EE_MOVE = """
+name = "ee"
+duration_s = {T}
+[[operator.moves]]
+joint = "end_effector"
+times_s = [0.0, 14.0, 28.0]
+angles_deg = [0.0, 81.0, 0.0]
+"""
+
+#: The slave pushes into an object at 30 deg and holds: the operator leans 5 deg past it.
+CONTACT = """
+name = "contact"
+duration_s = 12.0
+[impedance]
+damping = 300.0
+force_scale = {kf}
+[[operator.moves]]
+joint = "link2"
+times_s = [0.0, 1.0, 5.0]
+angles_deg = [20.0, 20.0, 35.0]
+[[environment.obstacles]]
+joint = "link2"
+position_deg = 30.0
+side = "above"
+stiffness = 2.0e4
+damping = 500.0
+"""
+
+
+def test_rk4_is_fourth_order():
+    """The world integrator on a damped oscillator (master held by a hand spring, u = 0):
+    J th'' + (B + B_h) th' + K_h th = 0, exact solution known."""
+    sc = smcspo.loads_scenario(EE_MOVE.format(T=1.0), file="<test>")
+    c = compile_scenario(sc)
+    P = c.P.copy()
+    j = 2
+    J, B, Kh, Bh = 1.0, 0.5, 40.0, 1.0
+    P["J_m_true"][j], P["B_m_true"][j], P["K_h"][j], P["B_h"][j] = J, B, Kh, Bh
+    knot_t = np.zeros((3, 1))
+    knot_q = np.zeros((3, 1))
+    knot_n = np.ones(3, np.int64)
+    kind = np.zeros(3, np.int64)
+    zeta_w = (B + Bh) / (2 * J)
+    wd = math.sqrt(Kh / J - zeta_w**2)
+    th0, T = 0.3, 1.0
+
+    def exact(t):
+        return th0 * math.exp(-zeta_w * t) * (math.cos(wd * t) + zeta_w / wd * math.sin(wd * t))
+
+    errors = []
+    for nsub in (1, 2, 4, 8):
+        dt = 0.02
+        x = np.zeros(12)
+        x[X_TH_M + j] = th0
+        stage = np.empty((3, 3, 2 * nsub + 1))
+        zero = np.zeros(3)
+        for k in range(int(round(T / dt))):
+            world_inputs(knot_t, knot_q, knot_n, kind, c.disturbances, k * dt, dt, nsub, stage)
+            integrate_world(P, c.obstacles, stage, x, zero, zero, dt, nsub)
+        errors.append(abs(x[X_TH_M + j] - exact(T)))
+    orders = [math.log2(errors[i] / errors[i + 1]) for i in range(3)]
+    assert all(3.8 < p < 4.3 for p in orders), orders
+
+
+def test_same_seed_same_log_and_seed_matters():
+    text = EE_MOVE.format(T=3.0) + "\n[sensors]\nnoise_std_deg = 0.01\nresolution_deg = 0.005\n"
+    a = smcspo.simulate(smcspo.loads_scenario(text, file="<test>"))
+    b = smcspo.simulate(smcspo.loads_scenario(text, file="<test>"))
+    c = smcspo.simulate(smcspo.loads_scenario(text.replace('name = "ee"', 'name = "ee"\nseed = 1'),
+                                              file="<test>"))
+    assert np.array_equal(a.log, b.log)
+    assert not np.array_equal(a.log, c.log)
+
+
+def test_free_motion_exact_model_tracks_within_half_a_degree():
+    r = smcspo.simulate(smcspo.loads_scenario(EE_MOVE.format(T=30.0), file="<test>"))
+    s = r.summary()["end_effector"]
+    assert s["max_abs_theta_m_deg"] == pytest.approx(81.0, abs=1.0)
+    assert s["max_abs_error_deg"] < 0.5
+    # no contact, exact model: the slave's perturbation estimate stays near zero
+    assert s["max_abs_perturbation_s_Nm"] < 5.0
+
+
+def test_stepper_runs_the_same_kernel_as_simulate():
+    sc = smcspo.loads_scenario(EE_MOVE.format(T=0.5), file="<test>")
+    r = smcspo.simulate(sc)
+    st = smcspo.Stepper(sc)
+    rows = np.array([st.step().copy() for _ in range(r.time.size)])
+    assert rows.shape == (r.time.size, N_LOG, 3)
+    assert np.array_equal(rows, r.log)
+
+
+def test_steady_contact_estimate_matches_true_torque():
+    """Pressed and held against the object, tau_e_hat = -J_s psihat_s (eq. 36-37) equals
+    the contact torque: within 1 % once settled. (With k_f = 0.1 the force-reflection
+    loop settles; at k_f = 1 this stiff contact keeps bouncing, see the README.)"""
+    r = smcspo.simulate(smcspo.loads_scenario(CONTACT.format(kf=0.1), file="<test>"))
+    assert r.divergence is None
+    late = r.time > 9.0
+    tau_e = r.signal("tau_e", "link2")[late]
+    tau_e_hat = r.signal("tau_e_hat", "link2")[late]
+    assert tau_e.min() > 50.0  # in contact throughout
+    np.testing.assert_allclose(tau_e_hat, tau_e, rtol=0.01)
+    # and the master's estimate of the operator's torque matches the hand's torque
+    np.testing.assert_allclose(r.signal("tau_h_hat", "link2")[late],
+                               r.signal("tau_h", "link2")[late], rtol=0.01)
+
+
+def test_force_scale_zero_feels_nothing_one_feels_contact():
+    free = smcspo.simulate(smcspo.loads_scenario(
+        CONTACT.format(kf=0.0).split("[[environment.obstacles]]")[0], file="<test>"))
+    kf0 = smcspo.simulate(smcspo.loads_scenario(CONTACT.format(kf=0.0), file="<test>"))
+    kf1 = smcspo.simulate(smcspo.loads_scenario(CONTACT.format(kf=1.0), file="<test>"))
+    th_free = free.signal("theta_m", "link2")
+    # k_f = 0: the master moves exactly as in free space, contact or not
+    np.testing.assert_allclose(kf0.signal("theta_m", "link2"), th_free, atol=1e-9)
+    assert kf0.signal("tau_e", "link2").max() > 100.0
+    # k_f = 1: the reflected torque stops the master near the object (30 deg),
+    # and the operator's hand carries it (tau_h balances tau_e_hat)
+    th1 = kf1.signal("theta_m", "link2") / DEG
+    assert th_free.max() / DEG > 34.0  # the heavily damped master creeps towards 35 deg
+    assert th1.max() < 31.5
+    # k_f = 0.1, settled: the hand carries the scaled estimate, tau_h = k_f tau_e_hat (eq. 40)
+    kf01 = smcspo.simulate(smcspo.loads_scenario(CONTACT.format(kf=0.1), file="<test>"))
+    late = kf01.time > 9.0
+    np.testing.assert_allclose(kf01.signal("tau_h", "link2")[late],
+                               0.1 * kf01.signal("tau_e_hat", "link2")[late], rtol=0.02)
+
+
+def test_divergence_is_reported_with_time_joint_and_signal():
+    # a slave 1000 times lighter than its model: its damping pole (-B/J ~ -6e4 1/s) is
+    # beyond the stability region of RK4 at h = 1e-4 s
+    sc = smcspo.loads_scenario(EE_MOVE.format(T=10.0), file="<test>",
+                               overrides={"mismatch.slave_inertia": 1e-3})
+    r = smcspo.simulate(sc)
+    assert r.divergence is not None
+    assert r.divergence.joint in smcspo.JOINTS
+    assert 0 < r.divergence.time_s < 10.0
+    assert r.time.size == round(r.divergence.time_s * 1000)
+    assert r.summary()["diverged"] is True

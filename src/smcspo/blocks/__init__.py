@@ -5,3 +5,5 @@ a plant or the simulator, so the same code runs offline, in sweeps and in a real
 loop. Internal units: rad, rad/s, s, N*m; gains given in degrees by the paper are
 converted when a scenario is compiled (``smcspo.sim.params``).
 """
+
+from smcspo import _kernel_cache  # noqa: F401  (keys Numba's cache by source; first)

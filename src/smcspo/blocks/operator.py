@@ -24,10 +24,17 @@ LINEAR = 1
 def segment(knot_t, n, t):
     """Index ``i`` of the knot interval ``[knot_t[i], knot_t[i+1])`` holding ``t``
     (clipped to ``0 .. n-2``; 0 when ``n == 1``)."""
-    if n < 2:
+    lo = 0
+    hi = n - 2
+    if hi <= 0:
         return 0
-    i = np.searchsorted(knot_t[:n], t, side="right") - 1
-    return min(max(i, 0), n - 2)
+    while lo < hi:  # bisection: the last i <= n - 2 with knot_t[i] <= t
+        mid = (lo + hi + 1) // 2
+        if knot_t[mid] <= t:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
 
 
 @njit(cache=True, inline="always")

@@ -75,22 +75,12 @@ def spo_rhs(k1, k2, alpha3, eps0, J, B, g_amp, g_phase, xh1, xh2, xh3, y, u):
 @njit(cache=True)
 def spo_update(k1, k2, alpha3, eps0, J, B, g_amp, g_phase, xhat, y, u, dt):
     """Advance one observer ``xhat = [xhat1, xhat2, xhat3]`` (in place) over one control
-    period ``dt`` by one RK4 step, with ``y`` and ``u`` held (sample-and-hold)."""
-    x1 = xhat[0]
-    x2 = xhat[1]
-    x3 = xhat[2]
-    a1, a2, a3 = spo_rhs(k1, k2, alpha3, eps0, J, B, g_amp, g_phase, x1, x2, x3, y, u)
-    h2 = 0.5 * dt
-    b1, b2, b3 = spo_rhs(k1, k2, alpha3, eps0, J, B, g_amp, g_phase,
-                         x1 + h2 * a1, x2 + h2 * a2, x3 + h2 * a3, y, u)
-    c1, c2, c3 = spo_rhs(k1, k2, alpha3, eps0, J, B, g_amp, g_phase,
-                         x1 + h2 * b1, x2 + h2 * b2, x3 + h2 * b3, y, u)
+    period ``dt``: forward Euler on the sample ``y`` taken at the period's start."""
     d1, d2, d3 = spo_rhs(k1, k2, alpha3, eps0, J, B, g_amp, g_phase,
-                         x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, y, u)
-    w = dt / 6.0
-    xhat[0] = x1 + w * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
-    xhat[1] = x2 + w * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-    xhat[2] = x3 + w * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+                         xhat[0], xhat[1], xhat[2], y, u)
+    xhat[0] += dt * d1
+    xhat[1] += dt * d2
+    xhat[2] += dt * d3
 
 
 @njit(cache=True)

@@ -17,7 +17,7 @@ from smcspo.blocks.environment import ABOVE, BELOW, SINE, STEP
 from smcspo.blocks.operator import LINEAR, MIN_JERK
 from smcspo.blocks.pid import pid_gains_from_bandwidth
 from smcspo.blocks.spo import spo_reset
-from smcspo.sim.params import CTRL_PID, CTRL_SMCSPO, JOINTS, N_JOINTS, N_X, X_TH_M, X_TH_S, empty_joint_params
+from smcspo.sim.params import C_XD, CTRL_PID, CTRL_SMCSPO, JOINTS, N_CTRL, N_JOINTS, N_X, X_TH_M, X_TH_S, empty_joint_params
 
 DEG = math.pi / 180.0
 #: Rate bound beyond which a joint is taken to have diverged [rad/s] (about 2900 deg/s).
@@ -39,6 +39,7 @@ class Compiled(NamedTuple):
     x0: np.ndarray
     obs_m0: np.ndarray
     obs_s0: np.ndarray
+    ctrl0: np.ndarray
     dt: float
     nsub: int
     n_steps: int
@@ -148,10 +149,12 @@ def compile_scenario(sc) -> Compiled:
     x0 = np.zeros(N_X)
     obs_m0 = np.zeros((N_JOINTS, 3))
     obs_s0 = np.zeros((N_JOINTS, 3))
+    ctrl0 = np.zeros((N_JOINTS, N_CTRL))
     for j in range(N_JOINTS):
         q0 = knot_q[j, 0]
         x0[X_TH_M + j] = q0
         x0[X_TH_S + j] = q0
+        ctrl0[j, C_XD] = q0
         spo_reset(P[j]["alpha3_m"], obs_m0[j], q0, 0.0)
         spo_reset(P[j]["alpha3_s"], obs_s0[j], q0, 0.0)
     if np.any(P["noise_std"] > 0.0):
@@ -159,4 +162,4 @@ def compile_scenario(sc) -> Compiled:
     else:
         Z = np.zeros((1, 2 * N_JOINTS))
     return Compiled(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                    x0, obs_m0, obs_s0, dt, int(sc.plant_substeps), n_steps, Z)
+                    x0, obs_m0, obs_s0, ctrl0, dt, int(sc.plant_substeps), n_steps, Z)

@@ -60,10 +60,10 @@ def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | 
     c = compile_scenario(sc)
     log = np.empty((c.n_steps, N_LOG, N_JOINTS))
     x, obs_m, obs_s = c.x0.copy(), c.obs_m0.copy(), c.obs_s0.copy()
-    pid = np.zeros((N_JOINTS, 2))
+    ctrl = c.ctrl0.copy()
     t0 = time.perf_counter()
     done, status = run(c.P, c.knot_t, c.knot_q, c.knot_n, c.knot_kind, c.obstacles,
-                       c.disturbances, x, obs_m, obs_s, pid, c.dt, c.nsub, c.n_steps, c.Z, log)
+                       c.disturbances, x, obs_m, obs_s, ctrl, c.dt, c.nsub, c.n_steps, c.Z, log)
     wall = time.perf_counter() - t0
     divergence = Divergence.from_status(status, done * c.dt) if status else None
     return Result(scenario=sc, time=np.arange(done) * c.dt, log=log[:done],
@@ -75,7 +75,8 @@ class Stepper:
 
     ``step()`` advances the loop by one period and returns the logged signals at the
     period's start (an ``(N_LOG, 3)`` view, :data:`smcspo.sim.params.LOG_SIGNALS`).
-    The arrays ``x`` (world), ``obs_m``, ``obs_s`` (observers) are public state.
+    The arrays ``x`` (world), ``obs_m``, ``obs_s`` (observers) and ``ctrl`` (slave
+    controller) are public state.
     """
 
     def __init__(self, scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | None = None):
@@ -85,7 +86,7 @@ class Stepper:
         self.x = c.x0.copy()
         self.obs_m = c.obs_m0.copy()
         self.obs_s = c.obs_s0.copy()
-        self.pid = np.zeros((N_JOINTS, 2))
+        self.ctrl = c.ctrl0.copy()
         self.k = 0
         self._stage = np.empty((3, N_JOINTS, 2 * c.nsub + 1))
         self.y = np.empty((2, N_JOINTS))
@@ -102,7 +103,7 @@ class Stepper:
         c = self.compiled
         z = c.Z[self.k % c.Z.shape[0]]
         status = control_period(c.P, c.knot_t, c.knot_q, c.knot_n, c.knot_kind, c.obstacles,
-                                c.disturbances, self.x, self.obs_m, self.obs_s, self.pid,
+                                c.disturbances, self.x, self.obs_m, self.obs_s, self.ctrl,
                                 self.k * c.dt, c.dt, c.nsub, z, self._stage,
                                 self.y, self.u, self.row)
         self.k += 1

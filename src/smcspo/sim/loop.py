@@ -19,11 +19,12 @@ from smcspo.blocks.environment import contact_torque
 from smcspo.blocks.estimate import operator_torque_hat, reaction_torque_hat
 from smcspo.blocks.master_controller import impedance_control
 from smcspo.blocks.pid import pid_control
+from smcspo.blocks.reference import reference_rates
 from smcspo.blocks.sensors import measure, saturate
 from smcspo.blocks.slave_controller import smcspo_control
 from smcspo.blocks.spo import psi_hat, spo_rhs, spo_update
 from smcspo.sim.params import (
-    CTRL_PID,     L_PERT_M, L_PERT_S, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT, L_THETA_M,
+    C_PID, C_XD, CTRL_PID,     L_PERT_M, L_PERT_S, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT, L_THETA_M,
     L_THETA_S, L_U_M, L_U_S, N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S,
 )
 from smcspo.sim.world import integrate_world, world_inputs
@@ -31,7 +32,7 @@ from smcspo.sim.world import integrate_world, world_inputs
 
 @njit(cache=True)
 def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                   x, obs_m, obs_s, pid, t, dt, nsub, z, stage, y, u, log_row):
+                   x, obs_m, obs_s, ctrl, t, dt, nsub, z, stage, y, u, log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
 
     Parameters
@@ -45,8 +46,10 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
         World state ``[th_m, om_m, th_s, om_s]`` (three joints each) [rad, rad/s].
     obs_m, obs_s : (3, 3) float arrays
         Master and slave SPO states, one row ``[xhat1, xhat2, xhat3]`` per joint.
-    pid : (3, 2) float array
-        State of the PID baseline (used when ``ctrl_kind`` is ``CTRL_PID``).
+    ctrl : (3, 3) float array
+        Slave controller state per joint: the desired angle ``x_d`` (column ``C_XD``,
+        see :mod:`smcspo.blocks.reference`) and the PID baseline's ``[I, e_f]``
+        (columns ``C_PID:``).
     t, dt : float
         Start of the period and its length [s]; ``nsub`` RK4 substeps of the world.
     z : (6,) float array
@@ -78,19 +81,22 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
         om_m_hat = obs_m[j, 1]
         u_m = impedance_control(p.J_m, p.B_m, p.J_d, p.B_d, p.K_d, p.k_f, p.th_ref,
                                 th_m_hat, om_m_hat, tau_h_hat, tau_e_hat)
-        # channel master -> slave: the desired trajectory x_d = xhat1_m, x_d' = xhat2_m
-        # and x_d'' = xhat2_m' (eq. 10), the derivative of the x_d' sent
-        xd_ddot = spo_rhs(p.k1_m, p.k2_m, p.alpha3_m, p.eps0_m, p.J_m, p.B_m, 0.0, 0.0,
-                          th_m_hat, om_m_hat, obs_m[j, 2], y_m, u_m)[1]
-        # slave controller: SMCSPO (eq. 26, 47), or the PID baseline
+        # channel master -> slave: the master SPO's estimates and their rates (eq. 9-10)
+        xh1_m_dot, xh2_m_dot, _ = spo_rhs(p.k1_m, p.k2_m, p.alpha3_m, p.eps0_m, p.J_m, p.B_m,
+                                          0.0, 0.0, th_m_hat, om_m_hat, obs_m[j, 2], y_m, u_m)
+        # the slave's desired trajectory (x_d is a controller state, see blocks.reference)
+        x_d = ctrl[j, C_XD]
+        xd_dot, xd_ddot = reference_rates(p.c, th_m_hat, om_m_hat, xh1_m_dot, xh2_m_dot, x_d)
+        # slave controller: SMCSPO (eq. 26, 47), or the PID baseline on the same x_d
         if p.ctrl_kind == CTRL_PID:
-            u_s = pid_control(p.kp, p.ki, p.kd, p.tau_f, p.i_lim, p.u_s_max, pid[j],
-                              th_m_hat - y_s, dt)
+            u_s = pid_control(p.kp, p.ki, p.kd, p.tau_f, p.i_lim, p.u_s_max,
+                              ctrl[j, C_PID:], x_d - y_s, dt)
         else:
             u_s = smcspo_control(p.k1_s, p.k2_s, p.alpha3_s, p.eps0_s, p.c, p.K, p.e,
                                  p.J_s, p.B_s, p.g_amp_s, p.g_phase_s,
                                  obs_s[j, 0], obs_s[j, 1], obs_s[j, 2], y_s,
-                                 th_m_hat, om_m_hat, xd_ddot)
+                                 x_d, xd_dot, xd_ddot)
+        ctrl[j, C_XD] = x_d + dt * xd_dot
         # actuators
         u[0, j] = saturate(u_m, p.u_m_max)
         u[1, j] = saturate(u_s, p.u_s_max)
@@ -120,7 +126,27 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
                    obs_m[j], y[0, j], u[0, j], dt)
         spo_update(p.k1_s, p.k2_s, p.alpha3_s, p.eps0_s, p.J_s, p.B_s, p.g_amp_s,
                    p.g_phase_s, obs_s[j], y[1, j], u[1, j], dt)
+    flush_tiny(x, obs_m, obs_s, ctrl)
     return check_state(P, x, obs_m, obs_s)
+
+
+#: States smaller than this are set to 0 after each period [rad, rad/s, N*m...].
+TINY = 1e-100
+
+
+@njit(cache=True)
+def flush_tiny(x, obs_m, obs_s, ctrl):
+    """Set magnitudes below :data:`TINY` to exactly 0.
+
+    A joint at rest decays towards 0 exponentially and its states would end in the
+    subnormal range (below 2.2e-308), where floating-point arithmetic is one to two
+    orders of magnitude slower; 1e-100 rad is physically nothing, and every product of
+    such a value with the loop's coefficients stays a normal number.
+    """
+    for a in (x, obs_m.ravel(), obs_s.ravel(), ctrl.ravel()):
+        for i in range(a.shape[0]):
+            if abs(a[i]) < TINY:
+                a[i] = 0.0
 
 
 @njit(cache=True)
@@ -147,7 +173,7 @@ def check_state(P, x, obs_m, obs_s):
 
 @njit(cache=True)
 def run(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-        x, obs_m, obs_s, pid, dt, nsub, n_steps, Z, log):
+        x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log):
     """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
 
     ``Z`` holds the standard normal sensor draws, one row of six per period (a single
@@ -160,7 +186,7 @@ def run(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
     u = np.empty((2, N_JOINTS))
     for k in range(n_steps):
         status = control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                                disturbances, x, obs_m, obs_s, pid, k * dt, dt, nsub,
+                                disturbances, x, obs_m, obs_s, ctrl, k * dt, dt, nsub,
                                 Z[k % nz], stage, y, u, log[k])
         if status != 0:
             return k + 1, status

@@ -43,6 +43,10 @@ JOINT_PARAMS = np.dtype([
 
 CTRL_SMCSPO = 0.0
 CTRL_PID = 1.0
+#: Columns of the slave controller state ``ctrl[j]``: desired angle, PID ``[I, e_f]``.
+C_XD = 0
+C_PID = 1
+N_CTRL = 3
 
 #: Signals logged per control period, in this order; each has one value per joint.
 LOG_SIGNALS = (

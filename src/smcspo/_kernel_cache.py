@@ -1,0 +1,38 @@
+"""Where Numba caches the compiled kernels: a folder keyed by the kernels' source.
+
+Numba's ``cache=True`` revalidates a cached function against its *own* file only, so a
+kernel in ``sim/loop.py`` would keep running an old ``blocks/spo.py`` after an edit.
+Keying the cache folder by a hash of every kernel source file makes any edit start a
+fresh cache. Imported by :mod:`smcspo.blocks` before any kernel is defined; a
+``NUMBA_CACHE_DIR`` set by the user is respected.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+
+_PACKAGE = Path(__file__).resolve().parent
+_KERNEL_DIRS = ("blocks", "sim")
+
+
+def source_hash() -> str:
+    h = hashlib.sha256(numba.__version__.encode())
+    for d in _KERNEL_DIRS:
+        for f in sorted((_PACKAGE / d).glob("*.py")):
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def configure() -> None:
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "smcspo" / "numba"
+    numba.config.CACHE_DIR = str(base / source_hash())
+
+
+configure()

@@ -11,9 +11,10 @@ Two questions, two functions:
 
 Units
 -----
-The paper's boundary layers (``eps0 = 1``, ``e = 1``) are in degrees, so the gains here
-are stated in degree units: ``k1`` [deg/s], ``k2`` [deg/s^2], ``K`` [deg/s^2],
-``eps0_deg`` and ``boundary`` [deg]. The ratios that set the dynamics, ``k1/eps0``
+The paper's boundary layers (``eps0 = 1``, ``e = 1``) are in degrees (``e`` in deg/s,
+being a layer on ``shat = ehat' + c ehat``), so the gains here are stated in degree
+units: ``k1`` [deg/s], ``k2`` [deg/s^2], ``K`` [deg/s^2], ``eps0_deg`` [deg] and
+``boundary`` [deg/s]. The ratios that set the dynamics, ``k1/eps0``
 [1/s], ``k2/eps0`` [1/s^2], ``K/e`` [1/s], are unit-free in the angle, and so are the
 poles. ``alpha3`` enters only as ``alpha3^2`` [1/s] in the error dynamics (eq. 31) and
 is otherwise a free scaling of the new input ``ubar`` (eq. 8). ``c`` is [1/s]. The
@@ -178,7 +179,7 @@ class GainSet:
     def check(
         self, *, boundary: float | None = None, plant: tuple[float, float] | None = None
     ) -> GainReport:
-        """Run :func:`check_gains` on this set (``boundary`` [deg], ``plant = (J, B)``)."""
+        """Run :func:`check_gains` on this set (``boundary`` [deg/s], ``plant = (J, B)``)."""
         return check_gains(
             self.k1, self.k2, self.alpha3, self.eps0_deg, c=self.c, K=self.K,
             boundary=boundary, plant=plant, lambda_d=self.lambda_d,
@@ -310,7 +311,7 @@ def closed_loop_matrix(
     k1, k2, alpha3, eps0_deg, c, K : float
         Gains in degree units (see :class:`GainSet`).
     boundary : float
-        Controller boundary layer ``e`` [deg].
+        Controller boundary layer ``e`` [deg/s] (on ``shat``, eq. 24-26).
     J : float
         Identified inertia [kg m^2].
     B : float
@@ -357,7 +358,7 @@ class GainReport:
     Attributes
     ----------
     k1, k2, alpha3, eps0_deg, c, K, boundary, lambda_d :
-        The inputs (degree units; ``boundary`` is the controller layer ``e`` [deg]).
+        The inputs (degree units; ``boundary`` is the controller layer ``e`` [deg/s]).
     observer_poles : tuple of complex
         Roots of eq. 31 (times ``(p + c)`` when ``c`` is given) [1/s].
     stable : bool
@@ -410,7 +411,7 @@ class GainReport:
             "K": self.K,
             "boundary": self.boundary,
             "units": {"k1": "deg/s", "k2": "deg/s^2", "eps0": "deg", "c": "1/s",
-                      "K": "deg/s^2", "boundary": "deg", "poles": "1/s"},
+                      "K": "deg/s^2", "boundary": "deg/s", "poles": "1/s"},
             "observer_poles": poles(self.observer_poles),
             "stable": self.stable,
             "routh_condition": self.routh_condition,
@@ -447,7 +448,7 @@ class GainReport:
             f"eps0 = {self.eps0_deg:g} deg"
             + (f", c = {self.c:g} 1/s" if self.c is not None else "")
             + (f", K = {self.K:g} deg/s^2" if self.K is not None else "")
-            + (f", e = {self.boundary:g} deg" if self.boundary is not None else "")
+            + (f", e = {self.boundary:g} deg/s" if self.boundary is not None else "")
             + (f"  (lambda_d = {self.lambda_d:.6g} 1/s)" if self.lambda_d is not None else ""),
             f"observer alone (eq. 31): {verdict(self.stable)}; poles [1/s]: {fmt(self.observer_poles)}",
             f"  Routh: {self.routh_condition}",
@@ -498,7 +499,7 @@ def check_gains(
     K : float, optional
         Robust gain [deg/s^2]; needed for the eq. 28 verdict and the closed loop.
     boundary : float, optional
-        Controller boundary layer ``e`` [deg]; defaults to ``eps0_deg``.
+        Controller boundary layer ``e`` [deg/s] (on ``shat``, eq. 24-26). defaults to ``eps0_deg``.
     plant : (float, float), optional
         Identified ``(J, B)`` of ``J x'' + B x' = u - tau_e`` (eq. 39, 48)
         [kg m^2, N m s/rad].

@@ -152,3 +152,24 @@ def test_divergence_is_reported_with_time_joint_and_signal():
     assert 0 < r.divergence.time_s < 10.0
     assert r.time.size == round(r.divergence.time_s * 1000)
     assert r.summary()["diverged"] is True
+
+
+BASE_MOVE = """
+name = "base"
+duration_s = 30.0
+[[operator.moves]]
+joint = "base"
+times_s = [0.0, 2.0, 13.0, 25.0, 28.0]
+angles_deg = [0.0, 0.0, 100.0, 0.0, 0.0]
+"""
+
+
+@pytest.mark.parametrize("K_base", [8.0, 80.0])
+def test_base_tracks_with_table3_robust_gain(K_base):
+    """Table 3's K = 8 deg/s^2 on the base: the slave's reference has exact rates
+    (blocks/reference.py), so nothing outside the sliding law's reach drives shat and
+    the error does not depend on K (it lagged by ~18 deg when x_d' was xhat2_m)."""
+    sc = smcspo.loads_scenario(BASE_MOVE, file="<test>", overrides={"controller.K": [K_base, 250, 25]})
+    s = smcspo.simulate(sc).summary()["base"]
+    assert s["max_abs_theta_m_deg"] > 95.0
+    assert s["max_abs_error_deg"] < 0.6

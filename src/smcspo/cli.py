@@ -14,7 +14,7 @@ from smcspo.errors import SmcspoError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from smcspo import gains
+    from smcspo import gains, identify
     from smcspo.sim import cli as sim_cli
 
     parser = argparse.ArgumentParser(
@@ -24,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sim_cli.add_cli(sub)
     gains.add_cli(sub)
+    identify.add_cli(sub)
     return parser
 
 

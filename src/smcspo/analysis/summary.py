@@ -23,7 +23,9 @@ def joint_metrics(result, joint: str) -> dict[str, Any]:
     """Metrics of one joint: tracking error [deg], trajectory, torques and estimates [N*m].
 
     ``*_contact`` metrics are over the periods where the true external torque is
-    non-zero (``contact_s`` long); they are ``None`` when there is none.
+    non-zero (``contact_s`` long); they are ``None`` when there is none. ``*_pct`` are
+    in percent of the peak true external torque. Hydraulic runs add the extreme chamber
+    pressures and valve command of the cylinder joints.
     """
     t = result.time
     err = result.signal("error", joint) / DEG
@@ -47,7 +49,17 @@ def joint_metrics(result, joint: str) -> dict[str, Any]:
         "rms_tau_e_error_contact_Nm": _rms(est_err[active]) if active.any() else None,
         "rms_tau_e_error_contact_pct": (100.0 * _rms(est_err[active]) / peak_contact
                                         if active.any() and peak_contact > 0 else None),
+        "max_abs_tau_e_error_contact_Nm": _max_abs(est_err[active]) if active.any() else None,
+        "max_abs_tau_e_error_contact_pct": (100.0 * _max_abs(est_err[active]) / peak_contact
+                                            if active.any() and peak_contact > 0 else None),
     }
+    if getattr(result, "hydraulic", False) and joint != "base":
+        # physical slave: chamber pressures [bar abs] and valve command [V]
+        out["max_p1_bar"] = float(np.max(result.signal("p1", joint))) * 1e-5
+        out["max_p2_bar"] = float(np.max(result.signal("p2", joint))) * 1e-5
+        out["min_p1_bar"] = float(np.min(result.signal("p1", joint))) * 1e-5
+        out["min_p2_bar"] = float(np.min(result.signal("p2", joint))) * 1e-5
+        out["max_abs_valve_V"] = _max_abs(result.signal("valve_V", joint))
     return out
 
 
@@ -57,6 +69,7 @@ def summarize(result) -> dict[str, Any]:
     out: dict[str, Any] = {j: joint_metrics(result, j) for j in JOINTS}
     out.update({
         "scenario": sc.name,
+        "slave_model": sc.slave.model,
         "duration_s": float(sc.duration_s),
         "simulated_s": float(result.time.size * sc.dt_s),
         "control_rate_hz": float(sc.control_rate_hz),

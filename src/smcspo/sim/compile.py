@@ -17,7 +17,13 @@ from smcspo.blocks.environment import ABOVE, BELOW, SINE, STEP
 from smcspo.blocks.operator import LINEAR, MIN_JERK
 from smcspo.blocks.pid import pid_gains_from_bandwidth
 from smcspo.blocks.spo import spo_reset
-from smcspo.sim.params import C_XD, CTRL_PID, CTRL_SMCSPO, JOINTS, N_CTRL, N_JOINTS, N_X, X_TH_M, X_TH_S, empty_joint_params
+from smcspo import hydraulic_params as hp
+from smcspo.blocks.hydraulics import N_Z, hydraulic_slave_rest_state
+from smcspo.blocks.linkage import moment_arm
+from smcspo.sim.params import (
+    C_XD, CTRL_PID, CTRL_SMCSPO, JOINTS, N_CTRL, N_JOINTS, N_X, SLAVE_HYDRAULIC,
+    SLAVE_IDENTIFIED, X_TH_M, X_TH_S, X_Z, empty_joint_params,
+)
 
 DEG = math.pi / 180.0
 #: Rate bound beyond which a joint is taken to have diverged [rad/s] (about 2900 deg/s).
@@ -44,6 +50,78 @@ class Compiled(NamedTuple):
     nsub: int
     n_steps: int
     Z: np.ndarray
+    #: SLAVE_IDENTIFIED or SLAVE_HYDRAULIC
+    slave_model: int = SLAVE_IDENTIFIED
+    #: hydraulic slave records (CYL_PARAMS[2], SUP_PARAMS[1]); the defaults, unused,
+    #: on the identified model (one kernel signature for both)
+    cyl: np.ndarray | None = None
+    sup: np.ndarray | None = None
+
+
+def hydraulic_params(sc) -> hp.HydraulicSlaveParams:
+    """The physical slave of a scenario's ``[hydraulic.*]`` sections, in SI units
+    (defaults when the scenario has none)."""
+    h = sc.hydraulic
+    if h is None:
+        return hp.HydraulicSlaveParams()
+    v, c, g, lk, su, b = h.valve, h.cylinder, h.linkage, h.links, h.supply, h.base
+    bar, lpm = hp.BAR, hp.LPM
+    joints = []
+    for k, gravity in enumerate(("cos", "half_sin")):
+        joints.append(hp.CylinderJointParams(
+            link=hp.LinkParams(J_link=lk.inertia[k], M=lk.mass_kg[k], L=lk.length_m[k],
+                               gravity=gravity),
+            valve=hp.ValveParams(
+                q_rated=v.rated_flow_lpm[k] * lpm, dp_rated=v.rated_drop_bar[k] * bar,
+                dp0=v.sqrt_width_bar[k] * bar, f_n=v.natural_frequency_hz[k],
+                zeta=v.damping_ratio[k], xv_bias=v.null_offset[k],
+                u_max=v.command_limit_V[k], c_leak=v.leakage_m3_per_s_Pa[k]),
+            cylinder=hp.CylinderParams(
+                d_piston=c.piston_diameter_m[k], d_rod=c.rod_diameter_m[k],
+                stroke=c.stroke_m[k], V0=c.dead_volume_m3[k], beta=c.bulk_modulus_Pa[k],
+                beta_min_frac=c.bulk_modulus_min_fraction[k], p_cav=c.cavitation_bar[k] * bar,
+                p_air=c.air_release_bar[k] * bar,
+                k_cav=c.cavitation_conductance_m3_per_s_Pa[k], M_p=c.piston_mass_kg[k],
+                B_p=c.viscous_friction_Ns_per_m[k], F_c=c.coulomb_friction_N[k],
+                v_c=c.coulomb_width_m_per_s[k], k_stop=c.stop_stiffness_N_per_m[k],
+                c_stop=c.stop_damping_Ns_per_m[k],
+                c_bypass=c.bypass_conductance_m3_per_s_Pa[k]),
+            linkage=hp.LinkageParams(a=g.a_m[k], b=g.b_m[k], phi0=math.radians(g.phi0_deg[k]),
+                                     L0=g.retracted_length_m[k])))
+    rpm = 2.0 * math.pi / 60.0
+    return hp.HydraulicSlaveParams(
+        base=hp.BaseParams(
+            n_gear=b.gear_ratio, eta_gear=b.gear_efficiency, J_rotor=b.rotor_inertia,
+            J_load=b.load_inertia, B_motor=b.motor_damping, B_out=b.output_damping,
+            T_c_out=b.coulomb_Nm, om_c=b.coulomb_width_rad_per_s,
+            T_motor_max=b.torque_limit_Nm, w_motor_knee=b.rated_speed_rpm * rpm,
+            w_motor_max=b.max_speed_rpm * rpm),
+        link2=joints[0], end_effector=joints[1],
+        supply=hp.SupplyParams(
+            q_pump=su.pump_flow_lpm * lpm, p_pump_max=su.pump_max_bar * bar,
+            dp_pump_cut=su.pump_cutoff_bar * bar, p_relief=su.relief_bar * bar,
+            dp_override=su.relief_override_bar * bar, dp_relief=su.relief_width_bar * bar,
+            c_supply=su.compliance_m3_per_Pa, p_tank=su.tank_bar * bar))
+
+
+def actuator_interface(sc, hpar: hp.HydraulicSlaveParams) -> tuple[np.ndarray, np.ndarray]:
+    """``(cmd_gain, cmd_offset)`` per joint: the hydraulic slave's actuator command is
+    ``cmd_gain * u_s + cmd_offset``. Base: motor torque ``u_s / (eta n)`` [N m, motor
+    side]. Cylinders: ``valve_V = u_s / K_u + null_V`` with ``K_u`` from
+    :func:`smcspo.hydraulic_params.valve_torque_gain` (or the scenario's
+    ``valve_gain_Nm_per_V``) and ``null_V`` from
+    :func:`smcspo.hydraulic_params.null_adjust_volts` (0 with ``null_adjust = false``)."""
+    itf = sc.hydraulic.interface
+    gain = np.zeros(N_JOINTS)
+    offset = np.zeros(N_JOINTS)
+    gain[0] = 1.0 / hp.base_torque_per_motor_torque(hpar)
+    for k, name in enumerate(("link2", "end_effector")):
+        j = JOINTS.index(name)
+        K_u = (itf.valve_gain_Nm_per_V[k] if itf.valve_gain_Nm_per_V is not None
+               else hp.valve_torque_gain(hpar, name))
+        gain[j] = 1.0 / K_u
+        offset[j] = hp.null_adjust_volts(hpar, name) if itf.null_adjust else 0.0
+    return gain, offset
 
 
 def joint_params(sc) -> np.ndarray:
@@ -94,6 +172,22 @@ def joint_params(sc) -> np.ndarray:
     P["th_lo"] = np.multiply(sc.slave.min_deg, DEG) - ANGLE_MARGIN
     P["th_hi"] = np.multiply(sc.slave.max_deg, DEG) + ANGLE_MARGIN
     P["om_max"] = OMEGA_MAX
+    P["cmd_gain"] = 1.0
+    if sc.slave.model == "hydraulic":
+        hpar = hydraulic_params(sc)
+        P["cmd_gain"], P["cmd_offset"] = actuator_interface(sc, hpar)
+        if sc.hydraulic.interface.arm_compensation:
+            for name in ("link2", "end_effector"):
+                jp = getattr(hpar, name)
+                g = jp.linkage
+                P[JOINTS.index(name)]["arm_ref"] = moment_arm(g.a, g.b, g.phi0,
+                                                              hp.mid_stroke_angle(jp))
+        if sc.hydraulic.interface.gravity_compensation:
+            # the controllers' model holds the links' gravity (eq. 3-4, 34-37)
+            for name in ("link2", "end_effector"):
+                g_amp, g_phase = getattr(hpar, name).link.gravity_amp_phase()
+                P[JOINTS.index(name)]["g_amp_s"] = g_amp
+                P[JOINTS.index(name)]["g_phase_s"] = g_phase
     return P
 
 
@@ -146,7 +240,9 @@ def compile_scenario(sc) -> Compiled:
     obstacles, disturbances = environment_tables(sc)
     dt = 1.0 / sc.control_rate_hz
     n_steps = int(round(sc.duration_s * sc.control_rate_hz))
-    x0 = np.zeros(N_X)
+    hydraulic = sc.slave.model == "hydraulic"
+    cyl, sup = hp.compile_hydraulic_params(hydraulic_params(sc))
+    x0 = np.zeros(N_X + (N_Z if hydraulic else 0))
     obs_m0 = np.zeros((N_JOINTS, 3))
     obs_s0 = np.zeros((N_JOINTS, 3))
     ctrl0 = np.zeros((N_JOINTS, N_CTRL))
@@ -157,9 +253,12 @@ def compile_scenario(sc) -> Compiled:
         ctrl0[j, C_XD] = q0
         spo_reset(P[j]["alpha3_m"], obs_m0[j], q0, 0.0)
         spo_reset(P[j]["alpha3_s"], obs_s0[j], q0, 0.0)
+    if hydraulic:
+        hydraulic_slave_rest_state(cyl, sup, x0[X_TH_S:X_TH_S + N_JOINTS], x0[X_Z:])
     if np.any(P["noise_std"] > 0.0):
         Z = np.random.default_rng(sc.seed).standard_normal((n_steps, 2 * N_JOINTS))
     else:
         Z = np.zeros((1, 2 * N_JOINTS))
     return Compiled(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                    x0, obs_m0, obs_s0, ctrl0, dt, int(sc.plant_substeps), n_steps, Z)
+                    x0, obs_m0, obs_s0, ctrl0, dt, int(sc.plant_substeps), n_steps, Z,
+                    SLAVE_HYDRAULIC if hydraulic else SLAVE_IDENTIFIED, cyl, sup)

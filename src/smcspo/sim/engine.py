@@ -17,7 +17,15 @@ import numpy as np
 from smcspo.config import Scenario, load_scenario, validate_raw
 from smcspo.sim.compile import Compiled, compile_scenario
 from smcspo.sim.loop import control_period, run
-from smcspo.sim.params import JOINTS, N_JOINTS, N_LOG, STATE_SIGNALS
+from smcspo.sim.params import (
+    JOINTS, N_JOINTS, N_LOG, N_LOG_HYDRAULIC, SLAVE_HYDRAULIC, STATE_SIGNALS,
+)
+
+
+def log_rows(c: Compiled) -> int:
+    """Rows of the log per period: the hydraulic slave logs its pressures, spools and
+    valve commands too."""
+    return N_LOG_HYDRAULIC if c.slave_model == SLAVE_HYDRAULIC else N_LOG
 
 
 @dataclass(frozen=True)
@@ -58,12 +66,13 @@ def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | 
 
     sc = _as_scenario(scenario, overrides)
     c = compile_scenario(sc)
-    log = np.empty((c.n_steps, N_LOG, N_JOINTS))
+    log = np.empty((c.n_steps, log_rows(c), N_JOINTS))
     x, obs_m, obs_s = c.x0.copy(), c.obs_m0.copy(), c.obs_s0.copy()
     ctrl = c.ctrl0.copy()
     t0 = time.perf_counter()
-    done, status = run(c.P, c.knot_t, c.knot_q, c.knot_n, c.knot_kind, c.obstacles,
-                       c.disturbances, x, obs_m, obs_s, ctrl, c.dt, c.nsub, c.n_steps, c.Z, log)
+    done, status = run(c.P, c.slave_model, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
+                       c.knot_kind, c.obstacles, c.disturbances, x, obs_m, obs_s, ctrl,
+                       c.dt, c.nsub, c.n_steps, c.Z, log)
     wall = time.perf_counter() - t0
     divergence = Divergence.from_status(status, done * c.dt) if status else None
     return Result(scenario=sc, time=np.arange(done) * c.dt, log=log[:done],
@@ -74,7 +83,8 @@ class Stepper:
     """One control period of both devices at a time, from Python.
 
     ``step()`` advances the loop by one period and returns the logged signals at the
-    period's start (an ``(N_LOG, 3)`` view, :data:`smcspo.sim.params.LOG_SIGNALS`).
+    period's start (an ``(N_LOG, 3)`` view, :data:`smcspo.sim.params.LOG_SIGNALS`;
+    ``(N_LOG_HYDRAULIC, 3)`` on the hydraulic slave).
     The arrays ``x`` (world), ``obs_m``, ``obs_s`` (observers) and ``ctrl`` (slave
     controller) are public state.
     """
@@ -91,7 +101,8 @@ class Stepper:
         self._stage = np.empty((3, N_JOINTS, 2 * c.nsub + 1))
         self.y = np.empty((2, N_JOINTS))
         self.u = np.empty((2, N_JOINTS))
-        self.row = np.empty((N_LOG, N_JOINTS))
+        self.cmd = np.empty(N_JOINTS)
+        self.row = np.empty((log_rows(c), N_JOINTS))
         self._z0 = np.zeros(2 * N_JOINTS)
 
     @property
@@ -102,10 +113,10 @@ class Stepper:
     def step(self) -> np.ndarray:
         c = self.compiled
         z = c.Z[self.k % c.Z.shape[0]]
-        status = control_period(c.P, c.knot_t, c.knot_q, c.knot_n, c.knot_kind, c.obstacles,
-                                c.disturbances, self.x, self.obs_m, self.obs_s, self.ctrl,
-                                self.k * c.dt, c.dt, c.nsub, z, self._stage,
-                                self.y, self.u, self.row)
+        status = control_period(c.P, c.slave_model, c.cyl, c.sup, c.knot_t, c.knot_q,
+                                c.knot_n, c.knot_kind, c.obstacles, c.disturbances, self.x,
+                                self.obs_m, self.obs_s, self.ctrl, self.k * c.dt, c.dt,
+                                c.nsub, z, self._stage, self.y, self.u, self.cmd, self.row)
         self.k += 1
         if status:
             from smcspo.errors import DivergenceError

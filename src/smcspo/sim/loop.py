@@ -23,27 +23,36 @@ from smcspo.blocks.reference import reference_rates
 from smcspo.blocks.sensors import measure, saturate
 from smcspo.blocks.slave_controller import smcspo_control
 from smcspo.blocks.spo import psi_hat, spo_rhs, spo_update
+from smcspo.blocks.linkage import moment_arm
+from smcspo.blocks.hydraulics import N_Z, Z_CYL, Z_P1, Z_P2, Z_XV, valve_volts
 from smcspo.sim.params import (
-    C_PID, C_XD, CTRL_PID,     L_PERT_M, L_PERT_S, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT, L_THETA_M,
-    L_THETA_S, L_U_M, L_U_S, N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S,
+    C_PID, C_XD, CTRL_PID, L_P1, L_P2, L_PERT_M, L_PERT_S, L_SPOOL, L_TAU_E, L_TAU_E_HAT,
+    L_TAU_H, L_TAU_H_HAT, L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_JOINTS, N_LOG,
+    N_X, SLAVE_HYDRAULIC, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z,
 )
-from smcspo.sim.world import integrate_world, world_inputs
+from smcspo.sim.world import integrate_hydraulic_world, integrate_world, world_inputs
 
 
 @njit(cache=True)
-def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                   x, obs_m, obs_s, ctrl, t, dt, nsub, z, stage, y, u, log_row):
+def control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                   disturbances, x, obs_m, obs_s, ctrl, t, dt, nsub, z, stage, y, u, cmd,
+                   log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
 
     Parameters
     ----------
     P : record array (3,) of ``JOINT_PARAMS``
+    slave_model : int
+        ``SLAVE_IDENTIFIED`` (eq. 48) or ``SLAVE_HYDRAULIC`` (eq. 2-4, Appendix A).
+    cyl, sup : record arrays ``CYL_PARAMS[2]``, ``SUP_PARAMS[1]``
+        The hydraulic slave's parameters (unused on the identified model).
     knot_t, knot_q : (3, K) float arrays; knot_n, knot_kind : (3,) int arrays
         The operator's intended motion (see :mod:`smcspo.blocks.operator`).
     obstacles : (N, 5) float array; disturbances : (M, 7) float array
         See :mod:`smcspo.blocks.environment`.
-    x : (12,) float array
-        World state ``[th_m, om_m, th_s, om_s]`` (three joints each) [rad, rad/s].
+    x : (12,) or (12 + N_Z,) float array
+        World state ``[th_m, om_m, th_s, om_s]`` (three joints each) [rad, rad/s], then
+        on the hydraulic slave its valve, chamber and supply states (``N_Z``).
     obs_m, obs_s : (3, 3) float arrays
         Master and slave SPO states, one row ``[xhat1, xhat2, xhat3]`` per joint.
     ctrl : (3, 3) float array
@@ -54,10 +63,13 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
         Start of the period and its length [s]; ``nsub`` RK4 substeps of the world.
     z : (6,) float array
         Standard normal draws for the sensor noise ``[master x3, slave x3]``.
-    stage, y, u : scratch of shapes (3, 3, 2 nsub + 1), (2, 3), (2, 3)
-        ``y`` returns the measured angles and ``u`` the applied inputs ``[u_m, u_s]``.
-    log_row : (N_LOG, 3) float array
-        Receives the logged signals at ``t`` (:data:`smcspo.sim.params.LOG_SIGNALS`).
+    stage, y, u, cmd : scratch of shapes (3, 3, 2 nsub + 1), (2, 3), (2, 3), (3,)
+        ``y`` returns the measured angles, ``u`` the applied inputs ``[u_m, u_s]`` and
+        ``cmd`` (hydraulic slave) the actuator commands ``cmd_gain u_s + cmd_offset``:
+        base motor torque [N m, motor side], valve volts.
+    log_row : (N_LOG, 3) or (N_LOG_HYDRAULIC, 3) float array
+        Receives the logged signals at ``t`` (:data:`smcspo.sim.params.LOG_SIGNALS`,
+        then, if it has the rows, ``HYDRAULIC_LOG_SIGNALS``).
 
     Returns
     -------
@@ -115,9 +127,25 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
         log_row[L_PERT_S, j] = p.J_s * psi_s
         log_row[L_U_M, j] = u[0, j]
         log_row[L_U_S, j] = u[1, j]
+        # hydraulic slave: u_s (N m of eq. 48) to valve volts / motor torque
+        cmd[j] = actuator_command(p, cyl, j, u[1, j], y_s)
+    if log_row.shape[0] > N_LOG:
+        log_row[L_P1, 0] = np.nan
+        log_row[L_P2, 0] = np.nan
+        log_row[L_SPOOL, 0] = np.nan
+        log_row[L_VALVE_V, 0] = np.nan
+        for k in range(2):
+            o = X_Z + Z_CYL * k
+            log_row[L_P1, k + 1] = x[o + Z_P1]
+            log_row[L_P2, k + 1] = x[o + Z_P2]
+            log_row[L_SPOOL, k + 1] = x[o + Z_XV]
+            log_row[L_VALVE_V, k + 1] = valve_volts(cyl[k], cmd[k + 1])
 
     # world: operator, plants and environment over the period
-    integrate_world(P, obstacles, stage, x, u[0], u[1], dt, nsub)
+    if slave_model == SLAVE_HYDRAULIC:
+        integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u[0], cmd, dt, nsub)
+    else:
+        integrate_world(P, obstacles, stage, x, u[0], u[1], dt, nsub)
 
     # observers see the held measurement and input of this period
     for j in range(N_JOINTS):
@@ -128,6 +156,17 @@ def control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
                    p.g_phase_s, obs_s[j], y[1, j], u[1, j], dt)
     flush_tiny(x, obs_m, obs_s, ctrl)
     return check_state(P, x, obs_m, obs_s)
+
+
+@njit(cache=True, inline="always")
+def actuator_command(p, cyl, j, u_s, y_s):
+    """The hydraulic slave's actuator command for ``u_s`` [N m]: ``cmd_gain u_s
+    (arm_ref / r(y_s)) + cmd_offset`` (valve volts; base motor torque, no arm)."""
+    g = p.cmd_gain
+    if p.arm_ref > 0.0:
+        c = cyl[j - 1]
+        g *= p.arm_ref / moment_arm(c.a, c.b, c.phi0, y_s)
+    return g * u_s + p.cmd_offset
 
 
 #: States smaller than this are set to 0 after each period [rad, rad/s, N*m...].
@@ -168,26 +207,33 @@ def check_state(P, x, obs_m, obs_s):
                 return 1 + 3 * 4 + j
             if not np.isfinite(obs_s[j, i]):
                 return 1 + 3 * 5 + j
+    for i in range(N_X, x.shape[0]):
+        if not np.isfinite(x[i]):
+            k = i - N_X
+            return 1 + 3 * 6 + (k // Z_CYL + 1 if k < N_Z - 1 else 0)
     return 0
 
 
 @njit(cache=True)
-def run(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-        x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log):
+def run(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+        disturbances, x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log):
     """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
 
     ``Z`` holds the standard normal sensor draws, one row of six per period (a single
-    row is reused when the sensors are noise-free). Returns ``(steps_done, status)``;
+    row is reused when the sensors are noise-free). ``log`` has ``N_LOG`` rows per
+    period, or ``N_LOG_HYDRAULIC`` to log the hydraulic signals too. Returns
+    ``(steps_done, status)``;
     on divergence ``steps_done`` counts the periods logged, the last one included.
     """
     nz = Z.shape[0]
     stage = np.empty((3, N_JOINTS, 2 * nsub + 1))
     y = np.empty((2, N_JOINTS))
     u = np.empty((2, N_JOINTS))
+    cmd = np.empty(N_JOINTS)
     for k in range(n_steps):
-        status = control_period(P, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                                disturbances, x, obs_m, obs_s, ctrl, k * dt, dt, nsub,
-                                Z[k % nz], stage, y, u, log[k])
+        status = control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind,
+                                obstacles, disturbances, x, obs_m, obs_s, ctrl, k * dt, dt,
+                                nsub, Z[k % nz], stage, y, u, cmd, log[k])
         if status != 0:
             return k + 1, status
     return n_steps, 0

@@ -39,7 +39,17 @@ JOINT_PARAMS = np.dtype([
     ("noise_std", "f8"), ("resolution", "f8"),
     # physical bounds for divergence detection: angle [rad], rate [rad/s]
     ("th_lo", "f8"), ("th_hi", "f8"), ("om_max", "f8"),
+    # hydraulic slave only: actuator command = cmd_gain * u_s + cmd_offset
+    # (valve volts per N m and the null-adjust volts; base: motor N m per joint N m, 0)
+    ("cmd_gain", "f8"), ("cmd_offset", "f8"),
+    # moment arm at which cmd_gain holds [m]; 0: fixed gain. Else the valve command is
+    # scaled by arm_ref / r(y_s) so that u_s stays N m over the stroke
+    ("arm_ref", "f8"),
 ])
+
+#: Slave plant models (``Compiled.slave_model``).
+SLAVE_IDENTIFIED = 0
+SLAVE_HYDRAULIC = 1
 
 CTRL_SMCSPO = 0.0
 CTRL_PID = 1.0
@@ -57,12 +67,21 @@ N_LOG = len(LOG_SIGNALS)
 (L_THETA_M, L_THETA_S, L_TAU_H, L_TAU_H_HAT, L_TAU_E, L_TAU_E_HAT,
  L_PERT_M, L_PERT_S, L_U_M, L_U_S) = range(N_LOG)
 
-#: Layout of the plant state vector ``x``.
+#: Extra signals logged on the hydraulic slave after ``LOG_SIGNALS`` (rows ``N_LOG`` to
+#: ``N_LOG_HYDRAULIC - 1``), internal units: chamber pressures [Pa abs], normalised
+#: spool position [-], valve command after saturation [V]; NaN for the base.
+HYDRAULIC_LOG_SIGNALS = ("p1", "p2", "spool", "valve_V")
+N_LOG_HYDRAULIC = N_LOG + len(HYDRAULIC_LOG_SIGNALS)
+L_P1, L_P2, L_SPOOL, L_VALVE_V = range(N_LOG, N_LOG_HYDRAULIC)
+
+#: Layout of the plant state vector ``x``: 12 joint states, then (hydraulic slave only)
+#: the ``N_Z = 9`` valve, chamber and supply states of :mod:`smcspo.blocks.hydraulics`.
 X_TH_M, X_OM_M, X_TH_S, X_OM_S = 0, 3, 6, 9
 N_X = 12
+X_Z = N_X
 #: Names of the state signals, for divergence reports (index = slot // 3).
 STATE_SIGNALS = ("theta_m", "omega_m", "theta_s", "omega_s",
-                 "master observer", "slave observer")
+                 "master observer", "slave observer", "hydraulic state")
 
 
 def empty_joint_params() -> np.ndarray:

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from smcspo.sim.params import JOINTS, LOG_SIGNALS
+from smcspo.sim.params import HYDRAULIC_LOG_SIGNALS, JOINTS, LOG_SIGNALS, N_LOG
 
 DEG = np.pi / 180.0
 
@@ -26,6 +26,16 @@ COLUMNS = (
     ("u_s", "u_s", 1.0),
 )
 
+#: Extra columns of a hydraulic run, for the two cylinder joints only: chamber
+#: pressures [bar abs], normalised spool [-], valve command [V].
+HYDRAULIC_COLUMNS = (
+    ("p1", "p1_bar", 1.0e-5),
+    ("p2", "p2_bar", 1.0e-5),
+    ("spool", "spool", 1.0),
+    ("valve_V", "valve_V", 1.0),
+)
+CYLINDER_JOINTS = ("link2", "end_effector")
+
 
 @dataclass
 class Result:
@@ -37,9 +47,9 @@ class Result:
         The validated scenario that was run.
     time : (n,) array
         Start of each control period [s].
-    log : (n, N_LOG, 3) array
-        Signals per period and joint in internal units (rad, N*m), in the order of
-        :data:`smcspo.sim.params.LOG_SIGNALS`.
+    log : (n, N_LOG, 3) array, or (n, N_LOG_HYDRAULIC, 3) on the hydraulic slave
+        Signals per period and joint in internal units (rad, N*m, Pa), in the order of
+        :data:`smcspo.sim.params.LOG_SIGNALS` then ``HYDRAULIC_LOG_SIGNALS``.
     wall_time_s : float
         Wall time of the simulation kernel.
     divergence : Divergence or None
@@ -58,14 +68,29 @@ class Result:
         j = joint if isinstance(joint, int) else JOINTS.index(joint)
         if name == "error":
             return self.log[:, LOG_SIGNALS.index("theta_s"), j] - self.log[:, LOG_SIGNALS.index("theta_m"), j]
+        if name in HYDRAULIC_LOG_SIGNALS:
+            if not self.hydraulic:
+                raise KeyError(f"{name!r} is logged on the hydraulic slave only")
+            return self.log[:, N_LOG + HYDRAULIC_LOG_SIGNALS.index(name), j]
         return self.log[:, LOG_SIGNALS.index(name), j]
 
+    @property
+    def hydraulic(self) -> bool:
+        """Whether the run logged the hydraulic slave's signals."""
+        return self.log.shape[1] > N_LOG
+
     def columns(self) -> dict[str, np.ndarray]:
-        """The log as named columns in the file units (deg, N*m): ``t`` and ``<stem>.<joint>``."""
+        """The log as named columns in the file units (deg, N*m): ``t`` and ``<stem>.<joint>``;
+        hydraulic runs add ``p1_bar``, ``p2_bar`` [bar abs], ``spool`` [-] and ``valve_V``
+        [V] for ``link2`` and ``end_effector``."""
         out = {"t": self.time}
         for name, stem, scale in COLUMNS:
             for j, joint in enumerate(JOINTS):
                 out[f"{stem}.{joint}"] = self.signal(name, j) * scale
+        if self.hydraulic:
+            for name, stem, scale in HYDRAULIC_COLUMNS:
+                for joint in CYLINDER_JOINTS:
+                    out[f"{stem}.{joint}"] = self.signal(name, joint) * scale
         return out
 
     def to_pandas(self):

@@ -4,16 +4,24 @@ The control inputs are held over the period (zero-order hold) and the world is
 integrated with classical RK4 in ``nsub`` equal substeps. Time-dependent inputs (the
 operator's intended motion, injected disturbances) are evaluated once per period at the
 ``2 nsub + 1`` stage times ``t + m h/2`` that RK4 visits.
+
+Two integrators, one per slave model: :func:`integrate_world` (identified model, eq. 48:
+the joints decouple and are stepped one by one, in scalars) and
+:func:`integrate_hydraulic_world` (physical model, eq. 2-4 and Appendix A: one coupled
+RK4 over the whole state, the cylinders sharing the supply).
 """
 
 from __future__ import annotations
 
 from numba import njit
 
+import numpy as np
+
 from smcspo.blocks.environment import contact_torque, disturbance_torque
+from smcspo.blocks.hydraulics import hydraulic_slave_rhs
 from smcspo.blocks.operator import hand_torque, intended_motion_in, segment
 from smcspo.blocks.plants import identified_slave_accel, master_accel
-from smcspo.sim.params import N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S
+from smcspo.sim.params import N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z
 
 
 @njit(cache=True)
@@ -119,3 +127,56 @@ def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub):
             integrate_joint(P[j], obstacles, True, stage, j, x, u_m[j], u_s[j], h, nsub)
         else:
             integrate_joint(P[j], obstacles, False, stage, j, x, u_m[j], u_s[j], h, nsub)
+
+
+@njit(cache=True)
+def hydraulic_world_rhs(P, cyl, sup, obstacles, stage, m, x, u_m, cmd, tau_e, dx):
+    """Derivatives of the whole world on the hydraulic slave at RK4 stage time ``m``:
+    masters (eq. 38) driven by the hand, the physical slave
+    (:func:`smcspo.blocks.hydraulics.hydraulic_slave_rhs`) loaded by the environment.
+
+    ``x``, ``dx``: ``(N_X + N_Z,)``; ``cmd``: the slave's actuator commands (base motor
+    torque [N m], valve volts); ``tau_e``: scratch (3,), the external torques.
+    """
+    for j in range(N_JOINTS):
+        p = P[j]
+        th_m = x[X_TH_M + j]
+        om_m = x[X_OM_M + j]
+        tau_h = hand_torque(p.K_h, p.B_h, stage[0, j, m], stage[1, j, m], th_m, om_m)
+        dx[X_TH_M + j] = om_m
+        dx[X_OM_M + j] = master_accel(1.0 / p.J_m_true, p.B_m_true, om_m, u_m[j], tau_h)
+        te = stage[2, j, m]
+        if obstacles.shape[0] > 0:
+            te += contact_torque(obstacles, j, x[X_TH_S + j], x[X_OM_S + j])
+        tau_e[j] = te
+    hydraulic_slave_rhs(cyl, sup, x[X_TH_S:X_TH_S + N_JOINTS], x[X_OM_S:X_OM_S + N_JOINTS],
+                        x[X_Z:], cmd, tau_e, dx[X_TH_S:X_TH_S + N_JOINTS],
+                        dx[X_OM_S:X_OM_S + N_JOINTS], dx[X_Z:])
+
+
+@njit(cache=True)
+def integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub):
+    """Advance ``x`` (``N_X + N_Z`` states, in place) over one control period on the
+    hydraulic slave: ``nsub`` classical RK4 steps of the coupled state, inputs held."""
+    n = x.shape[0]
+    h = dt / nsub
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    xt = np.empty(n)
+    tau_e = np.empty(N_JOINTS)
+    for i in range(nsub):
+        m = 2 * i
+        hydraulic_world_rhs(P, cyl, sup, obstacles, stage, m, x, u_m, cmd, tau_e, k1)
+        for q in range(n):
+            xt[q] = x[q] + 0.5 * h * k1[q]
+        hydraulic_world_rhs(P, cyl, sup, obstacles, stage, m + 1, xt, u_m, cmd, tau_e, k2)
+        for q in range(n):
+            xt[q] = x[q] + 0.5 * h * k2[q]
+        hydraulic_world_rhs(P, cyl, sup, obstacles, stage, m + 1, xt, u_m, cmd, tau_e, k3)
+        for q in range(n):
+            xt[q] = x[q] + h * k3[q]
+        hydraulic_world_rhs(P, cyl, sup, obstacles, stage, m + 2, xt, u_m, cmd, tau_e, k4)
+        for q in range(n):
+            x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])

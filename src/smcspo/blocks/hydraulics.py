@@ -1,0 +1,343 @@
+"""Physical model of the hydraulic slave (eq. 2-4, Appendix A) as pure Numba kernels.
+
+Joints ``[base, link2, end_effector]``, all obeying
+
+    J th'' + B th' + tau_g(th) = T - tau_e                        (eq. 2-4)
+
+with ``tau_e`` the external torque (positive opposes positive motion). ``base``: an AC
+servo motor through a gear. ``link2`` and ``end_effector``: a servo valve, a
+differential cylinder and a triangle linkage (:mod:`smcspo.blocks.linkage`) each:
+
+    valve command u [V] -> spool xv (2nd order) -> orifice flows (A1-A2)
+    -> chamber pressures p1, p2 (A7, per chamber; with a laminar cross-port bypass
+       c_bypass (p1 - p2) through the piston) -> force A1 p1 - A2 p2 (A8)
+    -> joint torque F r(th).
+
+A shared supply node (pump, relief valve, compliance) feeds both valves; the tank is at
+constant pressure. Internal units: m, m^3/s, Pa (absolute), N, N*m, rad, s, V.
+Parameters: the record arrays ``cyl`` (``CYL_PARAMS[2]``, ``[link2, end_effector]``)
+and ``sup`` (``SUP_PARAMS[1]``) of :mod:`smcspo.hydraulic_params`.
+
+Models never integrate: :func:`hydraulic_slave_rhs` returns derivatives.
+
+State layout of the extra states ``z`` (``N_Z = 9``), cylinder ``k`` at offset
+``Z_CYL * k`` (``k = 0`` link2, ``k = 1`` end_effector):
+
+    z[4k + 0]  xv   normalised spool position [-]
+    z[4k + 1]  vv   spool velocity [1/s]
+    z[4k + 2]  p1   piston-side chamber pressure [Pa abs]
+    z[4k + 3]  p2   rod-side chamber pressure [Pa abs]
+    z[8]       ps   supply pressure [Pa abs]
+
+The base motor is modelled without states (torque loop taken as instantaneous).
+
+References: paper /work/shared/seed/000_423b61e9652ac007.txt, Appendix A (A1-A15),
+Section 2 (eq. 2-4), Table 1; docs/hydraulic-model.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from smcspo.blocks.linkage import (
+    cylinder_length, gravity_torque, moment_arm, moment_arm_slope,
+)
+
+Z_XV, Z_VV, Z_P1, Z_P2 = 0, 1, 2, 3
+Z_CYL = 4  # states per cylinder
+Z_PS = 8
+N_Z = 9
+
+
+@njit(cache=True, inline="always")
+def sqrt_reg(dp, dp0):
+    """Regularised signed square root ``dp / (dp^2 + dp0^2)^(1/4)`` [Pa^(1/2)].
+
+    Odd and smooth; equals ``sign(dp) sqrt(|dp|) (1 + (dp0/dp)^2)^(-1/4)``, so it tends
+    to the orifice law's square root for ``|dp| >> dp0`` and is linear (slope
+    ``dp0^(-1/2)``) near zero, which keeps the orifice conductance finite (A1-A2)."""
+    return dp / np.sqrt(np.sqrt(dp * dp + dp0 * dp0))
+
+
+@njit(cache=True, inline="always")
+def softplus(x):
+    """``log(1 + e^x)``, overflow-free."""
+    return max(x, 0.0) + np.log1p(np.exp(-abs(x)))
+
+
+@njit(cache=True, inline="always")
+def valve_volts(c, u):
+    """Command after the valve amplifier's saturation [V]."""
+    return min(c.u_max, max(-c.u_max, u))
+
+
+@njit(cache=True, inline="always")
+def spool_rhs(c, u, xv, vv):
+    """Spool dynamics ``xv'' = w^2 (xv_ref - xv) - 2 zeta w xv'`` with
+    ``xv_ref = sat(u)/u_max + xv_bias`` (the K_sv of Fig. A1, normalised).
+
+    Returns ``(xv', vv')`` [1/s, 1/s^2]."""
+    xref = valve_volts(c, u) / c.u_max + c.xv_bias
+    w = c.w_v
+    return vv, w * w * (xref - xv) - 2.0 * c.zeta_v * w * vv
+
+
+@njit(cache=True, inline="always")
+def orifice_flow(c, xv_abs, dp):
+    """Flow through one metering land ``Q = q_rated |xv| sqrt_reg(dp)/sqrt(dp_rated)``
+    [m^3/s]; the rated-flow form of A1-A2 (``Cd w sqrt(2/rho) = q_rated /
+    sqrt(dp_rated)`` at full opening). Negative ``dp`` gives reverse flow."""
+    return c.q_rated * xv_abs * sqrt_reg(dp, c.dp0) / np.sqrt(c.dp_rated)
+
+
+@njit(cache=True)
+def valve_flows(c, ps, pt, p1, p2, xv):
+    """Flows of a 4/3 proportional valve, A1-A2 for both spool directions plus
+    laminar leakage across each of its four lands.
+
+    ``xv > 0``: P->A, B->T; ``xv < 0``: P->B, A->T (``xv`` clipped to [-1, 1], the
+    spool's mechanical travel). Leakage ``c_leak * dp`` on P->A, A->T, P->B, B->T.
+
+    Returns ``(qa, qb, qs, qt)`` [m^3/s]: net flow into chamber A, net flow out of
+    chamber B, flow drawn from the supply, flow returned to the tank. Identity:
+    ``qs - qt = qa - qb``.
+    """
+    x = min(1.0, max(-1.0, xv))
+    cl = c.c_leak
+    lpa = cl * (ps - p1)
+    lat = cl * (p1 - pt)
+    lpb = cl * (ps - p2)
+    lbt = cl * (p2 - pt)
+    if x >= 0.0:
+        qpa = orifice_flow(c, x, ps - p1)
+        qbt = orifice_flow(c, x, p2 - pt)
+        qpb = 0.0
+        qat = 0.0
+    else:
+        qpa = 0.0
+        qbt = 0.0
+        qpb = orifice_flow(c, -x, ps - p2)
+        qat = orifice_flow(c, -x, p1 - pt)
+    qa = qpa + lpa - qat - lat
+    qb = qbt + lbt - qpb - lpb
+    qs = qpa + qpb + lpa + lpb
+    qt = qat + qbt + lat + lbt
+    return qa, qb, qs, qt
+
+
+@njit(cache=True, inline="always")
+def effective_bulk_modulus(c, p):
+    """Bulk modulus with low-pressure softening [Pa]:
+    ``beta_min + (beta - beta_min)(1 - exp(-max(p - p_cav, 0)/p_air))``.
+
+    Released air makes oil soft near the cavitation floor; the factor slows any
+    pressure fall there, so ``p`` cannot run far below ``p_cav`` (see
+    :func:`cavitation_flow`) without a stiff clamp."""
+    dp = max(p - c.p_cav, 0.0)
+    return c.beta_min + (c.beta - c.beta_min) * (1.0 - np.exp(-dp / c.p_air))
+
+
+@njit(cache=True, inline="always")
+def cavitation_flow(c, p):
+    """Make-up flow ``k_cav max(p_cav - p, 0)`` into a chamber below the floor
+    [m^3/s] (vapour and anti-cavitation refill); counted in the mass balance."""
+    return c.k_cav * max(c.p_cav - p, 0.0)
+
+
+@njit(cache=True, inline="always")
+def chamber_volumes(c, x):
+    """``(V1, V2)`` [m^3]: dead volumes plus swept volumes, floored at 10 % of the dead
+    volume so an end-stop penetration cannot make them vanish."""
+    V1 = max(c.V01 + c.A1 * x, 0.1 * c.V01)
+    V2 = max(c.V02 + c.A2 * (c.stroke - x), 0.1 * c.V02)
+    return V1, V2
+
+
+@njit(cache=True, inline="always")
+def chamber_rhs(c, x, xd, p1, p2, qa, qb):
+    """Chamber pressure rates, A7 written per chamber [Pa/s]:
+
+        p1' = beta(p1)/V1(x) ( qa + q_cav1 - A1 x')
+        p2' = beta(p2)/V2(x) (-qb + q_cav2 + A2 x')
+    """
+    V1, V2 = chamber_volumes(c, x)
+    dp1 = effective_bulk_modulus(c, p1) / V1 * (qa + cavitation_flow(c, p1) - c.A1 * xd)
+    dp2 = effective_bulk_modulus(c, p2) / V2 * (-qb + cavitation_flow(c, p2) + c.A2 * xd)
+    return dp1, dp2
+
+
+@njit(cache=True, inline="always")
+def end_stop_force(c, x, xd):
+    """One-sided spring-damper end stops at ``x = 0`` and ``x = stroke`` [N]; never
+    pulls (a stop can only push the piston back into the stroke)."""
+    f = 0.0
+    if x < 0.0:
+        f += max(0.0, c.k_stop * (-x) - c.c_stop * xd)
+    elif x > c.stroke:
+        f -= max(0.0, c.k_stop * (x - c.stroke) + c.c_stop * xd)
+    return f
+
+
+@njit(cache=True, inline="always")
+def cylinder_force(c, x, xd, p1, p2):
+    """Net force on the piston rod, extending positive [N] (A8 without ``M_p x''``):
+    ``A1 p1 - A2 p2 - B_p x' - F_c tanh(x'/v_c) + F_stop``."""
+    return (c.A1 * p1 - c.A2 * p2 - c.B_p * xd - c.F_c * np.tanh(xd / c.v_c)
+            + end_stop_force(c, x, xd))
+
+
+@njit(cache=True, inline="always")
+def supply_flows(s, ps):
+    """``(q_pump, q_relief)`` [m^3/s]: pump flow, cut off over ``dp_pump_cut`` above
+    ``p_pump_max``; relief flow ``k_relief dp_relief softplus((ps - p_relief)/dp_relief)``
+    (smooth opening, linear above cracking)."""
+    cut = min(1.0, max(0.0, 1.0 - (ps - s.p_pump_max) / s.dp_pump_cut))
+    qr = s.k_relief * s.dp_relief * softplus((ps - s.p_relief) / s.dp_relief)
+    return s.q_pump * cut, qr
+
+
+@njit(cache=True, inline="always")
+def base_motor_torque(s, T_cmd, om):
+    """Joint torque delivered by the base servo [N m] for a motor torque command
+    ``T_cmd`` [N m, motor side] at joint rate ``om`` [rad/s]: saturated at
+    ``T_motor_max``; when driving (torque along the motion) the limit is flat up to the
+    rated speed ``w_motor_knee`` and falls linearly to 0 at ``w_motor_max`` (the
+    drive's voltage limit); braking is not limited. Then times ``eta n``."""
+    T = min(s.T_motor_max, max(-s.T_motor_max, T_cmd))
+    wm = s.n_gear * om
+    if T * wm > 0.0:
+        T *= min(1.0, max(0.0, (s.w_motor_max - abs(wm))
+                          / (s.w_motor_max - s.w_motor_knee)))
+    return s.eta_gear * s.n_gear * T
+
+
+@njit(cache=True, inline="always")
+def base_inertia(s):
+    """Base inertia about the vertical axis with the reflected rotor [kg m^2]."""
+    return s.J_load + s.n_gear * s.n_gear * s.J_rotor
+
+
+@njit(cache=True, inline="always")
+def base_friction(s, om):
+    """Base friction torque, viscous (output + reflected motor) and tanh Coulomb [N m]."""
+    B = s.B_out + s.n_gear * s.n_gear * s.B_motor
+    return B * om + s.T_c_out * np.tanh(om / s.om_c)
+
+
+@njit(cache=True, inline="always")
+def piston_kinematics(c, th, om):
+    """``(x, x', r, r')``: piston position [m] and speed [m/s], moment arm [m] and its
+    slope [m/rad] at joint angle ``th`` [rad] and rate ``om`` [rad/s]."""
+    x = cylinder_length(c.a, c.b, c.phi0, th) - c.L0
+    r = moment_arm(c.a, c.b, c.phi0, th)
+    rp = moment_arm_slope(c.a, c.b, c.phi0, th)
+    return x, r * om, r, rp
+
+
+@njit(cache=True)
+def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
+    """Derivatives of the physical slave (eq. 2-4, A1-A8), written in place.
+
+    Parameters
+    ----------
+    cyl : CYL_PARAMS[2]   cylinder joints ``[link2, end_effector]``
+    sup : SUP_PARAMS[1]   supply and base drive
+    th, om : float64[3]   joint angles [rad], rates [rad/s], ``[base, link2, end_effector]``
+    z : float64[N_Z]      extra states (module docstring)
+    cmd : float64[3]      base motor torque [N m, motor side]; valve commands [V]
+    tau_e : float64[3]    external torques [N m], positive opposing positive motion
+    dth, dom, dz          outputs: ``th'``, ``om'`` [rad/s^2], ``z'``
+
+    Joint dynamics: base ``J om' = T_motor - B om - T_c tanh - tau_e``; cylinder joints
+    ``(J_link + M_p r^2) om' + M_p r r' om^2 + tau_g(th) = F r - tau_e`` (the piston's
+    kinetic energy ``M_p (r om)^2 / 2`` through the Lagrangian).
+    """
+    s = sup[0]
+    pt = s.p_tank
+    ps = z[Z_PS]
+    for j in range(3):
+        dth[j] = om[j]
+    dom[0] = (base_motor_torque(s, cmd[0], om[0]) - base_friction(s, om[0])
+              - tau_e[0]) / base_inertia(s)
+    q_out = 0.0
+    for k in range(2):
+        c = cyl[k]
+        j = k + 1
+        o = Z_CYL * k
+        xv = z[o + Z_XV]
+        p1 = z[o + Z_P1]
+        p2 = z[o + Z_P2]
+        dz[o + Z_XV], dz[o + Z_VV] = spool_rhs(c, cmd[j], xv, z[o + Z_VV])
+        x, xd, r, rp = piston_kinematics(c, th[j], om[j])
+        qa, qb, qs, qt = valve_flows(c, ps, pt, p1, p2, xv)
+        q_out += qs
+        # cross-port (piston bypass) laminar flow A -> B: damps without drawing supply
+        q_ab = c.c_bypass * (p1 - p2)
+        dz[o + Z_P1], dz[o + Z_P2] = chamber_rhs(c, x, xd, p1, p2, qa - q_ab, qb - q_ab)
+        F = cylinder_force(c, x, xd, p1, p2)
+        Jj = c.J_link + c.M_p * r * r
+        dom[j] = (F * r - c.M_p * r * rp * om[j] * om[j]
+                  - gravity_torque(c.g_amp, c.g_phase, th[j]) - tau_e[j]) / Jj
+    qp, qr = supply_flows(s, ps)
+    dz[Z_PS] = (qp - qr - q_out) / s.c_supply
+
+
+@njit(cache=True)
+def hydraulic_slave_rest_state(cyl, sup, th, z):
+    """Fill ``z`` with a state at rest at angles ``th``: spools centred, supply at the
+    relief pressure plus the override that passes the whole pump flow, chamber pressures centred on ``(ps + pt)/2`` and split so that
+    ``A1 p1 - A2 p2`` holds the gravity torque (``p1 - pm = -(p2 - pm)``). Not an
+    equilibrium: the leakage then moves the pressures (see the tests)."""
+    s = sup[0]
+    ps = s.p_relief + s.q_pump / s.k_relief
+    pm = 0.5 * (ps + s.p_tank)
+    for k in range(2):
+        c = cyl[k]
+        o = Z_CYL * k
+        r = moment_arm(c.a, c.b, c.phi0, th[k + 1])
+        Fg = gravity_torque(c.g_amp, c.g_phase, th[k + 1]) / r
+        d = (Fg - (c.A1 - c.A2) * pm) / (c.A1 + c.A2)
+        z[o + Z_XV] = 0.0
+        z[o + Z_VV] = 0.0
+        z[o + Z_P1] = pm + d
+        z[o + Z_P2] = pm - d
+    z[Z_PS] = ps
+
+
+@njit(cache=True)
+def chamber_pressures(z):
+    """``[[p1, p2] (link2), [p1, p2] (end_effector)]`` [Pa abs], shape (2, 2)."""
+    out = np.empty((2, 2))
+    for k in range(2):
+        out[k, 0] = z[Z_CYL * k + Z_P1]
+        out[k, 1] = z[Z_CYL * k + Z_P2]
+    return out
+
+
+@njit(cache=True)
+def spool_positions(z):
+    """Normalised spool positions ``[link2, end_effector]`` [-], shape (2,)."""
+    out = np.empty(2)
+    for k in range(2):
+        out[k] = z[Z_CYL * k + Z_XV]
+    return out
+
+
+@njit(cache=True)
+def valve_command_volts(cyl, cmd):
+    """Saturated valve commands ``[link2, end_effector]`` [V], shape (2,)."""
+    out = np.empty(2)
+    for k in range(2):
+        out[k] = valve_volts(cyl[k], cmd[k + 1])
+    return out
+
+
+@njit(cache=True)
+def piston_positions(cyl, th):
+    """Piston positions ``[link2, end_effector]`` from the joint angles [m], shape (2,)."""
+    out = np.empty(2)
+    for k in range(2):
+        c = cyl[k]
+        out[k] = cylinder_length(c.a, c.b, c.phi0, th[k + 1]) - c.L0
+    return out

@@ -1,0 +1,462 @@
+"""Parameters of the physical hydraulic slave (eq. 2-4, Appendix A, Table 1).
+
+Frozen dataclasses hold the user-facing constants, each with its unit and its source;
+:func:`compile_hydraulic_params` turns them into the two flat record arrays that the
+kernels of :mod:`smcspo.blocks.hydraulics` read:
+
+* ``cyl``: ``CYL_PARAMS[2]``, one record per cylinder joint, ``[link2, end_effector]``
+  (joint indices 1 and 2 of ``[base, link2, end_effector]``);
+* ``sup``: ``SUP_PARAMS[1]``, the shared supply (pump, relief, tank) and the base drive.
+
+Internal units: m, m^3/s, Pa (absolute), N, N*m, rad, s, V. Pressures are absolute so
+that the cavitation floor is a small positive number; the tank is at 1 bar.
+
+Where the paper is silent (linkage, masses, valve size, leakage, friction) the
+defaults are chosen so that the linearised joint model at mid-stroke equals the
+identified model of Table 2 (eq. 48): see :func:`linearised_joint` and
+``docs/hydraulic-model.md``.
+
+References
+----------
+Paper: /work/shared/seed/000_423b61e9652ac007.txt, Section 2 (eq. 2-4), Section 5
+(Table 1, Table 2) and Appendix A (eq. A1-A15).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from smcspo.blocks.linkage import cylinder_length, joint_angle_at_length, moment_arm
+
+G = 9.81  # gravity [m/s^2]
+LPM = 1.0e-3 / 60.0  # one litre per minute [m^3/s]
+BAR = 1.0e5  # [Pa]
+
+#: Table 2 identified slave model, ``[base, link2, end_effector]`` (eq. 48).
+TABLE2_J_S = (355.91, 59.52, 303.26)  # [kg m^2]
+TABLE2_D_S = (2214.0, 5241.66, 17355.5)  # [N m s/rad]
+
+#: Joint index of each cylinder record in ``[base, link2, end_effector]``.
+CYL_JOINT = (1, 2)
+N_CYL = 2
+
+CYL_PARAMS = np.dtype([
+    # servo valve (A1-A2 in rated-flow form)
+    ("q_rated", "f8"),    # rated flow per land pair at dp_rated, full opening [m^3/s]
+    ("dp_rated", "f8"),   # rated pressure drop per land [Pa]
+    ("dp0", "f8"),        # square-root regularisation width [Pa]
+    ("c_leak", "f8"),     # laminar leakage conductance per land [m^3/(s Pa)]
+    ("w_v", "f8"),        # spool natural frequency [rad/s]
+    ("zeta_v", "f8"),     # spool damping ratio [-]
+    ("xv_bias", "f8"),    # null offset, normalised spool [-]
+    ("u_max", "f8"),      # command saturation [V]
+    # cylinder (A7-A8)
+    ("A1", "f8"), ("A2", "f8"),   # piston-side / rod-side areas [m^2]
+    ("stroke", "f8"),             # [m]
+    ("V01", "f8"), ("V02", "f8"), # dead volumes incl. hoses [m^3]
+    ("beta", "f8"),               # effective bulk modulus [Pa]
+    ("beta_min", "f8"),           # bulk modulus at and below the cavitation floor [Pa]
+    ("p_cav", "f8"),              # cavitation floor [Pa abs]
+    ("p_air", "f8"),              # width of the low-pressure softening of beta [Pa]
+    ("k_cav", "f8"),              # make-up conductance below p_cav [m^3/(s Pa)]
+    ("c_bypass", "f8"),           # cross-port (A -> B) laminar conductance [m^3/(s Pa)]
+    ("M_p", "f8"),                # piston + rod mass [kg]
+    ("B_p", "f8"),                # viscous friction [N s/m]
+    ("F_c", "f8"), ("v_c", "f8"), # Coulomb friction [N] and its tanh width [m/s]
+    ("k_stop", "f8"), ("c_stop", "f8"),  # end stops [N/m], [N s/m]
+    # linkage (triangle mount)
+    ("a", "f8"), ("b", "f8"), ("phi0", "f8"),  # [m], [m], [rad]
+    ("L0", "f8"),                 # pin-to-pin length at x = 0 (fully retracted) [m]
+    # link (eq. 3-4): J th'' + ... + g_amp cos(th + g_phase)
+    ("J_link", "f8"),             # link inertia about the joint [kg m^2]
+    ("g_amp", "f8"), ("g_phase", "f8"),  # gravity torque amplitude [N m], phase [rad]
+])
+
+SUP_PARAMS = np.dtype([
+    # supply node (pump, relief, compliance) and tank
+    ("q_pump", "f8"),      # pump displacement flow [m^3/s]
+    ("p_pump_max", "f8"),  # pump pressure limit [Pa abs]
+    ("dp_pump_cut", "f8"), # pump flow falls to 0 over this band above p_pump_max [Pa]
+    ("p_relief", "f8"),    # relief cracking pressure [Pa abs]
+    ("k_relief", "f8"),    # relief conductance above cracking [m^3/(s Pa)]
+    ("dp_relief", "f8"),   # softplus width of the relief opening [Pa]
+    ("c_supply", "f8"),    # supply-node compliance [m^3/Pa]
+    ("p_tank", "f8"),      # [Pa abs]
+    # base: AC servo motor + gear
+    ("n_gear", "f8"),      # gear ratio, motor/joint [-]
+    ("eta_gear", "f8"),    # gear efficiency [-]
+    ("J_rotor", "f8"),     # motor rotor inertia [kg m^2]
+    ("J_load", "f8"),      # base load inertia about the vertical axis [kg m^2]
+    ("B_motor", "f8"),     # motor viscous friction [N m s/rad, motor side]
+    ("B_out", "f8"),       # output-side viscous friction [N m s/rad]
+    ("T_c_out", "f8"),     # output-side Coulomb friction [N m]
+    ("om_c", "f8"),        # tanh width of the Coulomb term [rad/s]
+    ("T_motor_max", "f8"), # motor torque limit [N m, motor side]
+    ("w_motor_knee", "f8"),# motor rated speed, end of the flat torque [rad/s]
+    ("w_motor_max", "f8"), # motor speed at which torque reaches 0 [rad/s]
+])
+
+
+@dataclass(frozen=True)
+class ValveParams:
+    """Moog D633-313A class direct-drive proportional valve (Table 1)."""
+
+    #: 20 l/min per land pair at 35 bar/land: one of the D633 series' nominal flows
+    #: (5/10/20/40 l/min); 20 l/min matches the pump of Table 1. The flow code of
+    #: "-313A" was not verified.
+    q_rated: float = 20.0 * LPM  # [m^3/s]
+    dp_rated: float = 35.0 * BAR  # [Pa], D633 rating is per land (70 bar valve drop)
+    #: sqrt_reg error vs sqrt is < 0.1 % above 20 bar of drop and the orifice
+    #: conductance stays finite at zero drop, so explicit integrators stay stable.
+    dp0: float = 1.0 * BAR  # [Pa]
+    #: 100 Hz, zeta 0.7: a second-order lag with zeta 0.7 has its -3 dB point near
+    #: its natural frequency, the D633's small-signal bandwidth class (~100 Hz).
+    f_n: float = 100.0  # [Hz]
+    zeta: float = 0.7  # [-]
+    #: null offset (spool bias), normalised; 0 = ideal null.
+    xv_bias: float = 0.0  # [-]
+    u_max: float = 10.0  # [V], +/-10 V command input
+    #: laminar leakage conductance per land [m^3/(s Pa)]. Not in the paper; chosen
+    #: per joint so that the linearised damping (A13) equals Table 2 (see
+    #: ``linearised_joint``). Null P->T leakage is c_leak * dp.
+    c_leak: float = 1.0e-12
+
+
+@dataclass(frozen=True)
+class CylinderParams:
+    """Differential cylinder of Table 1 and its chamber model (A7-A8)."""
+
+    d_piston: float = 0.040  # [m], Table 1
+    d_rod: float = 0.022  # [m], Table 1
+    stroke: float = 0.20  # [m], Table 1
+    #: valve-to-cylinder hose and port volume per chamber (about 1 m of 8 mm bore)
+    V0: float = 5.0e-5  # [m^3]
+    #: effective bulk modulus: mineral oil 1.4-1.8 GPa, lowered for hoses and air
+    beta: float = 1.0e9  # [Pa]
+    beta_min_frac: float = 1.0e-3  # beta at the cavitation floor, fraction of beta [-]
+    p_cav: float = 0.2 * BAR  # [Pa abs], air release / vapour pressure order
+    p_air: float = 1.0 * BAR  # [Pa], beta recovers to 63 % at p_cav + p_air
+    #: make-up flow below p_cav (what an anti-cavitation check or vapour fills)
+    k_cav: float = 1.0e-8  # [m^3/(s Pa)]
+    M_p: float = 3.0  # [kg], piston + rod of a 40/22 x 200 cylinder (steel)
+    B_p: float = 2.0e3  # [N s/m], seal viscous friction (eq. 2-3's beta_1, beta_2)
+    F_c: float = 100.0  # [N], seal Coulomb friction, ~4 % of stall force at 20 bar
+    v_c: float = 1.0e-3  # [m/s], tanh width
+    #: end stops: 5e7 N/m gives ~0.1 mm at stall force; c_stop near critical
+    k_stop: float = 5.0e7  # [N/m]
+    c_stop: float = 2.0e5  # [N s/m]
+    #: laminar cross-port leakage A -> B through the piston (a bypass/damping orifice),
+    #: [m^3/(s Pa)]. 0 here; the default joints set it so that the linearised damping
+    #: matches Table 2 in the identified unit (see ``_default_link2``).
+    c_bypass: float = 0.0
+
+    @property
+    def A1(self) -> float:
+        """Piston-side area [m^2]."""
+        return math.pi / 4.0 * self.d_piston**2
+
+    @property
+    def A2(self) -> float:
+        """Rod-side (annulus) area [m^2]."""
+        return self.A1 - math.pi / 4.0 * self.d_rod**2
+
+
+@dataclass(frozen=True)
+class LinkageParams:
+    """Triangle mount ``L(th) = sqrt(a^2 + b^2 - 2ab cos(th + phi0))``.
+
+    Not in the paper. Solved so that 0-90 deg uses the 0.20 m stroke from 15 mm to
+    185 mm (15 mm margin at each end) with a 0.33 m retracted pin length; the moment
+    arm is 0.085-0.120 m.
+    """
+
+    a: float = 0.12  # [m]
+    b: float = 0.43829  # [m]
+    phi0: float = math.radians(33.840)  # [rad]
+    L0: float = 0.33  # [m], retracted pin-to-pin length
+
+
+@dataclass(frozen=True)
+class LinkParams:
+    """Rigid link driven by one joint (eq. 3-4).
+
+    ``J_link`` is the inertia about the joint of everything the joint moves except
+    the cylinder's piston and rod; set so that the linearised J equals Table 2.
+    ``M`` and ``L`` only set the gravity torque (masses are not in the paper).
+    """
+
+    J_link: float  # [kg m^2]
+    M: float  # [kg]
+    L: float  # [m]
+    #: "cos" for link2 (eq. 3: M L g cos th), "half_sin" for the end effector
+    #: (eq. 4: 0.5 M L g sin th)
+    gravity: str = "cos"
+
+    def gravity_amp_phase(self) -> tuple[float, float]:
+        """``(g_amp, g_phase)`` with ``tau_g = g_amp cos(th + g_phase)`` [N m, rad]."""
+        if self.gravity == "cos":
+            return self.M * self.L * G, 0.0
+        if self.gravity == "half_sin":
+            return 0.5 * self.M * self.L * G, -0.5 * math.pi
+        raise ValueError(f"LinkParams.gravity: {self.gravity!r}, allowed 'cos', 'half_sin'")
+
+
+@dataclass(frozen=True)
+class CylinderJointParams:
+    """One hydraulic joint: valve, cylinder, linkage and link."""
+
+    link: LinkParams
+    valve: ValveParams = field(default_factory=ValveParams)
+    cylinder: CylinderParams = field(default_factory=CylinderParams)
+    linkage: LinkageParams = field(default_factory=LinkageParams)
+
+
+@dataclass(frozen=True)
+class SupplyParams:
+    """Pump, relief valve, supply compliance and tank (Table 1)."""
+
+    q_pump: float = 20.0 * LPM  # [m^3/s], Table 1 Q_max
+    p_pump_max: float = 210.0 * BAR  # [Pa], Table 1 P_max
+    dp_pump_cut: float = 5.0 * BAR  # [Pa]
+    #: Table 1 prints 20 bar. Taken as 20 MPa = 200 bar: a relief set just under the
+    #: 210 bar pump maximum is the usual arrangement, and 20 bar (2.5 kN stall force)
+    #: could not lift links whose identified inertias are hundreds of kg m^2. Set
+    #: 20 bar here to reproduce the table literally.
+    p_relief: float = 200.0 * BAR  # [Pa]
+    #: the whole pump flow passes at 5 bar override
+    dp_override: float = 5.0 * BAR  # [Pa]
+    dp_relief: float = 0.5 * BAR  # [Pa], softplus width
+    #: 0.1 l of oil per 100 bar: a small accumulator plus hoses
+    c_supply: float = 1.0e-11  # [m^3/Pa]
+    p_tank: float = 1.0 * BAR  # [Pa abs]
+
+
+@dataclass(frozen=True)
+class BaseParams:
+    """Base joint: AC servo motor and gear (1 kW class servo; not in the paper)."""
+
+    n_gear: float = 100.0  # [-]
+    eta_gear: float = 0.9  # [-], planetary/harmonic reducer class
+    J_rotor: float = 1.6e-4  # [kg m^2], 1 kW AC servo rotor class
+    #: base load inertia, set so that J_load + n^2 J_rotor = Table 2 J_s (355.91)
+    J_load: float = 355.91 - 100.0**2 * 1.6e-4  # [kg m^2]
+    B_motor: float = 1.0e-3  # [N m s/rad], motor bearings
+    #: output viscous friction, set so that B_out + n^2 B_motor = Table 2 D_s (2214);
+    #: far above a bare gearbox's, so the identified D must include the drive's loop
+    B_out: float = 2214.0 - 100.0**2 * 1.0e-3  # [N m s/rad]
+    T_c_out: float = 20.0  # [N m]
+    om_c: float = 0.01  # [rad/s]
+    T_motor_max: float = 9.5  # [N m], peak torque of a 1 kW (3.18 N m rated) servo
+    w_motor_knee: float = 3000.0 * 2.0 * math.pi / 60.0  # [rad/s], rated 3000 rpm
+    w_motor_max: float = 5000.0 * 2.0 * math.pi / 60.0  # [rad/s], max 5000 rpm
+
+
+def _default_link2() -> CylinderJointParams:
+    # c_leak from A13 with Table 2's D = 5241.66 (see linearised_joint)
+    return CylinderJointParams(
+        link=LinkParams(J_link=59.52 - 3.0 * 0.11971**2, M=40.0, L=0.5, gravity="cos"),
+        valve=ValveParams(c_leak=3.226e-12),
+    )
+
+
+def _default_end_effector() -> CylinderJointParams:
+    return CylinderJointParams(
+        link=LinkParams(J_link=303.26 - 3.0 * 0.11971**2, M=30.0, L=0.8,
+                        gravity="half_sin"),
+        valve=ValveParams(c_leak=9.707e-13),
+    )
+
+
+@dataclass(frozen=True)
+class HydraulicSlaveParams:
+    """The whole physical slave: ``base`` (motor), ``link2``, ``end_effector``
+    (cylinders) and the shared ``supply``."""
+
+    base: BaseParams = field(default_factory=BaseParams)
+    link2: CylinderJointParams = field(default_factory=_default_link2)
+    end_effector: CylinderJointParams = field(default_factory=_default_end_effector)
+    supply: SupplyParams = field(default_factory=SupplyParams)
+
+    def cylinder_joints(self) -> tuple[CylinderJointParams, CylinderJointParams]:
+        """``(link2, end_effector)``, the order of the ``cyl`` records."""
+        return self.link2, self.end_effector
+
+
+def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.ndarray]:
+    """Flatten ``p`` into ``(cyl, sup)``: ``CYL_PARAMS[2]`` and ``SUP_PARAMS[1]``."""
+    cyl = np.zeros(N_CYL, dtype=CYL_PARAMS)
+    for k, jp in enumerate(p.cylinder_joints()):
+        v, c, g, l = jp.valve, jp.cylinder, jp.linkage, jp.link
+        r = cyl[k]
+        r["q_rated"], r["dp_rated"], r["dp0"], r["c_leak"] = (
+            v.q_rated, v.dp_rated, v.dp0, v.c_leak)
+        r["w_v"], r["zeta_v"] = 2.0 * math.pi * v.f_n, v.zeta
+        r["xv_bias"], r["u_max"] = v.xv_bias, v.u_max
+        r["A1"], r["A2"], r["stroke"] = c.A1, c.A2, c.stroke
+        r["V01"], r["V02"], r["beta"] = c.V0, c.V0, c.beta
+        r["beta_min"] = c.beta_min_frac * c.beta
+        r["p_cav"], r["p_air"], r["k_cav"] = c.p_cav, c.p_air, c.k_cav
+        r["c_bypass"] = c.c_bypass
+        r["M_p"], r["B_p"], r["F_c"], r["v_c"] = c.M_p, c.B_p, c.F_c, c.v_c
+        r["k_stop"], r["c_stop"] = c.k_stop, c.c_stop
+        r["a"], r["b"], r["phi0"], r["L0"] = g.a, g.b, g.phi0, g.L0
+        r["J_link"] = l.J_link
+        r["g_amp"], r["g_phase"] = l.gravity_amp_phase()
+    sup = np.zeros(1, dtype=SUP_PARAMS)
+    s, b, q = sup[0], p.base, p.supply
+    s["q_pump"], s["p_pump_max"], s["dp_pump_cut"] = q.q_pump, q.p_pump_max, q.dp_pump_cut
+    s["p_relief"], s["k_relief"] = q.p_relief, q.q_pump / q.dp_override
+    s["dp_relief"], s["c_supply"], s["p_tank"] = q.dp_relief, q.c_supply, q.p_tank
+    s["n_gear"], s["eta_gear"], s["J_rotor"], s["J_load"] = (
+        b.n_gear, b.eta_gear, b.J_rotor, b.J_load)
+    s["B_motor"], s["B_out"], s["T_c_out"], s["om_c"] = (
+        b.B_motor, b.B_out, b.T_c_out, b.om_c)
+    s["T_motor_max"], s["w_motor_knee"], s["w_motor_max"] = (
+        b.T_motor_max, b.w_motor_knee, b.w_motor_max)
+    # recarray views: attribute access from Python too (numba reads both alike)
+    return cyl.view(np.recarray), sup.view(np.recarray)
+
+
+def mid_stroke_angle(jp: CylinderJointParams) -> float:
+    """Joint angle at which the piston is at half stroke [rad]."""
+    g = jp.linkage
+    return joint_angle_at_length(g.a, g.b, g.phi0, g.L0 + 0.5 * jp.cylinder.stroke)
+
+
+def centred_bridge(p: HydraulicSlaveParams, joint: str) -> tuple[float, float, float]:
+    """The valve-cylinder bridge linearised about the centred spool at mid-stroke, piston
+    force in steady chamber balance (A7 with ``p' = 0``; A9-A11):
+
+        qa - q_ab = A1 x',  qb - q_ab = A2 x'
+        qa = k_q xv - 2 c_leak (p1 - pm),  qb = k_q xv + 2 c_leak (p2 - pm)
+        q_ab = c_bypass (p1 - p2),  pm = (ps + pt)/2
+
+    Returns ``(F0, F_xv, F_v)``: force at ``xv = x' = 0`` [N] (the unequal areas'
+    ``(A1 - A2) pm``), its slope per unit of normalised spool [N] and per piston speed
+    [N s/m] (without the seal friction ``B_p``).
+    """
+    jp: CylinderJointParams = getattr(p, joint)
+    c, v = jp.cylinder, jp.valve
+    kq = centred_flow_gain(p, joint)
+    cl, cb = v.c_leak, c.c_bypass
+    pm = 0.5 * (rest_supply_pressure(p) + p.supply.p_tank)
+    # unknowns d1 = p1 - pm, d2 = p2 - pm
+    M = np.array([[-2.0 * cl - cb, cb], [-cb, 2.0 * cl + cb]])
+    d_xv = np.linalg.solve(M, [-kq, -kq])
+    d_v = np.linalg.solve(M, [c.A1, c.A2])
+    F_xv = c.A1 * d_xv[0] - c.A2 * d_xv[1]
+    F_v = c.A1 * d_v[0] - c.A2 * d_v[1]
+    return (c.A1 - c.A2) * pm, float(F_xv), float(F_v)
+
+
+def linearised_joint(p: HydraulicSlaveParams, joint: str) -> tuple[float, float]:
+    """Linearised joint inertia and damping ``(J, D)`` [kg m^2, N m s/rad] of the
+    physical joint, in N m: the counterpart of eq. 48 / Table 2 up to the unit of the
+    identified input (:func:`identified_unit`).
+
+    Base: ``J = J_load + n^2 J_rotor``, ``D = B_out + n^2 B_motor``.
+
+    Cylinder joints, at mid-stroke with the spool centred and the pressure terms of A7
+    neglected as the paper does for A12-A13 (:func:`centred_bridge`):
+
+        J = J_link + M_p r^2,   D = r^2 (B_p - F_v)
+
+    Without bypass ``-F_v = (A1^2 + A2^2) / (2 c_leak)``, A13's ``A_e^2/k_p`` for unequal
+    areas. The Coulomb term is left to the perturbation (A15's F_e).
+    """
+    if joint == "base":
+        b = p.base
+        return b.J_load + b.n_gear**2 * b.J_rotor, b.B_out + b.n_gear**2 * b.B_motor
+    if joint not in ("link2", "end_effector"):
+        raise ValueError(f"joint: {joint!r}, allowed 'base', 'link2', 'end_effector'")
+    jp: CylinderJointParams = getattr(p, joint)
+    g, c = jp.linkage, jp.cylinder
+    r = moment_arm(g.a, g.b, g.phi0, mid_stroke_angle(jp))
+    J = jp.link.J_link + c.M_p * r * r
+    _, _, F_v = centred_bridge(p, joint)
+    return J, r * r * (c.B_p - F_v)
+
+
+def identified_unit(p: HydraulicSlaveParams, joint: str, D_s: float) -> float:
+    """``gamma``: units of the identified input ``u_s`` per N m of joint torque, given
+    the controllers' damping ``D_s`` (eq. 48): ``gamma = D_s / D`` with ``D`` the
+    physical linearised damping. Eq. 48 in the identified unit is then
+    ``gamma J th'' + gamma D th' = u_s`` with ``u_s = gamma * torque``; 1 for the base.
+
+    The identified input is not a torque (``docs/hydraulic-model.md``): Table 2's J and D
+    are ``gamma`` times the physical ones, with one ``gamma`` per joint when the
+    physical J/D equals Table 2's (the defaults are calibrated so).
+    """
+    if joint == "base":
+        return 1.0
+    return D_s / linearised_joint(p, joint)[1]
+
+
+def hydraulic_stiffness(p: HydraulicSlaveParams, joint: str) -> float:
+    """Oil-column stiffness reflected to the joint at mid-stroke,
+    ``r^2 beta (A1^2/V1 + A2^2/V2)`` [N m/rad]; with J it gives the hydraulic natural
+    frequency that A12 neglects."""
+    jp: CylinderJointParams = getattr(p, joint)
+    g, c = jp.linkage, jp.cylinder
+    th = mid_stroke_angle(jp)
+    r = moment_arm(g.a, g.b, g.phi0, th)
+    x = cylinder_length(g.a, g.b, g.phi0, th) - g.L0
+    V1 = c.V0 + c.A1 * x
+    V2 = c.V0 + c.A2 * (c.stroke - x)
+    return r * r * c.beta * (c.A1**2 / V1 + c.A2**2 / V2)
+
+
+# ------------------------------------------------------------ controller interface
+
+
+def rest_supply_pressure(p: HydraulicSlaveParams) -> float:
+    """Supply pressure at rest, the whole pump flow over the relief valve [Pa abs]:
+    ``p_relief + dp_override`` (the state :func:`hydraulic_slave_rest_state` starts in)."""
+    return p.supply.p_relief + p.supply.dp_override
+
+
+def centred_flow_gain(p: HydraulicSlaveParams, joint: str) -> float:
+    """Flow gain ``k_q = dQ/dxv`` of one metering land at the centred, unloaded operating
+    point [m^3/s per unit of normalised spool] (A10): each land sees half the supply-to-
+    tank drop, ``dp = (ps - pt)/2``, so ``k_q = q_rated sqrt_reg(dp)/sqrt(dp_rated)``."""
+    jp: CylinderJointParams = getattr(p, joint)
+    v = jp.valve
+    dp = 0.5 * (rest_supply_pressure(p) - p.supply.p_tank)
+    return v.q_rated * dp / (dp * dp + v.dp0**2) ** 0.25 / math.sqrt(v.dp_rated)
+
+
+def valve_torque_gain(p: HydraulicSlaveParams, joint: str) -> float:
+    """``K_T``: steady joint torque per volt of valve command at mid-stroke, spool
+    centred, piston held [N m/V] (A13's ``A_e k_q / k_p`` through the moment arm;
+    :func:`centred_bridge`). Against the damping of :func:`linearised_joint` it gives the
+    steady speed per volt ``K_T / D``, the valve's flow gain through the piston.
+
+    The controllers' ``u_s`` (identified unit) becomes ``valve_V = u_s / K_u`` with
+    ``K_u = gamma K_T`` (:func:`identified_unit`), so that eq. 48's steady speed
+    ``u_s / D_s`` is the valve's.
+    """
+    jp: CylinderJointParams = getattr(p, joint)
+    g, v = jp.linkage, jp.valve
+    r = moment_arm(g.a, g.b, g.phi0, mid_stroke_angle(jp))
+    _, F_xv, _ = centred_bridge(p, joint)
+    return r * F_xv / v.u_max
+
+
+def null_adjust_volts(p: HydraulicSlaveParams, joint: str) -> float:
+    """Valve command [V] at which the centred bridge holds the unloaded piston: cancels
+    the extending force ``(A1 - A2) pm`` of the unequal areas (see
+    ``docs/hydraulic-model.md``), ``xv0 = -F0 / F_xv`` (:func:`centred_bridge`). The
+    amplifier's null adjustment made at commissioning; it does not remove the valve's
+    own ``xv_bias`` (a null offset the controllers must live with)."""
+    jp: CylinderJointParams = getattr(p, joint)
+    F0, F_xv, _ = centred_bridge(p, joint)
+    return -F0 / F_xv * jp.valve.u_max
+
+
+def base_torque_per_motor_torque(p: HydraulicSlaveParams) -> float:
+    """Joint torque per N m of motor torque, ``eta n``: the base's ``u_s`` [N m at the
+    joint] becomes the motor command ``u_s / (eta n)``."""
+    return p.base.eta_gear * p.base.n_gear

@@ -1,0 +1,277 @@
+"""System identification of the slave: eq. 48, ``J x'' + D x' = u``, per joint.
+
+The paper identified Table 2 on the rig by signal compression (its refs. 43-45).
+:func:`identify` does the equivalent step on the simulated slave of a scenario (either
+model):
+
+1. **Excitation, closed loop.** Each joint in turn is held near the middle of its range
+   by a low-gain proportional loop ``u = tau_g(y) + kp (th0 - y) + A chirp(t)``
+   (``kp = D_s w_c`` with ``w_c = 1 rad/s``: the closed loop ``J s^2 + D s + kp`` of the
+   model has one pole near ``-w_c``, the other near ``-D/J``), with a logarithmic chirp
+   from 0.1 to 10 Hz of amplitude ``A = D_s * 0.05 rad/s`` (``A/kp`` = 2.9 deg at low
+   frequency, less above ``w_c``). The other joints are held by the same loop without
+   excitation. ``tau_g`` is the controllers' gravity model (``g_amp_s``); the input is
+   the controllers' ``u_s`` (for the hydraulic slave ``valve_V = u_s / K_u + null_V``,
+   base motor torque ``u_s / (eta n)``), measured with the scenario's sensors.
+2. **Fit, equation error on filtered signals.** ``y`` and ``u - tau_g(y)`` pass through
+   the same state-variable filter ``F = w_f^3 / (s + w_f)^3`` (``w_f = 2 pi 20 Hz``,
+   bilinear), which gives ``s^2 F y`` and ``s F y`` without differentiating noise;
+   least squares on ``J s^2 F y + D s F y + c = F (u - tau_g)`` (``c``: a constant
+   offset, e.g. a valve null or the unequal-area force, reported).
+3. **Fit quality, VAF.** The fitted ``1/(J s + D)`` driven by ``F (u - tau_g) - c``
+   simulates the filtered velocity; ``vaf = 100 (1 - var(v - v_sim)/var(v))`` [%].
+
+Functions never print; the CLI (``smcspo identify``) formats.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+from typing import Any, Mapping
+
+import numpy as np
+from numba import njit
+
+from smcspo.blocks.sensors import measure, saturate
+from smcspo.sim.params import (
+    JOINTS, N_JOINTS, N_X, SLAVE_HYDRAULIC, X_OM_S, X_TH_S,
+)
+from smcspo.sim.loop import actuator_command
+from smcspo.sim.world import integrate_hydraulic_world, integrate_world
+
+#: Excitation: chirp band [Hz], velocity scale of the amplitude [rad/s], hold bandwidth
+#: [rad/s], length [s].
+CHIRP_F0_HZ, CHIRP_F1_HZ = 0.1, 10.0
+AMPLITUDE_RAD_S = 0.05
+HOLD_BANDWIDTH = 1.0
+DURATION_S = 40.0
+#: State-variable filter corner [Hz]; the first 1 s (filter transient) is not fitted.
+FILTER_HZ = 20.0
+SKIP_S = 1.0
+
+
+@dataclass(frozen=True)
+class JointFit:
+    """Eq. 48 identified for one joint."""
+
+    J: float
+    """kg m^2 (in ``input_unit`` per rad/s^2)."""
+    D: float
+    """N m s/rad (in ``input_unit`` per rad/s)."""
+    offset: float
+    """Constant input offset the fit found, ``input_unit``."""
+    vaf: float
+    """Variance accounted for of the simulated filtered velocity, %."""
+    input_unit: str
+    J_model: float
+    """The controllers' J_s (Table 2 in the paper preset)."""
+    D_model: float
+    amplitude: float
+    """Chirp amplitude, ``input_unit``."""
+    range_deg: tuple[float, float]
+    """Excursion of the joint during the excitation, deg."""
+
+
+@njit(cache=True)
+def excite(P, slave_model, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, ylog, ulog):
+    """Run the closed-loop excitation in place; returns the periods completed.
+
+    ``u_j = tau_g(y_j) + kp_j (th0_j - y_j) + exc[k, j]`` saturated at ``u_s_max``, held
+    over the period; the master is left at rest (no hand motion, no input).
+    """
+    n = exc.shape[0]
+    stage = np.zeros((3, N_JOINTS, 2 * nsub + 1))
+    u_m = np.zeros(N_JOINTS)
+    u_s = np.zeros(N_JOINTS)
+    cmd = np.zeros(N_JOINTS)
+    for k in range(n):
+        for j in range(N_JOINTS):
+            p = P[j]
+            y = measure(x[X_TH_S + j], p.noise_std, p.resolution, noise[k, j])
+            u = p.g_amp_s * np.cos(y + p.g_phase_s) + kp[j] * (th0[j] - y) + exc[k, j]
+            u = saturate(u, p.u_s_max)
+            u_s[j] = u
+            cmd[j] = actuator_command(p, cyl, j, u, y)
+            ylog[k, j] = y
+            ulog[k, j] = u
+        if slave_model == SLAVE_HYDRAULIC:
+            integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub)
+        else:
+            integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub)
+        for i in range(x.shape[0]):
+            if not np.isfinite(x[i]):
+                return k + 1
+        for j in range(N_JOINTS):
+            if abs(x[X_OM_S + j]) > P[j].om_max:
+                return k + 1
+    return n
+
+
+def chirp(t: np.ndarray, f0: float = CHIRP_F0_HZ, f1: float = CHIRP_F1_HZ) -> np.ndarray:
+    """Logarithmic sine sweep from ``f0`` to ``f1`` [Hz] over ``t``, unit amplitude."""
+    T = t[-1] if t[-1] > 0 else 1.0
+    k = math.log(f1 / f0)
+    return np.sin(2.0 * math.pi * f0 * T / k * (np.exp(k * t / T) - 1.0))
+
+
+def _svf(dt: float, w: float):
+    """Bilinear discretisations of ``w^3 s^i / (s + w)^3``, i = 0, 1, 2."""
+    from scipy.signal import cont2discrete
+
+    den = np.poly([-w, -w, -w])
+    out = []
+    for num in ([w**3], [w**3, 0.0], [w**3, 0.0, 0.0]):
+        b, a, _ = cont2discrete((num, den), dt, method="bilinear")
+        out.append((np.ravel(b), np.ravel(a)))
+    return out
+
+
+def fit_eq48(t: np.ndarray, y: np.ndarray, u: np.ndarray, *, filter_hz: float = FILTER_HZ,
+             skip_s: float = SKIP_S) -> tuple[float, float, float, float]:
+    """Least-squares fit of ``J y'' + D y' + c = u`` on state-variable-filtered signals.
+
+    Parameters
+    ----------
+    t : (n,) array, uniform [s]; y : (n,) angle [rad]; u : (n,) input (held per sample)
+
+    Returns
+    -------
+    (J, D, c, vaf)
+        ``vaf`` [%] of the fitted model's simulated filtered velocity.
+    """
+    from scipy.signal import lfilter, lsim
+
+    dt = float(t[1] - t[0])
+    (b0, a0), (b1, a1), (b2, a2) = _svf(dt, 2.0 * math.pi * filter_hz)
+    # u is held over [t_k, t_k+1) and y sampled at t_k: align u with the period's middle
+    fu = lfilter(b0, a0, u)
+    fy1 = lfilter(b1, a1, y - y[0])
+    fy2 = lfilter(b2, a2, y - y[0])
+    fu = np.concatenate(([fu[0]], 0.5 * (fu[1:] + fu[:-1])))
+    keep = t >= t[0] + skip_s
+    A = np.column_stack((fy2[keep], fy1[keep], np.ones(keep.sum())))
+    (J, D, c), *_ = np.linalg.lstsq(A, fu[keep], rcond=None)
+    _, v_sim, _ = lsim(([1.0], [J, D]), fu[keep] - c, t[keep] - t[keep][0], X0=[fy1[keep][0] * J])
+    v = fy1[keep]
+    vaf = 100.0 * (1.0 - np.var(v - v_sim) / np.var(v)) if np.var(v) > 0 else 0.0
+    return float(J), float(D), float(c), float(vaf)
+
+
+def input_unit(sc, joint: str, K_u: float | None) -> str:
+    """What the identified input ``u`` is, in words."""
+    if sc.slave.model != "hydraulic":
+        return "N m (u_s of eq. 48)"
+    if joint == "base":
+        return "N m at the joint (u_s; motor torque = u_s / (eta n))"
+    return f"N m equivalent (u_s; valve_V = u_s / K_u + null_V, K_u = {K_u:.1f} N m/V)"
+
+
+def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any] | None = None,
+             duration_s: float = DURATION_S, seed: int = 0) -> dict[str, JointFit]:
+    """Excite the scenario's slave and fit eq. 48 per joint (module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario, path or built-in name
+    joint : one of ``JOINTS``, or None for all three (one excitation run each)
+    overrides : dotted-key scenario overrides
+    duration_s : length of each excitation [s]
+    seed : sensor-noise seed
+
+    Returns
+    -------
+    dict of joint name to :class:`JointFit`
+    """
+    from smcspo.errors import ScenarioError
+    from smcspo.sim.compile import compile_scenario
+    from smcspo.sim.engine import _as_scenario
+
+    sc = _as_scenario(scenario, overrides)
+    joints = list(JOINTS) if joint is None else [joint]
+    for name in joints:
+        if name not in JOINTS:
+            raise ScenarioError("<--joint>", "joint", f"unknown joint {name!r}; allowed: "
+                                + ", ".join(JOINTS))
+    c = compile_scenario(sc)
+    P = c.P
+    lo = np.radians(np.asarray(sc.slave.min_deg))
+    hi = np.radians(np.asarray(sc.slave.max_deg))
+    th0 = np.where(hi - lo > math.pi, lo + math.radians(45.0), 0.5 * (lo + hi))
+    n = int(round(duration_s / c.dt))
+    t = np.arange(n) * c.dt
+    kp = P["B_s"] * HOLD_BANDWIDTH
+    rng = np.random.default_rng(seed)
+    out: dict[str, JointFit] = {}
+    for name in joints:
+        j = JOINTS.index(name)
+        x = _start_state(c, th0)
+        amp = float(P["B_s"][j] * AMPLITUDE_RAD_S)
+        exc = np.zeros((n, N_JOINTS))
+        exc[:, j] = amp * chirp(t)
+        noise = rng.standard_normal((n, N_JOINTS))
+        ylog = np.zeros((n, N_JOINTS))
+        ulog = np.zeros((n, N_JOINTS))
+        done = excite(P, c.slave_model, c.cyl, c.sup, np.zeros((0, 5)), x, th0, kp, exc,
+                      noise, c.dt, c.nsub, ylog, ulog)
+        if done < n:
+            raise ScenarioError(sc.source_file, "slave", f"identification of {name} diverged "
+                                f"at t = {done * c.dt:.3f} s")
+        y = ylog[:, j]
+        ug = P["g_amp_s"][j] * np.cos(y + P["g_phase_s"][j])
+        J, D, off, vaf = fit_eq48(t, y, ulog[:, j] - ug)
+        K_u = 1.0 / P["cmd_gain"][j] if sc.slave.model == "hydraulic" else None
+        out[name] = JointFit(J=J, D=D, offset=off, vaf=vaf, input_unit=input_unit(sc, name, K_u),
+                             J_model=float(P["J_s"][j]), D_model=float(P["B_s"][j]),
+                             amplitude=amp,
+                             range_deg=(float(np.degrees(y.min())), float(np.degrees(y.max()))))
+    return out
+
+
+def _start_state(c, th0: np.ndarray) -> np.ndarray:
+    """The compiled start state with every slave joint (and the master) at ``th0``."""
+    from smcspo.blocks.hydraulics import hydraulic_slave_rest_state
+
+    x = c.x0.copy()
+    x[:N_X] = 0.0
+    x[0:3] = th0
+    x[X_TH_S:X_TH_S + N_JOINTS] = th0
+    if c.slave_model == SLAVE_HYDRAULIC:
+        hydraulic_slave_rest_state(c.cyl, c.sup, x[X_TH_S:X_TH_S + N_JOINTS], x[N_X:])
+    return x
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def _cli(args) -> int:
+    from smcspo.sim.cli import parse_sets
+
+    fits = identify(args.scenario, joint=args.joint, overrides=parse_sets(args.set),
+                    duration_s=args.duration)
+    if args.json:
+        print(json.dumps({k: asdict(v) for k, v in fits.items()}, indent=2))
+        return 0
+    for name, f in fits.items():
+        print(f"{name:13s} J = {f.J:10.4g} (model {f.J_model:.5g}, {100 * (f.J / f.J_model - 1):+.1f} %)"
+              f"  D = {f.D:10.5g} (model {f.D_model:.6g}, {100 * (f.D / f.D_model - 1):+.1f} %)"
+              f"  VAF {f.vaf:.1f} %  offset {f.offset:.4g}")
+        print(f"{'':13s} input: {f.input_unit}; excursion {f.range_deg[0]:.1f} to "
+              f"{f.range_deg[1]:.1f} deg", file=sys.stderr)
+    return 0
+
+
+def add_cli(sub) -> None:
+    p = sub.add_parser("identify", help="identify eq. 48 (J, D) of the simulated slave",
+                       description="Excite the scenario's slave (closed loop, chirp) and fit "
+                                   "J x'' + D x' = u per joint (eq. 48).")
+    p.add_argument("scenario", help="a scenario .toml file or a built-in name")
+    p.add_argument("--joint", choices=JOINTS, help="one joint (default: all three)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object keyed by joint (J, D, input_unit, vaf, ...)")
+    p.add_argument("--duration", type=float, default=DURATION_S, help="excitation length per joint [s]")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set slave.model=\"hydraulic\"")
+    p.set_defaults(handler=_cli)

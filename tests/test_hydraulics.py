@@ -1,0 +1,458 @@
+"""Physics of the hydraulic slave (smcspo.blocks.hydraulics, linkage, hydraulic_params).
+
+Steady states against hand calculations, sign conventions, mass balance, valve
+passivity, linkage identities and the linearised model against Table 2. Runs use a
+fixed-step RK4 written here so the kernels are tested, not an integrator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from smcspo.blocks import hydraulics as hy
+from smcspo.blocks.linkage import (
+    cylinder_length, gravity_torque, joint_angle_at_length, moment_arm, moment_arm_slope,
+)
+from smcspo.hydraulic_params import (
+    BAR, TABLE2_D_S, TABLE2_J_S, HydraulicSlaveParams, compile_hydraulic_params,
+    linearised_joint, mid_stroke_angle,
+)
+
+JOINTS = ("base", "link2", "end_effector")
+#: relative tolerance on the linearised model vs Table 2
+TABLE2_RTOL = 0.01
+
+
+def params(**cyl_changes):
+    """Default parameters with fields of both cylinders' ``CylinderParams`` or
+    ``ValveParams`` replaced (``cylinder__F_c=0.0``, ``valve__c_leak=...``)."""
+    p = HydraulicSlaveParams()
+    out = {}
+    for name in ("link2", "end_effector"):
+        jp = getattr(p, name)
+        sub = {}
+        for key, val in cyl_changes.items():
+            part, fieldname = key.split("__")
+            sub.setdefault(part, {})[fieldname] = val
+        for part, ch in sub.items():
+            jp = dataclasses.replace(jp, **{part: dataclasses.replace(getattr(jp, part), **ch)})
+        out[name] = jp
+    return dataclasses.replace(p, **out)
+
+
+# ---------------------------------------------------------------- test integrator
+
+N_EXTRA = 12  # per cylinder k (offset 6k): int(qa + qcav1), int(-qb + qcav2),
+#               int(V1/beta p1'), int(V2/beta p2'), hydraulic power in, F_p x'
+
+
+def deriv(cyl, sup, Y, cmd, tau_e, lock):
+    th, om, z = Y[0:3], Y[3:6], Y[6:6 + hy.N_Z]
+    dth, dom, dz = np.zeros(3), np.zeros(3), np.zeros(hy.N_Z)
+    hy.hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz)
+    for j in range(3):
+        if lock[j]:
+            dth[j] = 0.0
+            dom[j] = 0.0
+    ex = np.zeros(N_EXTRA)
+    s = sup[0]
+    ps, pt = z[hy.Z_PS], s.p_tank
+    for k in range(2):
+        c = cyl[k]
+        o = hy.Z_CYL * k
+        p1, p2 = z[o + hy.Z_P1], z[o + hy.Z_P2]
+        x, xd, r, _ = hy.piston_kinematics(c, th[k + 1], om[k + 1])
+        qa, qb, qs, qt = hy.valve_flows(c, ps, pt, p1, p2, z[o + hy.Z_XV])
+        V1, V2 = hy.chamber_volumes(c, x)
+        e = 6 * k
+        ex[e + 0] = qa + hy.cavitation_flow(c, p1)
+        ex[e + 1] = -qb + hy.cavitation_flow(c, p2)
+        ex[e + 2] = V1 / hy.effective_bulk_modulus(c, p1) * dz[o + hy.Z_P1]
+        ex[e + 3] = V2 / hy.effective_bulk_modulus(c, p2) * dz[o + hy.Z_P2]
+        ex[e + 4] = ps * qs - pt * qt
+        ex[e + 5] = (c.A1 * p1 - c.A2 * p2) * xd
+    return np.concatenate((dth, dom, dz, ex))
+
+
+def simulate(p, th0, *, cmd=(0.0, 0.0, 0.0), tau_e=(0.0, 0.0, 0.0), T=0.5, dt=1e-4,
+             lock=(True, False, False), z0=None, every=None):
+    """RK4 run from rest at ``th0``; returns (final Y, list of sampled Y)."""
+    cyl, sup = compile_hydraulic_params(p)
+    th0 = np.asarray(th0, float)
+    z = np.zeros(hy.N_Z)
+    hy.hydraulic_slave_rest_state(cyl, sup, th0, z)
+    if z0 is not None:
+        z[:] = z0
+    Y = np.concatenate((th0, np.zeros(3), z, np.zeros(N_EXTRA)))
+    cmd, tau_e = np.asarray(cmd, float), np.asarray(tau_e, float)
+    samples = []
+    for i in range(int(round(T / dt))):
+        k1 = deriv(cyl, sup, Y, cmd, tau_e, lock)
+        k2 = deriv(cyl, sup, Y + 0.5 * dt * k1, cmd, tau_e, lock)
+        k3 = deriv(cyl, sup, Y + 0.5 * dt * k2, cmd, tau_e, lock)
+        k4 = deriv(cyl, sup, Y + dt * k3, cmd, tau_e, lock)
+        Y = Y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if every and i % every == 0:
+            samples.append(Y.copy())
+    return Y, samples, cyl, sup
+
+
+def steady_supply(cyl, sup, leak_flow):
+    """Supply pressure where pump flow = relief flow + ``leak_flow(ps)`` [Pa]."""
+    s = sup[0]
+
+    def f(ps):
+        qp, qr = hy.supply_flows(s, ps)
+        return qp - qr - leak_flow(ps)
+    return brentq(f, s.p_relief - 20 * BAR, s.p_pump_max + s.dp_pump_cut)
+
+
+TH_MID = mid_stroke_angle(HydraulicSlaveParams().link2)
+TH0 = (0.0, TH_MID, TH_MID)
+
+
+# ---------------------------------------------------------------- sqrt regularisation
+
+def test_sqrt_reg_is_odd_smooth_and_converges():
+    dp0 = 1.0e5
+    dp = np.linspace(-5e6, 5e6, 2001)
+    f = np.array([hy.sqrt_reg(v, dp0) for v in dp])
+    g = np.array([hy.sqrt_reg(-v, dp0) for v in dp])
+    np.testing.assert_allclose(f, -g, rtol=0, atol=1e-12)
+    # smooth: finite slope dp0^-1/2 at zero, central differences agree with it
+    h = 1.0
+    slope0 = (hy.sqrt_reg(h, dp0) - hy.sqrt_reg(-h, dp0)) / (2 * h)
+    assert slope0 == pytest.approx(dp0**-0.5, rel=1e-6)
+    # the slope is continuous (no kink): one-sided differences agree at small dp
+    for v in (0.0, 0.3 * dp0, dp0, 3 * dp0):
+        left = (hy.sqrt_reg(v, dp0) - hy.sqrt_reg(v - h, dp0)) / h
+        right = (hy.sqrt_reg(v + h, dp0) - hy.sqrt_reg(v, dp0)) / h
+        assert left == pytest.approx(right, rel=1e-4)
+    # converges to sqrt: relative error (1 + (dp0/dp)^2)^(-1/4) - 1
+    for m in (20.0, 100.0, 1000.0):
+        v = m * dp0
+        err = hy.sqrt_reg(v, dp0) / math.sqrt(v) - 1.0
+        assert err == pytest.approx((1 + m**-2) ** -0.25 - 1.0, rel=1e-9)
+        assert abs(err) < 0.26 / m**2 + 1e-15
+
+
+# ---------------------------------------------------------------- valve
+
+def test_flow_fully_open_valve_matches_rated_flow():
+    p = params(valve__c_leak=0.0)
+    cyl, sup = compile_hydraulic_params(p)
+    c = cyl[0]
+    q_rated, dp_r, dp0 = c.q_rated, c.dp_rated, c.dp0
+    pt = 1.0 * BAR
+    corr = lambda dp: (1.0 + (dp0 / dp) ** 2) ** -0.25  # noqa: E731  sqrt_reg / sqrt
+    for dp in (35.0 * BAR, 80.0 * BAR):
+        ps, p1, p2 = 150.0 * BAR, 150.0 * BAR - dp, pt + dp
+        qa, qb, qs, qt = hy.valve_flows(c, ps, pt, p1, p2, 1.0)
+        hand = q_rated * math.sqrt(dp / dp_r) * corr(dp)  # Q = Q_rated xv sqrt(dp/dp_rated)
+        assert qa == pytest.approx(hand, rel=1e-12)
+        assert qb == pytest.approx(hand, rel=1e-12)
+        assert qs == pytest.approx(qa) and qt == pytest.approx(qb)
+        # negative spool: P->B, A->T
+        p1n, p2n = pt + dp, ps - dp
+        qa, qb, qs, qt = hy.valve_flows(c, ps, pt, p1n, p2n, -1.0)
+        assert qa == pytest.approx(-hand, rel=1e-12)
+        assert qb == pytest.approx(-hand, rel=1e-12)
+    # at the rated drop (35 bar per land) and full opening: the rated flow (20 l/min)
+    qa = hy.valve_flows(c, 100 * BAR, pt, 65 * BAR, 36 * BAR, 1.0)[0]
+    assert qa == pytest.approx(20.0e-3 / 60.0, rel=1e-3)
+    # beyond full travel the flow does not grow
+    assert hy.valve_flows(c, 100 * BAR, pt, 65 * BAR, 36 * BAR, 1.3)[0] == qa
+
+
+def test_valve_flow_identity_and_leakage():
+    cyl, _ = compile_hydraulic_params(HydraulicSlaveParams())
+    c = cyl[1]
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        ps, pt = 200 * BAR, 1 * BAR
+        p1, p2 = rng.uniform(0.5, 210, 2) * BAR
+        xv = rng.uniform(-1.2, 1.2)
+        qa, qb, qs, qt = hy.valve_flows(c, ps, pt, p1, p2, xv)
+        assert qs - qt == pytest.approx(qa - qb, rel=1e-12, abs=1e-18)
+    # centred spool: only the laminar leakage c_leak * dp across each land
+    qa, qb, qs, qt = hy.valve_flows(c, 200 * BAR, 1 * BAR, 100 * BAR, 100 * BAR, 0.0)
+    assert qs == pytest.approx(c.c_leak * 2 * 100 * BAR)
+    assert qa == pytest.approx(c.c_leak * ((200 - 100) - (100 - 1)) * BAR)
+
+
+def test_spool_dynamics_saturation_and_bias():
+    p = HydraulicSlaveParams()
+    cyl, _ = compile_hydraulic_params(p)
+    c = cyl[0]
+    assert hy.valve_volts(c, 25.0) == 10.0 and hy.valve_volts(c, -25.0) == -10.0
+    # static gain: xv_ref = u / 10 V
+    assert hy.spool_rhs(c, 5.0, 0.5, 0.0) == (0.0, pytest.approx(0.0, abs=1e-9))
+    # step response of the 2nd-order spool: overshoot exp(-pi z / sqrt(1 - z^2))
+    xv, vv, dt, peak = 0.0, 0.0, 1e-6, 0.0
+    for _ in range(20000):
+        a1 = hy.spool_rhs(c, 1.0, xv, vv)
+        xv, vv = xv + dt * a1[0], vv + dt * a1[1]
+        peak = max(peak, xv)
+    z = c.zeta_v
+    assert peak / 0.1 - 1 == pytest.approx(math.exp(-math.pi * z / math.sqrt(1 - z * z)),
+                                          abs=2e-3)
+    pb = params(valve__xv_bias=0.02)
+    cb, _ = compile_hydraulic_params(pb)
+    assert hy.spool_rhs(cb[0], 0.0, 0.02, 0.0)[1] == pytest.approx(0.0, abs=1e-9)
+
+
+# ---------------------------------------------------------------- steady states
+
+def test_stall_force_at_relief_pressure():
+    """Fully open valve, piston locked: p1 -> ps, p2 -> pt, ps -> the relief setting
+    (plus its override for the leakage-reduced pump flow); force A1 p_s - A2 p_t."""
+    p = HydraulicSlaveParams()
+    cmd = (0.0, 10.0, 10.0)
+    Y, _, cyl, sup = simulate(p, TH0, cmd=cmd, T=1.0, dt=1e-4,
+                              lock=(True, True, True))
+    z = Y[6:6 + hy.N_Z]
+    s = sup[0]
+    pt = s.p_tank
+    ps = z[hy.Z_PS]
+    # hand: pump = relief + leakage of the two open valves (p1 = ps, p2 = pt)
+    leak = lambda q: sum(cyl[k].c_leak * 2 * (q - pt) for k in range(2))  # noqa: E731
+    ps_hand = steady_supply(cyl, sup, leak)
+    # hand value takes p1 = ps, p2 = pt exactly; the open lands' small drops shift it
+    assert ps == pytest.approx(ps_hand, rel=1e-4)
+    assert s.p_relief <= ps <= s.p_relief + p.supply.dp_override
+    for k in range(2):
+        c = cyl[k]
+        o = hy.Z_CYL * k
+        p1, p2 = z[o + hy.Z_P1], z[o + hy.Z_P2]
+        F = c.A1 * p1 - c.A2 * p2
+        # hand: the open land P->A (B->T) carries the leakage A->T (P->B), so p1 sits
+        # below ps (p2 above pt) by the orifice drop that passes it
+        q1 = lambda x: hy.orifice_flow(c, 1.0, ps - x) + c.c_leak * (ps - 2 * x + pt)  # noqa: E731
+        q2 = lambda x: hy.orifice_flow(c, 1.0, x - pt) - c.c_leak * (ps - 2 * x + pt)  # noqa: E731
+        p1_hand = brentq(q1, pt, ps)
+        p2_hand = brentq(q2, pt, ps)
+        assert p1 == pytest.approx(p1_hand, rel=1e-6)
+        assert p2 == pytest.approx(p2_hand, rel=1e-4)
+        assert F == pytest.approx(c.A1 * ps - c.A2 * pt, rel=0.02)
+        assert F == pytest.approx(c.A1 * s.p_relief - c.A2 * pt, rel=0.03)
+        assert F / 1e3 == pytest.approx(25.1, rel=0.03)  # kN at 200 bar
+
+
+def test_pressure_equilibrium_with_centred_spool():
+    """Spool centred, piston locked, leakage only: p1 = p2 = (ps + pt)/2."""
+    p = HydraulicSlaveParams()
+    cyl, sup = compile_hydraulic_params(p)
+    s = sup[0]
+    pt = s.p_tank
+    # centred: P->A and P->B each pass c_leak (ps - pm) = c_leak (ps - pt)/2
+    leak = lambda q: sum(cyl[k].c_leak * (q - pt) for k in range(2))  # noqa: E731
+    ps = steady_supply(cyl, sup, leak)
+    pm = 0.5 * (ps + pt)
+    # the right-hand side vanishes at the hand-computed equilibrium
+    z = np.zeros(hy.N_Z)
+    z[hy.Z_PS] = ps
+    for k in range(2):
+        z[hy.Z_CYL * k + hy.Z_P1] = pm
+        z[hy.Z_CYL * k + hy.Z_P2] = pm
+    dth, dom, dz = np.zeros(3), np.zeros(3), np.zeros(hy.N_Z)
+    hy.hydraulic_slave_rhs(cyl, sup, np.array(TH0), np.zeros(3), z, np.zeros(3),
+                           np.zeros(3), dth, dom, dz)
+    scale = s.p_relief * 1e-9
+    np.testing.assert_allclose(dz[[2, 3, 6, 7]], 0.0, atol=scale)
+    assert abs(dz[hy.Z_PS]) < 1e2  # Pa/s: brentq's residual over c_supply
+    # and it attracts: from the gravity-holding split it returns to pm
+    z0 = z.copy()
+    z0[2], z0[3], z0[6], z0[7] = 150 * BAR, 40 * BAR, 20 * BAR, 170 * BAR
+    Y, _, _, _ = simulate(p, TH0, T=2.0, dt=2e-4, lock=(True, True, True), z0=z0)
+    zf = Y[6:6 + hy.N_Z]
+    np.testing.assert_allclose(zf[[2, 3, 6, 7]], pm, rtol=1e-4)
+
+
+def hand_drift_speed(p, name, th, F_c_zero=True):
+    """Piston speed with the spool centred (leakage bridge, quasi-static):
+    ((A1 - A2)(ps + pt)/2 - F_g) / (B_p + (A1^2 + A2^2)/(2 c_leak))."""
+    cyl, sup = compile_hydraulic_params(p)
+    k = 0 if name == "link2" else 1
+    c = cyl[k]
+    pt = sup[0].p_tank
+    leak = lambda q: sum(cyl[i].c_leak * (q - pt) for i in range(2))  # noqa: E731
+    ps = steady_supply(cyl, sup, leak)
+    r = moment_arm(c.a, c.b, c.phi0, th)
+    Fg = gravity_torque(c.g_amp, c.g_phase, th) / r
+    Bh = c.B_p + (c.A1**2 + c.A2**2) / (2 * c.c_leak)
+    return ((c.A1 - c.A2) * 0.5 * (ps + pt) - Fg) / Bh, r
+
+
+def test_centred_valve_holds_load_apart_from_leakage_drift():
+    """A centred valve holds the links against gravity; the only motion is the leakage
+    drift, bounded by (and without Coulomb friction equal to) the hand value. The
+    differential areas make a centred, symmetric-leakage valve push the rod out."""
+    for F_c, rtol in ((0.0, 0.03), (None, None)):
+        p = params(cylinder__F_c=F_c) if F_c is not None else HydraulicSlaveParams()
+        Y, _, cyl, _ = simulate(p, TH0, T=1.5, dt=5e-4)
+        for k, name in ((0, "link2"), (1, "end_effector")):
+            th, om = Y[1 + k], Y[4 + k]
+            v_hand, r = hand_drift_speed(p, name, th)
+            v = r * om
+            assert v > 0.0
+            assert abs(th - TH0[1 + k]) < math.radians(6.0)  # bounded: < 6 deg in 1.5 s
+            if rtol is not None:
+                assert v == pytest.approx(v_hand, rel=rtol)
+            else:
+                assert v <= v_hand * 1.01
+    # with no leakage the centred valve locks the joint (only oil compliance moves it)
+    p = params(valve__c_leak=0.0)
+    Y, _, _, _ = simulate(p, TH0, T=0.5, dt=2e-4)
+    assert abs(Y[1] - TH0[1]) < math.radians(0.5) and abs(Y[4]) < 1e-3
+
+
+# ---------------------------------------------------------------- signs
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_positive_command_extends_cylinder_and_moves_joint_positively(sign):
+    p = HydraulicSlaveParams()
+    u = 3.0 * sign
+    Y, _, cyl, _ = simulate(p, TH0, cmd=(0.0, u, u), T=0.2, dt=1e-4)
+    x0 = hy.piston_positions(cyl, np.array(TH0))
+    x1 = hy.piston_positions(cyl, Y[0:3])
+    assert np.all(sign * (x1 - x0) > 1e-3)
+    assert np.all(sign * (Y[1:3] - np.array(TH0[1:])) > 0.01)
+    assert np.all(sign * Y[4:6] > 0.0)
+    # spools follow the command: xv = u / 10 V
+    np.testing.assert_allclose(hy.spool_positions(Y[6:6 + hy.N_Z]), u / 10.0, rtol=1e-3)
+    np.testing.assert_allclose(hy.valve_command_volts(cyl, np.array([0.0, u, u])), u)
+
+
+def test_base_motor_limits_and_sign():
+    cyl, sup = compile_hydraulic_params(HydraulicSlaveParams())
+    s = sup[0]
+    ng, eta = s.n_gear, s.eta_gear
+    assert hy.base_motor_torque(s, 5.0, 0.0) == pytest.approx(eta * ng * 5.0)
+    assert hy.base_motor_torque(s, 50.0, 0.0) == pytest.approx(eta * ng * s.T_motor_max)
+    om_max = s.w_motor_max / ng
+    om_knee = s.w_motor_knee / ng
+    # flat up to the knee (rated speed), then linear to zero at the maximum speed
+    assert hy.base_motor_torque(s, 50.0, 0.9 * om_knee) == pytest.approx(
+        eta * ng * s.T_motor_max)
+    assert hy.base_motor_torque(s, 50.0, 0.5 * (om_knee + om_max)) == pytest.approx(
+        0.5 * eta * ng * s.T_motor_max)
+    assert hy.base_motor_torque(s, 50.0, 1.2 * om_max) == 0.0
+    # braking against the motion is not speed limited
+    assert hy.base_motor_torque(s, -5.0, 0.9 * om_max) == pytest.approx(-eta * ng * 5.0)
+    # steady speed under a torque command: eta n T = D om + T_c tanh(om/om_c)
+    T = 5.0
+    Y, _, _, _ = simulate(HydraulicSlaveParams(), TH0, cmd=(T, 0.0, 0.0), T=1.5,
+                          dt=1e-3, lock=(False, True, True))
+    D = s.B_out + ng**2 * s.B_motor
+    assert Y[3] == pytest.approx((eta * ng * T - s.T_c_out) / D, rel=2e-3)
+
+
+# ---------------------------------------------------------------- conservation
+
+def test_chamber_mass_balance():
+    """Integrated valve (+ make-up) flow = swept volume change + compressed volume."""
+    p = HydraulicSlaveParams()
+    Y, _, cyl, _ = simulate(p, TH0, cmd=(0.0, 4.0, -6.0), T=0.3, dt=1e-4)
+    ex = Y[6 + hy.N_Z:]
+    x0 = hy.piston_positions(cyl, np.array(TH0))
+    x1 = hy.piston_positions(cyl, Y[0:3])
+    for k in range(2):
+        c = cyl[k]
+        dx = x1[k] - x0[k]
+        assert abs(dx) > 5e-3  # the piston really moved
+        e = 6 * k
+        vol1 = c.A1 * dx + ex[e + 2]
+        vol2 = -c.A2 * dx + ex[e + 3]
+        assert ex[e + 0] == pytest.approx(vol1, rel=1e-6, abs=1e-12)
+        assert ex[e + 1] == pytest.approx(vol2, rel=1e-6, abs=1e-12)
+        # and the compressibility term is a small part of it
+        assert abs(ex[e + 2]) < 0.1 * abs(c.A1 * dx)
+
+
+def test_valve_creates_no_energy():
+    """Hydraulic power into the valves >= mechanical power of the pistons, per sample
+    (orifices and leakage only dissipate) and over a run against a load."""
+    p = HydraulicSlaveParams()
+    cyl, sup = compile_hydraulic_params(p)
+    s = sup[0]
+    Y, samples, _, _ = simulate(p, TH0, cmd=(0.0, 6.0, -8.0), tau_e=(0.0, 150.0, -100.0),
+                                T=0.4, dt=1e-4, every=10)
+    for Ys in samples:
+        z = Ys[6:6 + hy.N_Z]
+        ps = z[hy.Z_PS]
+        for k in range(2):
+            o = hy.Z_CYL * k
+            p1, p2 = z[o + hy.Z_P1], z[o + hy.Z_P2]
+            qa, qb, qs, qt = hy.valve_flows(cyl[k], ps, s.p_tank, p1, p2, z[o])
+            assert ps * qs - s.p_tank * qt - (p1 * qa - p2 * qb) >= -1e-9
+    ex = Y[6 + hy.N_Z:]
+    for k in range(2):
+        e_in, e_mech = ex[6 * k + 4], ex[6 * k + 5]
+        assert e_mech > 10.0  # J: the piston did work
+        assert e_in >= e_mech
+
+
+# ---------------------------------------------------------------- linkage
+
+def test_moment_arm_is_derivative_of_length():
+    g = HydraulicSlaveParams().link2.linkage
+    h = 1e-6
+    for th in np.linspace(0.0, 0.5 * math.pi, 19):
+        dL = (cylinder_length(g.a, g.b, g.phi0, th + h)
+              - cylinder_length(g.a, g.b, g.phi0, th - h)) / (2 * h)
+        assert moment_arm(g.a, g.b, g.phi0, th) == pytest.approx(dL, rel=1e-7)
+        dr = (moment_arm(g.a, g.b, g.phi0, th + h)
+              - moment_arm(g.a, g.b, g.phi0, th - h)) / (2 * h)
+        assert moment_arm_slope(g.a, g.b, g.phi0, th) == pytest.approx(dr, rel=1e-6,
+                                                                       abs=1e-9)
+        L = cylinder_length(g.a, g.b, g.phi0, th)
+        assert joint_angle_at_length(g.a, g.b, g.phi0, L) == pytest.approx(th, abs=1e-9)
+
+
+def test_stroke_covers_zero_to_ninety_degrees_with_margin():
+    for name in ("link2", "end_effector"):
+        jp = getattr(HydraulicSlaveParams(), name)
+        g, stroke = jp.linkage, jp.cylinder.stroke
+        x = lambda th: cylinder_length(g.a, g.b, g.phi0, th) - g.L0  # noqa: E731
+        assert x(0.0) >= 0.010
+        assert x(0.5 * math.pi) <= stroke - 0.010
+        ths = np.linspace(0, 0.5 * math.pi, 91)
+        r = np.array([moment_arm(g.a, g.b, g.phi0, t) for t in ths])
+        assert np.all(r > 0.05)  # positive: extension turns the joint positively
+
+
+def test_gravity_torques_eq_3_4():
+    p = HydraulicSlaveParams()
+    cyl, _ = compile_hydraulic_params(p)
+    l2, ee = p.link2.link, p.end_effector.link
+    for th in (0.0, 0.4, 1.2):
+        assert gravity_torque(cyl[0].g_amp, cyl[0].g_phase, th) == pytest.approx(
+            l2.M * l2.L * 9.81 * math.cos(th))
+        assert gravity_torque(cyl[1].g_amp, cyl[1].g_phase, th) == pytest.approx(
+            0.5 * ee.M * ee.L * 9.81 * math.sin(th), abs=1e-9)
+
+
+# ---------------------------------------------------------------- Table 2
+
+@pytest.mark.parametrize("j", range(3))
+def test_linearised_model_matches_table_2(j):
+    J, D = linearised_joint(HydraulicSlaveParams(), JOINTS[j])
+    assert J == pytest.approx(TABLE2_J_S[j], rel=TABLE2_RTOL)
+    assert D == pytest.approx(TABLE2_D_S[j], rel=TABLE2_RTOL)
+
+
+def test_linearised_damping_matches_simulated_velocity_gain():
+    """A13's D predicts the simulated force-to-speed ratio with the spool centred:
+    an extra joint torque dT changes the steady drift rate by dT / D."""
+    p = params(cylinder__F_c=0.0)
+    J, D = linearised_joint(p, "end_effector")
+    runs = []
+    for te in (0.0, -400.0):
+        Y, _, _, _ = simulate(p, TH0, tau_e=(0.0, 0.0, te), T=1.5, dt=5e-4)
+        runs.append(Y[5])
+    assert (runs[1] - runs[0]) == pytest.approx(400.0 / D, rel=0.05)

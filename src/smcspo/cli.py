@@ -15,6 +15,7 @@ from smcspo.errors import SmcspoError
 
 def build_parser() -> argparse.ArgumentParser:
     from smcspo import gains, identify
+    from smcspo.experiments import reproduce
     from smcspo.sim import cli as sim_cli
 
     parser = argparse.ArgumentParser(
@@ -25,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim_cli.add_cli(sub)
     gains.add_cli(sub)
     identify.add_cli(sub)
+    reproduce.add_cli(sub)
     return parser
 
 

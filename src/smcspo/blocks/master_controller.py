@@ -20,9 +20,9 @@ from numba import njit
 def impedance_accel(J_d, B_d, K_d, k_f, th_ref, th_hat, om_hat, tau_h_hat, tau_e_hat):
     """Acceleration the target impedance prescribes (eq. 40 solved for ``th''``) [rad/s^2].
 
-    Eq. 44-46 use it as the slave's ``x_d''``; the loop sends instead the master SPO's
-    ``xhat2'`` (eq. 10), which equals it minus ``k2 sat(x1tilde_m)``: the derivative of
-    the ``x_d' = xhat2_m`` that the slave tracks (see :mod:`smcspo.sim.loop`).
+    Eq. 44-46 use it as the slave's ``x_d''``; the loop builds the slave's reference from
+    the master SPO's own rates instead (:mod:`smcspo.blocks.reference`), whose
+    ``xhat2_m' = impedance_accel - k2 sat(x1tilde_m)`` on the master's model.
     """
     return (tau_h_hat - k_f * tau_e_hat - B_d * om_hat - K_d * (th_hat - th_ref)) / J_d
 

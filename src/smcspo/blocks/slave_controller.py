@@ -1,7 +1,9 @@
 """Slave controller: SMCSPO tracking the master (eq. 19-27, 42-47).
 
-The desired trajectory is the master's: ``x_d = th_m_hat``, ``x_d' = th_m_hat'`` and
-``x_d''`` from the impedance model (eq. 40). With ``ehat = xhat1 - x_d`` and its
+The desired trajectory ``(x_d, x_d', x_d'')`` follows the master; eq. 42-46 take the
+master's estimates and the impedance model's acceleration (eq. 40), here it is a
+reference state with exact rates built from the master SPO (:mod:`smcspo.blocks.reference`,
+which says why). With ``ehat = xhat1 - x_d`` and its
 derivative taken along the observer, ``ehat' = xhat2 - k1 sat(x1tilde) - x_d'``, the
 estimated sliding variable is ``shat = ehat' + c ehat`` (eq. 22, 42), and
 
@@ -12,7 +14,8 @@ estimated sliding variable is ``shat = ehat' + c ehat`` (eq. 22, 42), and
 Deviations from the printed paper, following its own derivation:
 
 - eq. 46 as printed flips the sign of the impedance term against eq. 26 and eq. 40;
-  here ``x_d''`` enters with the sign of eq. 26;
+  here ``x_d''`` enters with the sign of eq. 26 (eq. 44 is ``shat'`` with ``x_d''``
+  substituted);
 - eq. 47 as printed, ``u_s = J_s ubar_s + B_s th_s'``, drops the ``alpha3`` that eq. 8
   puts in front of ``ubar``; here ``u = J alpha3 ubar + ...`` inverts eq. 8 exactly;
 - the ``x1tilde`` term of eq. 26 assumes the observer inside its boundary layer. It

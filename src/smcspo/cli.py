@@ -17,6 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
     from smcspo import gains, identify
     from smcspo.experiments import reproduce
     from smcspo.sim import cli as sim_cli
+    from smcspo.sweep import cli as sweep_cli
 
     parser = argparse.ArgumentParser(
         prog="smcspo",
@@ -27,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     gains.add_cli(sub)
     identify.add_cli(sub)
     reproduce.add_cli(sub)
+    sweep_cli.add_cli(sub)
     return parser
 
 

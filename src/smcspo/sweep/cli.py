@@ -1,0 +1,52 @@
+"""``smcspo sweep SWEEP.toml [--out DIR] [--workers N] [--scheduler ADDRESS]``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from smcspo.sweep.run import Sweep
+    from smcspo.sweep.spec import load_spec
+
+    spec = load_spec(args.sweep)
+    out = Path(args.out) if args.out else Path("runs") / f"sweep_{spec.name}"
+    sw = Sweep(spec, out=out, workers=args.workers, scheduler=args.scheduler,
+               progress=not args.quiet)
+    where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{sw.workers} worker(s)"
+    print(f"sweep {spec.name!r}: {spec.n_runs} runs of {spec.base!r} on {where} -> {out}/",
+          file=sys.stderr)
+    table = sw.run()
+    s = sw.stats
+    rate = f", {s['runs_per_s']:.1f} runs/s" if s.get("runs_per_s") else ""
+    n_div = int(table["diverged"].sum())
+    print(f"{len(table)} runs ({s['runs_done_now']} now, {s['wall_time_s']:.1f} s{rate}); "
+          f"{n_div} diverged; wrote {out}/runs.parquet, summary.json, figures/", file=sys.stderr)
+    return 0
+
+
+def _sweeps(args: argparse.Namespace) -> int:
+    from smcspo.sweep.spec import list_builtin_sweeps, load_spec
+
+    for name in list_builtin_sweeps():
+        spec = load_spec(name)
+        print(f"{name:32s} {spec.n_runs:6d} runs  {spec.description}")
+    return 0
+
+
+def add_cli(sub) -> None:
+    p = sub.add_parser("sweep", help="run a parameter sweep (grid or Monte Carlo)",
+                       description="Run every run of a sweep file; rows go to DIR/runs.parquet "
+                                   "as they finish, then DIR/summary.json and DIR/figures/. "
+                                   "Run the same command again to resume an interrupted sweep.")
+    p.add_argument("sweep", help="a sweep .toml file or a built-in sweep (see 'smcspo sweeps')")
+    p.add_argument("--out", help="output folder (default runs/sweep_<name>)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask cluster, e.g. tcp://host:8786 (needs smcspo[dask])")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=_sweep)
+    q = sub.add_parser("sweeps", help="list the built-in example sweeps")
+    q.set_defaults(handler=_sweeps)

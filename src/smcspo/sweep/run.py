@@ -1,0 +1,339 @@
+"""Running a sweep: chunks of runs on local processes or a Dask cluster, rows flushed
+as chunks finish, resumable.
+
+Output folder ``DIR``:
+
+- ``sweep.json``: the sweep and its fingerprint (a folder is never resumed with a
+  different sweep);
+- ``parts/part-<first run_id>-<n>.parquet``: one file per finished chunk, each written
+  whole or not at all (write, then rename);
+- ``runs.parquet``: all rows sorted by ``run_id`` (the parts are merged into it and
+  removed at the end);
+- ``summary.json`` and ``figures/*.png`` (:mod:`smcspo.sweep.report`).
+
+Resuming: the runs already in ``runs.parquet`` or in a part are skipped, the others are
+chunked again. A kill loses at most the chunks in flight, which are redone; since a
+run's values and its simulation depend only on ``(seed, run_id)``, the final table is
+the one an uninterrupted sweep writes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from smcspo.config import load_scenario
+from smcspo.errors import ScenarioError
+from smcspo.io import write_json, write_table
+from smcspo.sweep.spec import Grid, SweepSpec, grid_points, load_spec, spec_from_dict
+from smcspo.sweep.worker import TAIL_COLUMNS, run_chunk, warm_up
+
+PARTS = "parts"
+#: Largest number of runs per task: enough to amortise the per-task overhead
+#: (pickling, scheduling: ~1 ms) against ~0.1 s per 30 s run, small enough to flush often.
+MAX_CHUNK = 64
+
+
+class Sweep:
+    """A parameter sweep over a base scenario (see :mod:`smcspo.sweep.spec`).
+
+    Parameters
+    ----------
+    spec : SweepSpec, str, Path or mapping
+        A parsed sweep, a sweep file (or built-in sweep name) or the file's content as a dict.
+    out : str or Path, optional
+        Output folder; rows are flushed there as they finish and a later call with the
+        same folder resumes. ``None``: nothing is written, nothing resumes.
+    workers : int, optional
+        Local worker processes (default: all cores, ``os.cpu_count()``); 1 runs in this
+        process. Ignored with ``scheduler``.
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler address (``"tcp://host:8786"``) or a client: run the chunks on
+        that cluster instead (needs the ``dask`` extra).
+    progress : bool
+        Draw a progress bar on stderr.
+
+    Examples
+    --------
+    >>> sw = Sweep({"base": "examples/free-motion", "runs": 4, "set": {"duration_s": 1.0},
+    ...             "vary": {"mismatch.slave_inertia": {"dist": "uniform", "low": 0.5, "high": 2}}})
+    >>> df = sw.run()          # doctest: +SKIP
+    """
+
+    def __init__(self, spec: SweepSpec | str | Path | Mapping[str, Any], *,
+                 out: str | Path | None = None, workers: int | None = None,
+                 scheduler: Any = None, progress: bool = False):
+        if isinstance(spec, SweepSpec):
+            self.spec = spec
+        elif isinstance(spec, Mapping):
+            self.spec = spec_from_dict(spec)
+        else:
+            self.spec = load_spec(spec)
+        self.out = None if out is None else Path(out)
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self.scheduler = scheduler
+        self.progress = progress
+        self.stats: dict[str, Any] = {}
+        self._check()
+
+    # ----------------------------------------------------------------- checking
+
+    def _check(self) -> None:
+        """Load the base and validate the first run of every grid point (cheap: ~1 ms
+        each), so that a bad key or value is reported before anything runs, naming the
+        sweep file and its key."""
+        spec = self.spec
+        try:
+            self.base = load_scenario(spec.base)
+        except ScenarioError as exc:
+            raise ScenarioError(spec.file, "base", f"{spec.base!r}: {exc}") from None
+        # keys first: a path the schema does not have is fatal whatever the value
+        import copy
+
+        from smcspo.config.loader import apply_overrides
+
+        for section, keys in (("set", spec.fixed), ("vary", spec.vary)):
+            for k in keys:
+                try:
+                    apply_overrides(copy.deepcopy(self.base.raw), {k: 0.0})
+                except ScenarioError as exc:
+                    raise ScenarioError(spec.file, f'{section}."{k}"', exc.message) from None
+        # values: every grid point with the random fields at their centre; a single
+        # random draw the schema refuses is recorded per run instead (status "invalid")
+        centre = {k: v.centre() for k, v in spec.vary.items() if not isinstance(v, Grid)}
+        for point in grid_points(spec)[:1000]:
+            try:
+                load_scenario(spec.base, overrides=spec.overrides({**point, **centre}))
+            except ScenarioError as exc:
+                if exc.file != "<override>":
+                    raise
+                key = _owner_key(spec, exc.key) or exc.key
+                section = "set" if key in spec.fixed else "vary"
+                raise ScenarioError(spec.file, f'{section}."{key}"', exc.message) from None
+
+    # ------------------------------------------------------------------ running
+
+    def plan(self) -> pd.DataFrame:
+        """The runs of the sweep (``run_id`` and the varied values), without running them."""
+        rows = [{"run_id": i, **v} for i, v in self.spec.expand()]
+        return pd.DataFrame(rows)
+
+    def run(self, *, on_chunk: Callable[[list[dict]], None] | None = None) -> pd.DataFrame:
+        """Run the sweep (or the runs a previous, interrupted call left) and return the
+        table: one row per run, sorted by ``run_id``.
+
+        ``on_chunk(rows)`` is called after each chunk is flushed (for progress hooks and
+        tests); an exception raised there stops the sweep like a kill, the flushed rows
+        kept.
+        """
+        spec = self.spec
+        t0 = time.perf_counter()
+        done_rows = self._prepare_out()
+        done = {int(i) for i in done_rows["run_id"]} if len(done_rows) else set()
+        todo = [(i, spec.run_values(i)) for i in range(spec.n_runs) if i not in done]
+        collected: list[pd.DataFrame] = [done_rows] if len(done_rows) else []
+        bar = _Progress(spec.n_runs, len(done), self.progress)
+
+        def sink(rows: list[dict]) -> None:
+            df = pd.DataFrame(rows)
+            if self.out is not None:
+                first = int(df["run_id"].min())
+                write_table(self.out / PARTS / f"part-{first:09d}-{len(df)}.parquet", df)
+            collected.append(df)
+            bar.advance(len(rows))
+            if on_chunk is not None:
+                on_chunk(rows)
+
+        n_new = len(todo)
+        if todo:
+            chunks = list(_chunks(todo, self._chunk_size(len(todo))))
+            raw = self.base.raw
+            base_dir = str(Path(self.base.source_file).parent)
+            args = (raw, self.base.source_file, base_dir, dict(spec.fixed))
+            if self.scheduler is not None:
+                _run_dask(self.scheduler, args, chunks, sink)
+            elif self.workers == 1 or len(chunks) == 1:
+                for chunk in chunks:
+                    sink(run_chunk(*args, chunk))
+            else:
+                _run_local(min(self.workers, len(chunks)), args, chunks, sink)
+        bar.close()
+        table = merge_rows(collected, spec)
+        wall = time.perf_counter() - t0
+        self.stats = {"wall_time_s": wall, "runs_done_now": n_new,
+                      "runs_per_s": n_new / wall if n_new and wall > 0 else None,
+                      "workers": "dask" if self.scheduler is not None else self.workers}
+        if self.out is not None:
+            write_table(self.out / "runs.parquet", table)
+            for p in (self.out / PARTS).glob("*part*"):
+                p.unlink(missing_ok=True)
+            if (self.out / PARTS).is_dir() and not any((self.out / PARTS).iterdir()):
+                (self.out / PARTS).rmdir()
+            from smcspo.sweep.report import write_report
+
+            write_report(table, spec, self.out, self.stats)
+        return table
+
+    def _chunk_size(self, n: int) -> int:
+        if self.spec.chunk_size:
+            return self.spec.chunk_size
+        # about 8 tasks per worker: balance the load, flush often, amortise overhead
+        return max(1, min(MAX_CHUNK, math.ceil(n / (8 * self.workers))))
+
+    def _prepare_out(self) -> pd.DataFrame:
+        """Create or check the output folder; return the rows already done there."""
+        if self.out is None:
+            return pd.DataFrame()
+        spec = self.spec
+        meta_path = self.out / "sweep.json"
+        fp = spec.fingerprint()
+        if meta_path.is_file():
+            import json
+
+            old = json.loads(meta_path.read_text()).get("fingerprint")
+            if old != fp:
+                raise ScenarioError(spec.file, "", f"{self.out} holds the rows of a different "
+                                    "sweep (other base, seed, runs, [set] or [vary]); give "
+                                    "another --out or remove that folder")
+        else:
+            write_json(meta_path, {"name": spec.name, "file": spec.file, "base": spec.base,
+                                   "fingerprint": fp, "n_runs": spec.n_runs})
+        frames = []
+        if (self.out / "runs.parquet").is_file():
+            frames.append(pd.read_parquet(self.out / "runs.parquet"))
+        for p in sorted((self.out / PARTS).glob("part-*.parquet")):
+            frames.append(pd.read_parquet(p))
+        if not frames:
+            return pd.DataFrame()
+        df = pd.concat(frames, ignore_index=True).drop_duplicates("run_id", keep="first")
+        return df[df["run_id"] < spec.n_runs]
+
+
+def _owner_key(spec: SweepSpec, key: str) -> str | None:
+    """The ``[set]``/``[vary]`` key an override error's dotted key comes from."""
+    norm = key.replace("[", ".").replace("]", "")
+    for k in list(spec.vary) + list(spec.fixed):
+        if norm == k or norm.startswith(k + ".") or k.startswith(norm + "."):
+            return k
+    return None
+
+
+def _chunks(items: Sequence, size: int) -> Iterable[list]:
+    for i in range(0, len(items), size):
+        yield list(items[i: i + size])
+
+
+def _run_local(workers: int, args: tuple, chunks: list[list], sink) -> None:
+    """Chunks on a process pool, each worker warmed once (Numba's cache loaded)."""
+    with ProcessPoolExecutor(max_workers=workers, initializer=warm_up) as pool:
+        pending = {pool.submit(run_chunk, *args, c) for c in chunks}
+        try:
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    sink(fut.result())
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def _run_dask(scheduler: Any, args: tuple, chunks: list[list], sink) -> None:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:  # pragma: no cover - depends on the install
+        raise ScenarioError("<--scheduler>", "scheduler", "the Dask path needs the 'dask' "
+                            "extra: pip install 'smcspo[dask]'") from None
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler) if own else scheduler
+    try:
+        futures = [client.submit(run_chunk, *args, c, pure=False) for c in chunks]
+        try:
+            for fut in as_completed(futures):
+                sink(fut.result())
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        if own:
+            client.close()
+
+
+def merge_rows(frames: list[pd.DataFrame], spec: SweepSpec) -> pd.DataFrame:
+    """One table from rows gathered in any order and chunking: sorted by ``run_id``,
+    columns ``run_id``, varied fields (file order), metrics, then :data:`TAIL_COLUMNS`,
+    with dtypes that do not depend on how the rows were chunked."""
+    frames = [f for f in frames if len(f)]
+    if not frames:
+        return pd.DataFrame(columns=["run_id", *spec.vary, *TAIL_COLUMNS])
+    df = pd.concat(frames, ignore_index=True).drop_duplicates("run_id", keep="first")
+    df = df.sort_values("run_id", kind="stable").reset_index(drop=True)
+    varied = list(spec.vary)
+    tail = list(TAIL_COLUMNS)
+    # order of appearance is the summary's order (stable sort keeps it within a joint)
+    metrics = sorted((c for c in df.columns if c not in varied and c not in tail and c != "run_id"),
+                     key=_joint_index)
+    df = df.reindex(columns=["run_id", *varied, *metrics, *tail])
+    df["run_id"] = df["run_id"].astype("int64")
+    for c in metrics + ["divergence_time_s"]:
+        df[c] = df[c].astype("float64")
+    df["diverged"] = df["diverged"].astype(bool)
+    for c in ("divergence_joint", "divergence_signal", "status", "error"):
+        df[c] = df[c].fillna("").astype(str)
+    for k, v in spec.vary.items():
+        vals = v.values if isinstance(v, Grid) else (0.0,)
+        if all(isinstance(x, bool) for x in vals):
+            df[k] = df[k].astype(bool)
+        elif all(isinstance(x, int) and not isinstance(x, bool) for x in vals):
+            df[k] = df[k].astype("int64")
+        elif all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in vals):
+            df[k] = df[k].astype("float64")
+    return df
+
+
+def _joint_index(col: str) -> int:
+    from smcspo.sim.params import JOINTS
+
+    joint = col.split(".", 1)[0]
+    return JOINTS.index(joint) if joint in JOINTS else len(JOINTS)
+
+
+class _Progress:
+    """A one-line progress bar on stderr (runs done, runs/s, time left)."""
+
+    def __init__(self, total: int, done: int, enabled: bool, clock=time.perf_counter):
+        self.total, self.done, self.enabled, self.clock = total, done, enabled, clock
+        self.start_done = done
+        self.t0 = clock()
+        self._last = -1.0
+        if enabled and done:
+            print(f"resuming: {done}/{total} runs already done", file=sys.stderr)
+
+    def advance(self, n: int) -> None:
+        self.done += n
+        if not self.enabled:
+            return
+        now = self.clock()
+        if now - self._last < 0.2 and self.done < self.total:
+            return
+        self._last = now
+        rate = (self.done - self.start_done) / max(now - self.t0, 1e-9)
+        left = (self.total - self.done) / rate if rate > 0 else math.inf
+        width = 30
+        fill = int(width * self.done / max(self.total, 1))
+        eta = f"{left:5.0f} s left" if math.isfinite(left) else ""
+        print(f"\r[{'#' * fill}{' ' * (width - fill)}] {self.done}/{self.total} runs "
+              f"{rate:6.1f} runs/s {eta}", end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.enabled and self._last >= 0:
+            print(file=sys.stderr)

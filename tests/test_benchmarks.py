@@ -1,0 +1,100 @@
+"""The benchmark's agreement check: every alternative engine reproduces smcspo's
+trajectories within its stated tolerance, and a deliberately wrong one is caught.
+No timing is asserted here."""
+
+from __future__ import annotations
+
+import pytest
+
+import smcspo
+from smcspo.sim.compile import compile_scenario
+
+from benchmarks import engines
+from benchmarks.agreement import SAME_DISCRETISATION, TOLERANCES, check_agreement, reference_log
+from benchmarks.engines import ENGINES, problem_from_compiled
+
+N_STEPS = 300  # 0.3 s: the end effector is moving fast, the 2nd link is in contact
+SHORT = {
+    "duration_s": 0.3,
+    "operator.moves.0.times_s": [0.0, 0.3],
+    "operator.moves.0.angles_deg": [0.0, 20.0],
+    # the paper's sensor model: quantised, noisy measurements
+    "sensors.noise_std_deg": 0.009,
+    "sensors.resolution_deg": 0.00275,
+}
+
+
+def scenario(kind: str):
+    ov = dict(SHORT)
+    ov["controller.kind"] = kind
+    ov["controller.pid.bandwidth"] = 13.0
+    return smcspo.load_scenario("examples/free-motion", overrides=ov)
+
+
+def contact_scenario():
+    return smcspo.load_scenario("examples/contact-link2", overrides={
+        "duration_s": 0.3, "environment.obstacles.0.position_deg": 20.05,
+        "operator.moves.0.times_s": [0.0, 0.3], "operator.moves.0.angles_deg": [20.0, 21.0]})
+
+
+CASES = {"smcspo": lambda: scenario("smcspo"), "pid": lambda: scenario("pid"),
+         "contact": contact_scenario}
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def case(request):
+    sc = CASES[request.param]()
+    result = smcspo.simulate(sc)
+    assert result.divergence is None
+    c = compile_scenario(sc)
+    return c, reference_log(result, N_STEPS)
+
+
+@pytest.mark.parametrize("engine", list(ENGINES))
+def test_alternatives_agree_with_smcspo(case, engine):
+    c, ref = case
+    log = ENGINES[engine](problem_from_compiled(c), N_STEPS)
+    agr = check_agreement(ref, log, TOLERANCES[engine])
+    assert agr.ok, str(agr)
+
+
+def test_contact_case_touches_the_obstacle():
+    result = smcspo.simulate(contact_scenario())
+    assert abs(result.signal("tau_e", "link2")).max() > 10.0
+
+
+@pytest.mark.parametrize("engine", ["python", "scipy"])
+@pytest.mark.parametrize("alter", [{"B_s_true": 1.1}, {"J_m_true": 0.9}, {"alpha3_s": 1.05}])
+def test_a_wrong_alternative_fails_the_check(case, engine, alter):
+    c, ref = case
+    log = ENGINES[engine](problem_from_compiled(c, **alter), N_STEPS)
+    agr = check_agreement(ref, log, TOLERANCES[engine])
+    assert not agr.ok, f"{engine} with {alter} passed: {agr}"
+
+
+def spo_rk4_held(args, xh, y, u, dt):
+    """The observer step smcspo used before ca8b2dc: one RK4 step with ``y`` held."""
+    f = engines.spo_f
+    a = f(*args, *xh, y, u)
+    b = f(*args, *[v + 0.5 * dt * d for v, d in zip(xh, a)], y, u)
+    c = f(*args, *[v + 0.5 * dt * d for v, d in zip(xh, b)], y, u)
+    d = f(*args, *[v + dt * k for v, k in zip(xh, c)], y, u)
+    return [v + dt / 6.0 * (p + 2 * q + 2 * r + s) for v, p, q, r, s in zip(xh, a, b, c, d)]
+
+
+@pytest.mark.parametrize("engine", ["python", "scipy"])
+def test_an_alternative_with_the_former_observer_step_fails_the_check(case, engine, monkeypatch):
+    c, ref = case
+    monkeypatch.setattr(engines, "spo_step", spo_rk4_held)
+    log = ENGINES[engine](problem_from_compiled(c), N_STEPS)
+    agr = check_agreement(ref, log, TOLERANCES[engine])
+    assert not agr.ok, f"{engine} with the RK4 observer passed: {agr}"
+
+
+def test_check_refuses_short_or_nonfinite_logs(case):
+    _, ref = case
+    assert not check_agreement(ref, ref[:-1], SAME_DISCRETISATION).ok
+    bad = ref.copy()
+    bad[5, 0, 0] = float("nan")
+    assert not check_agreement(ref, bad, SAME_DISCRETISATION).ok
+    assert check_agreement(ref, ref.copy(), SAME_DISCRETISATION).ok

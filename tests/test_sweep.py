@@ -1,0 +1,214 @@
+"""Sweeps: expansion, seeded draws, resume after an interruption, divergent and invalid
+runs recorded, Dask path = local path, bad sweep files refused with file and key."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from smcspo.cli import main
+from smcspo.errors import ScenarioError
+from smcspo.sweep import Sweep, spec_from_dict
+from smcspo.sweep.spec import Grid, Random, grid_points, list_builtin_sweeps, load_spec
+
+#: A 1 s run with a 20 deg end-effector move: every test sim is short.
+SHORT = {
+    "duration_s": 1.0,
+    "operator.moves.0.times_s": [0.0, 0.1, 0.5, 0.9, 1.0],
+    "operator.moves.0.angles_deg": [0.0, 0.0, 20.0, 0.0, 0.0],
+}
+BASE = "examples/free-motion"
+
+
+def sweep_dict(**kw):
+    d = {"base": BASE, "runs": 3, "seed": 7, "set": dict(SHORT), "vary": {
+        "mismatch.slave_inertia": {"dist": "uniform", "low": 0.8, "high": 1.25},
+        "mismatch.slave_damping": {"values": [0.9, 1.1]},
+    }}
+    d.update(kw)
+    return d
+
+
+# ------------------------------------------------------------------- expansion
+
+
+def test_grid_sizes_and_order():
+    vary = {"a.x": {"values": [1, 2]}, "b.y": {"values": [10.0, 20.0, 30.0]}}
+    pure = spec_from_dict({"base": BASE, "runs": 50, "vary": vary})
+    assert pure.n_runs == 6  # a pure grid ignores runs
+    assert [pure.run_values(i) for i in range(6)] == grid_points(pure)
+    assert pure.run_values(1) == {"a.x": 1, "b.y": 20.0}  # last field fastest
+    both = spec_from_dict({"base": BASE, "runs": 4, "vary": {
+        **vary, "c.z": {"dist": "normal", "mean": 1.0, "std": 0.1}}})
+    assert both.n_runs == 24  # every grid point gets `runs` draws
+    points = {(v["a.x"], v["b.y"]) for _, v in both.expand()}
+    assert len(points) == 6
+    rand = spec_from_dict({"base": BASE, "runs": 5, "vary": {
+        "c.z": {"dist": "log-uniform", "low": 0.5, "high": 2.0}}})
+    assert rand.n_runs == 5 and rand.n_grid == 1
+
+
+def test_seeded_draws_reproducible_and_stable():
+    a = spec_from_dict(sweep_dict(runs=20))
+    b = spec_from_dict(sweep_dict(runs=20))
+    assert a.expand() == b.expand()
+    other = spec_from_dict(sweep_dict(runs=20, seed=8))
+    assert a.expand() != other.expand()
+    # a run's draws depend on (seed, run_id) only, not on how many runs there are
+    only_random = {"mismatch.slave_inertia": {"dist": "uniform", "low": 0.8, "high": 1.25}}
+    small = spec_from_dict({**sweep_dict(runs=20), "vary": only_random})
+    big = spec_from_dict({**sweep_dict(runs=40), "vary": only_random})
+    assert [big.run_values(i) for i in range(20)] == [small.run_values(i) for i in range(20)]
+
+
+def test_distributions_stay_in_range():
+    s = spec_from_dict({"base": BASE, "runs": 2000, "vary": {
+        "u": {"dist": "uniform", "low": 0.5, "high": 2.0},
+        "l": {"dist": "log-uniform", "low": 0.5, "high": 2.0},
+        "n": {"dist": "normal", "mean": 3.0, "std": 0.5}}})
+    v = pd.DataFrame([s.run_values(i) for i in range(s.n_runs)])
+    assert v["u"].between(0.5, 2.0).all() and v["l"].between(0.5, 2.0).all()
+    # log-uniform: log is uniform, so the median is the geometric mean 1.0
+    assert abs(np.median(np.log(v["l"]))) < 0.05
+    assert abs(v["n"].mean() - 3.0) < 0.05 and abs(v["n"].std() - 0.5) < 0.05
+
+
+def test_builtin_sweeps_parse_and_check():
+    assert "robustness-smcspo-vs-pid" in list_builtin_sweeps()
+    for name in list_builtin_sweeps():
+        spec = load_spec(name)
+        Sweep(spec)  # the base and every grid point validate
+    rob = load_spec("robustness-smcspo-vs-pid")
+    assert rob.n_runs == 2 * 7 * 7
+    assert isinstance(rob.vary["controller.kind"], Grid)
+
+
+# ---------------------------------------------------------------------- running
+
+
+def test_rows_columns_and_metrics(tmp_path):
+    df = Sweep(sweep_dict(), out=tmp_path, workers=1).run()
+    assert list(df["run_id"]) == list(range(6))
+    assert list(df.columns[:3]) == ["run_id", "mismatch.slave_inertia", "mismatch.slave_damping"]
+    assert "end_effector.max_abs_error_deg" in df and "diverged" in df
+    assert (df["end_effector.max_abs_error_deg"] > 0).all()
+    assert not df["diverged"].any()
+    on_disk = pd.read_parquet(tmp_path / "runs.parquet")
+    pd.testing.assert_frame_equal(on_disk, df)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    m = summary["metrics"]["end_effector.max_abs_error_deg"]
+    assert m["median"] <= m["p95"] <= m["worst"]
+    assert summary["diverged_fraction"] == 0.0
+    assert (tmp_path / "figures" / "histograms.png").is_file()
+    assert (tmp_path / "figures" / "vs_mismatch.slave_inertia.png").is_file()
+
+
+def test_resume_after_interruption_gives_identical_table(tmp_path):
+    spec = sweep_dict(runs=4, chunk_size=2)  # 8 runs in 4 chunks
+    full = Sweep(spec, out=tmp_path / "full", workers=1).run()
+
+    out = tmp_path / "cut"
+    calls = []
+
+    def stop_after_two(rows):
+        calls.append([r["run_id"] for r in rows])
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        Sweep(spec, out=out, workers=2).run(on_chunk=stop_after_two)
+    parts = sorted((out / "parts").glob("part-*.parquet"))
+    assert len(parts) == 2 and not (out / "runs.parquet").exists()
+    # a part being written when the process died: a temporary file, never read
+    (out / "parts" / ".part-000000006-2.parquet.x.part").write_bytes(b"garbage")
+
+    seen = []
+    resumed = Sweep(spec, out=out, workers=2).run(on_chunk=lambda rows: seen.extend(
+        r["run_id"] for r in rows))
+    done_before = {i for c in calls for i in c}
+    assert sorted(seen) == sorted(set(range(8)) - done_before)  # nothing redone, nothing lost
+    pd.testing.assert_frame_equal(resumed, full)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet"), full)
+    # a completed sweep run again does nothing and returns the same table
+    again = Sweep(spec, out=out, workers=1).run(on_chunk=lambda rows: pytest.fail("reran"))
+    pd.testing.assert_frame_equal(again, full)
+
+
+def test_resume_refuses_a_different_sweep(tmp_path):
+    Sweep(sweep_dict(runs=1), out=tmp_path, workers=1).run()
+    with pytest.raises(ScenarioError, match="different sweep"):
+        Sweep(sweep_dict(runs=1, seed=99), out=tmp_path, workers=1).run()
+
+
+def test_divergent_and_invalid_runs_are_recorded(tmp_path):
+    spec = {"base": BASE, "runs": 4, "seed": 3, "set": dict(SHORT), "vary": {
+        # 1 % of the identified damping: the loop leaves the joint range within 0.5 s
+        "mismatch.slave_damping": {"values": [1.0, 0.01]},
+        # draws around 0 are refused by the scenario (inertia must be > 0)
+        "mismatch.slave_inertia": {"dist": "normal", "mean": 0.3, "std": 0.4}}}
+    sw = Sweep(spec, out=tmp_path, workers=1)
+    values = [sw.spec.run_values(i)["mismatch.slave_inertia"] for i in range(8)]
+    assert any(v <= 0 for v in values) and any(v > 0 for v in values)
+    df = sw.run()
+    assert len(df) == 8
+    bad = df["mismatch.slave_inertia"] <= 0
+    assert (df.loc[bad, "status"] == "invalid").all()
+    assert df.loc[bad, "error"].str.contains("mismatch.slave_inertia").all()
+    assert df.loc[bad, "end_effector.max_abs_error_deg"].isna().all()
+    div = ~bad & (df["mismatch.slave_damping"] == 0.01)
+    assert div.any() and df.loc[div, "diverged"].all()
+    assert (df.loc[div, "status"] == "diverged").all()
+    assert (df.loc[div, "divergence_time_s"] < 1.0).all()
+    assert not df.loc[~bad & ~div, "diverged"].any()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["n_diverged"] == int(div.sum())
+    assert math.isclose(summary["diverged_fraction"], div.sum() / 8)
+    assert summary["n_invalid"] == int(bad.sum())
+
+
+def test_dask_path_gives_the_local_rows():
+    distributed = pytest.importorskip("dask.distributed")
+    spec = sweep_dict(runs=2, chunk_size=1)
+    local = Sweep(spec, workers=1).run()
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        remote = Sweep(spec, scheduler=cluster.scheduler_address).run()
+    pd.testing.assert_frame_equal(remote, local)
+
+
+# ------------------------------------------------------------------- bad files
+
+
+@pytest.mark.parametrize("text, key, words", [
+    ('base = "examples/free-motion"\nrunz = 3\n', "runz", "allowed keys"),
+    ('runs = 3\n', "base", "missing"),
+    ('base = "examples/free-motion"\n[vary]\n"mismatch.slave_inertia" = { dist = "gauss", low = 1, high = 2 }\n',
+     'vary."mismatch.slave_inertia".dist', "allowed: 'uniform', 'log-uniform', 'normal'"),
+    ('base = "examples/free-motion"\n[vary]\n"mismatch.slave_inertia" = { dist = "uniform", low = 2, high = 1 }\n',
+     'vary."mismatch.slave_inertia".high', "greater than low"),
+    ('base = "examples/free-motion"\n[vary]\n"mismatch.slave_inertai" = { values = [1.0] }\n',
+     'vary."mismatch.slave_inertai"', "did you mean 'slave_inertia'"),
+    ('base = "examples/free-motion"\n[vary]\n"mismatch.slave_inertia" = { values = [-1.0] }\n',
+     'vary."mismatch.slave_inertia"', "must be > 0"),
+    ('base = "no/such-scenario"\n', "base", "built-in scenarios"),
+])
+def test_bad_sweep_files_name_file_and_key(tmp_path, capsys, text, key, words):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        Sweep(path)
+    assert info.value.file == str(path) and info.value.key == key
+    assert words in str(info.value)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and key in err and "Traceback" not in err
+
+
+def test_random_and_grid_field_types():
+    s = spec_from_dict(sweep_dict())
+    assert isinstance(s.vary["mismatch.slave_inertia"], Random)
+    assert s.grid_fields == ["mismatch.slave_damping"]

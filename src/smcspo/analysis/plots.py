@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from smcspo.sim.params import JOINTS
+from smcspo.units import DEG
 
-DEG = np.pi / 180.0
 MASTER = "tab:blue"
 SLAVE = "tab:red"
 TRUE = "black"
@@ -14,7 +14,8 @@ LABELS = {"base": "base", "link2": "2nd link", "end_effector": "end effector"}
 KINDS = ("trajectories", "error", "torques", "perturbation")
 
 
-def _mpl():
+def pyplot():
+    """``matplotlib.pyplot`` on the non-interactive Agg backend (unless one is chosen)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -37,7 +38,7 @@ def figure(result, kind: str, joints=None):
     """One figure of ``kind`` (see :data:`KINDS`), a row of axes per joint."""
     if kind not in KINDS:
         raise ValueError(f"unknown figure kind {kind!r}; allowed: {', '.join(KINDS)}")
-    plt = _mpl()
+    plt = pyplot()
     joints = list(joints or active_joints(result))
     fig, axes = plt.subplots(len(joints), 1, figsize=(7.0, 2.6 * len(joints)), sharex=True,
                              squeeze=False)

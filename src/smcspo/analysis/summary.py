@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 
 from smcspo.sim.params import JOINTS
+from smcspo.units import DEG
 
-DEG = np.pi / 180.0
 
 
 def _rms(a: np.ndarray) -> float:

@@ -40,19 +40,16 @@ from typing import Any, Callable
 
 import numpy as np
 
+from smcspo.analysis.plots import LABELS, MASTER, SLAVE, TRUE, pyplot
 from smcspo.analysis.summary import normalise_master, normalise_slave
 from smcspo.config import load_scenario
 from smcspo.experiments.hydraulic import hydraulic_overrides
 from smcspo.errors import DivergenceError, ScenarioError
 from smcspo.io import write_figure, write_json, write_table, write_text
 from smcspo.sim.engine import Stepper, simulate
+from smcspo.units import DEG
 from smcspo.sim.params import C_XD, JOINTS, LOG_SIGNALS, X_TH_M, X_TH_S
 
-DEG = math.pi / 180.0
-MASTER = "tab:blue"
-SLAVE = "tab:red"
-TRUE = "black"
-LABELS = {"base": "base", "link2": "2nd link", "end_effector": "end effector"}
 
 #: Slave models the reproduction can run on: name -> scenario overrides applied to
 #: every run (the run's own overrides, e.g. the exact model's, are applied after them
@@ -781,17 +778,8 @@ def departures(num: dict[str, Any], sc) -> list[str]:
 # ------------------------------------------------------------------------ figures
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _axes(title: str, ylabel: str, figsize=(7.0, 3.2)):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=figsize)
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("time [s]")
@@ -845,7 +833,7 @@ def fig_normalised(r, joint: str, title: str):
 
 
 def fig_pid(runs):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.0), sharex=False)
     for ax, (joint, key) in zip(axes, FREE_MOTION.items()):
         s, p = runs[key], runs[f"pid_{key}"]

@@ -24,8 +24,8 @@ from smcspo.sim.params import (
     C_XD, CTRL_PID, CTRL_SMCSPO, JOINTS, N_CTRL, N_JOINTS, N_X, SLAVE_HYDRAULIC,
     SLAVE_IDENTIFIED, X_TH_M, X_TH_S, X_Z, empty_joint_params,
 )
+from smcspo.units import DEG
 
-DEG = math.pi / 180.0
 #: Rate bound beyond which a joint is taken to have diverged [rad/s] (about 2900 deg/s).
 OMEGA_MAX = 50.0
 #: Angle margin beyond the joint range before a state is taken as diverged [rad].

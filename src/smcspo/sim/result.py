@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 
 from smcspo.sim.params import HYDRAULIC_LOG_SIGNALS, JOINTS, LOG_SIGNALS, N_LOG
+from smcspo.units import DEG
 
-DEG = np.pi / 180.0
 
 #: Log columns: (signal in LOG_SIGNALS or "error", column stem, scale from internal unit).
 COLUMNS = (

@@ -18,6 +18,7 @@ from smcspo.io import write_figure, write_json
 from smcspo.sim.params import JOINTS
 from smcspo.sweep.spec import Grid, SweepSpec
 from smcspo.sweep.worker import STATUS_OK, TAIL_COLUMNS
+from smcspo.analysis.plots import pyplot
 
 #: Metrics drawn in the figures, for each joint that moved or touched something.
 KEY_METRICS = ("max_abs_error_deg", "rms_error_deg", "rms_tau_e_error_Nm")
@@ -92,10 +93,7 @@ def figure_metrics(table: pd.DataFrame) -> list[str]:
 
 
 def histograms(table: pd.DataFrame, metrics: list[str]):
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     ok = table[table["status"] == STATUS_OK]
     n = max(1, len(metrics))
@@ -118,10 +116,7 @@ def histograms(table: pd.DataFrame, metrics: list[str]):
 def versus(table: pd.DataFrame, spec: SweepSpec, field: str, metrics: list[str]):
     """Each metric against one numeric varied field, one colour per categorical value;
     diverged runs marked with a red x at the top of each panel."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     cats = [c for c in categorical_fields(spec) if c != field]
     groups = list(table.groupby(cats[0], sort=False)) if cats else [(None, table)]

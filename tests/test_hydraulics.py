@@ -15,8 +15,9 @@ import pytest
 from scipy.optimize import brentq
 
 from smcspo.blocks import hydraulics as hy
+from smcspo.blocks.gravity import gravity_torque
 from smcspo.blocks.linkage import (
-    cylinder_length, gravity_torque, joint_angle_at_length, moment_arm, moment_arm_slope,
+    cylinder_length, joint_angle_at_length, moment_arm, moment_arm_slope,
 )
 from smcspo.hydraulic_params import (
     BAR, TABLE2_D_S, TABLE2_J_S, HydraulicSlaveParams, compile_hydraulic_params,

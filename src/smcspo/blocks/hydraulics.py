@@ -40,9 +40,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from smcspo.blocks.linkage import (
-    cylinder_length, gravity_torque, moment_arm, moment_arm_slope,
-)
+from smcspo.blocks.gravity import gravity_torque
+from smcspo.blocks.linkage import cylinder_length, moment_arm, moment_arm_slope
 
 Z_XV, Z_VV, Z_P1, Z_P2 = 0, 1, 2, 3
 Z_CYL = 4  # states per cylinder

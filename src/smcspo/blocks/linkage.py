@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 
+
 @njit(cache=True, inline="always")
 def cylinder_length(a, b, phi0, th):
     """Pin-to-pin cylinder length ``L(th)`` [m] (law of cosines)."""
@@ -52,10 +53,3 @@ def joint_angle_at_length(a, b, phi0, L):
     c = (a * a + b * b - L * L) / (2.0 * a * b)
     c = min(1.0, max(-1.0, c))
     return np.arccos(c) - phi0
-
-
-@njit(cache=True, inline="always")
-def gravity_torque(g_amp, g_phase, th):
-    """Gravity torque ``g_amp cos(th + g_phase)`` [N m] (eq. 3: ``M L g cos th``;
-    eq. 4: ``0.5 M L g sin th`` with ``g_phase = -pi/2``)."""
-    return g_amp * np.cos(th + g_phase)

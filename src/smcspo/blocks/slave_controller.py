@@ -31,9 +31,9 @@ Units: rad; ``k1`` [rad/s], ``k2`` [rad/s^2], ``eps0`` [rad], ``c`` [1/s],
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
+from smcspo.blocks.gravity import gravity_torque
 from smcspo.blocks.spo import sat
 
 
@@ -55,4 +55,4 @@ def smcspo_control(k1, k2, alpha3, eps0, c, K, e, J, B, g_amp, g_phase,
         obs_term -= (k1 * k1 / eps0) * s_obs
     psi = alpha3 * (alpha3 * xh2 - xh3)
     ubar = (-K * sat(shat, e) + obs_term + xd_ddot - c * (xh2 - xd_dot) - psi) / alpha3
-    return J * alpha3 * ubar + B * xh2 + g_amp * np.cos(xh1 + g_phase)
+    return J * alpha3 * ubar + B * xh2 + gravity_torque(g_amp, g_phase, xh1)

@@ -30,8 +30,9 @@ All quantities in radians: ``k1`` [rad/s], ``k2`` [rad/s^2], ``eps0`` [rad].
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
+
+from smcspo.blocks.gravity import gravity_torque
 
 
 @njit(cache=True, inline="always")
@@ -54,7 +55,7 @@ def psi_hat(alpha3, xhat2, xhat3):
 @njit(cache=True, inline="always")
 def nominal_accel(J, B, g_amp, g_phase, x1, x2, u):
     """``f(x) + b u`` of the nominal joint model (left side of eq. 8) [rad/s^2]."""
-    return (u - B * x2 - g_amp * np.cos(x1 + g_phase)) / J
+    return (u - B * x2 - gravity_torque(g_amp, g_phase, x1)) / J
 
 
 @njit(cache=True, inline="always")

@@ -241,7 +241,9 @@ def compile_scenario(sc) -> Compiled:
     dt = 1.0 / sc.control_rate_hz
     n_steps = int(round(sc.duration_s * sc.control_rate_hz))
     hydraulic = sc.slave.model == "hydraulic"
-    cyl, sup = hp.compile_hydraulic_params(hydraulic_params(sc))
+    # plain structured ndarrays: a np.recarray misses Numba's fast argument dispatch
+    # (about 10 us per call of the kernel from Python)
+    cyl, sup = (a.view(np.ndarray) for a in hp.compile_hydraulic_params(hydraulic_params(sc)))
     x0 = np.zeros(N_X + (N_Z if hydraulic else 0))
     obs_m0 = np.zeros((N_JOINTS, 3))
     obs_s0 = np.zeros((N_JOINTS, 3))

@@ -38,24 +38,29 @@ def segment(knot_t, n, t):
 
 
 @njit(cache=True, inline="always")
-def intended_motion_in(knot_t, knot_q, n, kind, t, i):
-    """Intended angle [rad] and rate [rad/s] of one joint at ``t``, given the knot
-    interval ``i`` that holds ``t`` (see :func:`segment`)."""
-    if n == 1 or t <= knot_t[0]:
-        return knot_q[0], 0.0
-    if t >= knot_t[n - 1]:
-        return knot_q[n - 1], 0.0
+def segment_coefficients(knot_t, knot_q, n, i):
+    """``(t0, inv_T, q0, dq)`` of knot interval ``i``; a single knot is a hold
+    (``inv_T = dq = 0``)."""
+    if n < 2:
+        return knot_t[0], 0.0, knot_q[0], 0.0
     t0 = knot_t[i]
-    T = knot_t[i + 1] - t0
-    q0 = knot_q[i]
-    dq = knot_q[i + 1] - q0
-    r = (t - t0) / T
+    return t0, 1.0 / (knot_t[i + 1] - t0), knot_q[i], knot_q[i + 1] - knot_q[i]
+
+
+@njit(cache=True, inline="always")
+def blend(t0, inv_T, q0, dq, kind, t):
+    """Angle [rad] and rate [rad/s] on one knot interval at ``t``, held at its ends:
+    minimum jerk ``10 r^3 - 15 r^4 + 6 r^5`` (or linear) in ``r = (t - t0)/T``."""
+    r = (t - t0) * inv_T
+    if r <= 0.0:
+        return q0, 0.0
+    if r >= 1.0:
+        return q0 + dq, 0.0
     if kind == LINEAR:
-        return q0 + dq * r, dq / T
+        return q0 + dq * r, dq * inv_T
     r2 = r * r
-    # minimum-jerk blend 10 r^3 - 15 r^4 + 6 r^5 and its derivative
     pos = q0 + dq * r2 * r * (10.0 - 15.0 * r + 6.0 * r2)
-    vel = dq / T * 30.0 * r2 * (1.0 - 2.0 * r + r2)
+    vel = dq * inv_T * 30.0 * r2 * (1.0 - 2.0 * r + r2)
     return pos, vel
 
 
@@ -65,7 +70,8 @@ def intended_motion(knot_t, knot_q, n, kind, t):
 
     ``knot_t``, ``knot_q`` are 1-D rows (length >= ``n``); ``n >= 1``.
     """
-    return intended_motion_in(knot_t, knot_q, n, kind, t, segment(knot_t, n, t))
+    t0, inv_T, q0, dq = segment_coefficients(knot_t, knot_q, n, segment(knot_t, n, t))
+    return blend(t0, inv_T, q0, dq, kind, t)
 
 
 @njit(cache=True, inline="always")

@@ -19,9 +19,14 @@ import numpy as np
 
 from smcspo.blocks.environment import contact_torque, disturbance_torque
 from smcspo.blocks.hydraulics import hydraulic_slave_rhs
-from smcspo.blocks.operator import hand_torque, intended_motion_in, segment
+from smcspo.blocks.operator import blend, hand_torque, segment, segment_coefficients
 from smcspo.blocks.plants import identified_slave_accel, master_accel
 from smcspo.sim.params import N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z
+
+
+#: Floating-point licences for the identified world's RK4: fused multiply-add and
+#: reassociation; no "nnan"/"ninf", so non-finite states still reach the divergence check.
+FAST = {"contract", "reassoc", "nsz", "arcp"}
 
 
 @njit(cache=True)
@@ -32,17 +37,22 @@ def world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, s
     n_stage = 2 * nsub + 1
     for j in range(N_JOINTS):
         n = knot_n[j]
-        if n == 1:  # a joint the operator holds still
-            for m in range(n_stage):
-                stage[0, j, m] = knot_q[j, 0]
+        kind = knot_kind[j]
+        i = segment(knot_t[j], n, t)
+        t0, inv_T, q0, dq = segment_coefficients(knot_t[j], knot_q[j], n, i)
+        t_last = t + (n_stage - 1) * half
+        if dq == 0.0 and (n < 2 or i == n - 2 or t_last < knot_t[j, i + 1]):
+            for m in range(n_stage):  # held still over the whole period
+                stage[0, j, m] = q0
                 stage[1, j, m] = 0.0
         else:
-            i = segment(knot_t[j], n, t)
             for m in range(n_stage):
                 tm = t + m * half
-                while i < n - 2 and tm >= knot_t[j, i + 1]:
-                    i += 1
-                q, w = intended_motion_in(knot_t[j], knot_q[j], n, knot_kind[j], tm, i)
+                if i < n - 2 and tm >= knot_t[j, i + 1]:
+                    while i < n - 2 and tm >= knot_t[j, i + 1]:
+                        i += 1
+                    t0, inv_T, q0, dq = segment_coefficients(knot_t[j], knot_q[j], n, i)
+                q, w = blend(t0, inv_T, q0, dq, kind, tm)
                 stage[0, j, m] = q
                 stage[1, j, m] = w
         for m in range(n_stage):
@@ -52,7 +62,7 @@ def world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, s
                 stage[2, j, m] = disturbance_torque(disturbances, j, t + m * half)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST)
 def joint_rhs(K_h, B_h, inv_J_m, B_m, inv_J_s, B_s, obstacles, with_contact, j,
               q_int, w_int, tau_d, th_m, om_m, th_s, om_s, u_m, u_s):
     """Derivatives ``(th_m', om_m', th_s', om_s')`` of one joint: the operator's hand
@@ -65,7 +75,7 @@ def joint_rhs(K_h, B_h, inv_J_m, B_m, inv_J_s, B_s, obstacles, with_contact, j,
             om_s, identified_slave_accel(inv_J_s, B_s, om_s, u_s, tau_e))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST)
 def integrate_joint(p, obstacles, with_contact, stage, j, x, um, us, h, nsub):
     """``nsub`` classical RK4 steps of one joint's four states, in scalars."""
     K_h = p.K_h
@@ -108,7 +118,7 @@ def integrate_joint(p, obstacles, with_contact, stage, j, x, um, us, h, nsub):
     x[X_OM_S + j] = d
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub):
     """Advance ``x`` (in place) over one control period: ``nsub`` classical RK4 steps.
 

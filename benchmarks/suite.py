@@ -34,6 +34,7 @@ from smcspo.sim.compile import compile_scenario
 
 from benchmarks.agreement import TOLERANCES, check_agreement, reference_log
 from benchmarks.engines import ENGINES, problem_from_compiled
+from smcspo.experiments.hydraulic import hydraulic_overrides
 
 RESULTS = Path(__file__).resolve().parent / "results.json"
 
@@ -55,7 +56,7 @@ def scenarios(skipped: list[str] | None = None) -> list[tuple[str, Any]]:
             "examples/free-motion", overrides={"duration_s": 131.0})))
     for label, sc in list(out):
         try:
-            hyd = smcspo.load_scenario(sc.source_file, overrides={"slave.model": "hydraulic"})
+            hyd = smcspo.load_scenario(sc.source_file, overrides=hydraulic_overrides())
         except ScenarioError as exc:
             if skipped is not None:
                 skipped.append(f"{label.replace('identified', 'hydraulic')}: {exc}")

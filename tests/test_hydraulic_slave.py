@@ -117,3 +117,28 @@ def test_stepper_matches_simulate_on_the_hydraulic_slave():
     st = smcspo.Stepper(sc)
     rows = np.array([st.step().copy() for _ in range(r.time.size)])
     assert np.array_equal(rows, r.log, equal_nan=True)
+
+
+def test_bridge_interface_realises_eq48_in_steady_flow():
+    """``command = "bridge"``: with a rate given, the valve volts make the steady joint
+    torque eq. 48's ``u_s - D_s om``; without one, ``actuator_command`` keeps the linear
+    map (so a caller that passes no rate is unchanged)."""
+    from smcspo.blocks.hydraulics import steady_joint_torque
+    from smcspo.sim.loop import actuator_command
+
+    c = compile_scenario(smcspo.load_scenario(
+        "paper/end-effector-contact",
+        overrides=hydraulic_overrides({"hydraulic.interface.command": "bridge"})))
+    assert list(c.cyl["itf_bridge"]) == [1.0, 1.0]
+    lin = compile_scenario(smcspo.load_scenario(
+        "paper/end-effector-contact",
+        overrides=hydraulic_overrides({"hydraulic.interface.command": "linear"})))
+    assert list(lin.cyl["itf_bridge"]) == [0.0, 0.0]
+    for j in (1, 2):
+        p, cy = c.P[j], c.cyl[j - 1]
+        for th, om, u in ((0.1, 0.3, 3000.0), (1.4, 0.0, 1500.0), (0.8, -0.2, -2000.0)):
+            V = actuator_command(p, c.cyl, j, u, th, om)
+            T = steady_joint_torque(cy, V / cy["u_max"], th, om, cy["itf_ps"], cy["itf_pt"])
+            assert T == pytest.approx(u - p["B_s"] * om, abs=1e-6)
+            assert actuator_command(p, c.cyl, j, u, th) == pytest.approx(
+                p["cmd_gain"] * u + p["cmd_offset"])

@@ -457,3 +457,92 @@ def test_linearised_damping_matches_simulated_velocity_gain():
         Y, _, _, _ = simulate(p, TH0, tau_e=(0.0, 0.0, te), T=1.5, dt=5e-4)
         runs.append(Y[5])
     assert (runs[1] - runs[0]) == pytest.approx(400.0 / D, rel=0.05)
+
+
+# ------------------------------------------------- steady bridge (u_s <-> torque)
+
+
+def _records():
+    cyl, sup = compile_hydraulic_params(HydraulicSlaveParams())
+    return cyl.view(np.ndarray), sup.view(np.ndarray)
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_steady_bridge_pressures_balance_the_valve_flows(k):
+    """At the pressures of ``steady_bridge_force`` the kernel's own valve flows equal the
+    piston's swept flows (A7 with p' = 0), to the square-root regularisation (< 0.1 %
+    above 20 bar of drop), and the centred, held bridge sits at ``pm`` on both sides."""
+    cyl, _ = _records()
+    c = cyl[k]
+    ps, pt = c["itf_ps"], c["itf_pt"]
+    for xv in (-0.6, -0.05, -0.004, 0.003, 0.04, 0.5):
+        for xd in (-0.01, 0.0, 0.012):
+            F, _, p1, p2 = hy.steady_bridge_force(c, xv, xd, ps, pt)
+            drops = (ps - p1, p2 - pt) if xv >= 0.0 else (p1 - pt, ps - p2)
+            if min(drops) < 20.0 * BAR:
+                continue  # a nearly closed land: sqrt_reg is not the square root there
+            qa, qb, _, _ = hy.valve_flows(c, ps, pt, p1, p2, xv)
+            scale = c["q_rated"] * abs(xv)
+            assert abs(qa - c["A1"] * xd) < 2e-3 * scale
+            assert abs(qb - c["A2"] * xd) < 2e-3 * scale
+            assert F == pytest.approx(c["A1"] * p1 - c["A2"] * p2)
+    F0, _, p1, p2 = hy.steady_bridge_force(c, 0.0, 0.0, ps, pt)
+    pm = 0.5 * (ps + pt)
+    assert p1 == pytest.approx(pm) and p2 == pytest.approx(pm)
+    assert F0 == pytest.approx((c["A1"] - c["A2"]) * pm)
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_steady_bridge_slope_is_its_derivative(k):
+    cyl, _ = _records()
+    c = cyl[k]
+    ps, pt = c["itf_ps"], c["itf_pt"]
+    for xv in (-0.3, -0.01, 0.02, 0.4):
+        for xd in (-0.01, 0.0, 0.01):
+            h = 1e-6
+            num = (hy.steady_bridge_force(c, xv + h, xd, ps, pt)[0]
+                   - hy.steady_bridge_force(c, xv - h, xd, ps, pt)[0]) / (2 * h)
+            assert hy.steady_bridge_force(c, xv, xd, ps, pt)[1] == pytest.approx(num, rel=1e-5)
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_spool_for_force_inverts_the_steady_bridge(k):
+    cyl, _ = _records()
+    c = cyl[k]
+    ps, pt = c["itf_ps"], c["itf_pt"]
+    for xv in (-0.8, -0.1, -0.003, 0.0, 0.002, 0.07, 0.9):
+        for xd in (-0.01, 0.0, 0.01):
+            F = hy.steady_bridge_force(c, xv, xd, ps, pt)[0]
+            assert hy.spool_for_force(c, F, xd, ps, pt) == pytest.approx(xv, abs=1e-9)
+    # out of reach: the end of the travel
+    assert hy.spool_for_force(c, 1e6, 0.0, ps, pt) == 1.0
+    assert hy.spool_for_force(c, -1e6, 0.0, ps, pt) == -1.0
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_bridge_command_gives_the_wanted_steady_torque(k):
+    """``bridge_command_volts`` is the inverse of ``steady_joint_torque`` over the joint
+    range, moving and held; held at mid-stroke its slope is the linear
+    interface's K_u (``valve_torque_gain``) about the centred spool."""
+    from smcspo.hydraulic_params import valve_torque_gain
+
+    cyl, _ = _records()
+    c = cyl[k]
+    ps, pt = c["itf_ps"], c["itf_pt"]
+    for th_deg in (2.0, 44.3, 80.0):
+        th = math.radians(th_deg)
+        for om in (-0.2, 0.0, 0.2):
+            for T in (-1500.0, -100.0, 0.0, 300.0, 1500.0):
+                V = hy.bridge_command_volts(c, T, th, om, ps, pt)
+                assert abs(V) < c["u_max"]
+                assert hy.steady_joint_torque(c, V / c["u_max"], th, om, ps, pt) == pytest.approx(
+                    T, abs=1e-6)
+    name = ("link2", "end_effector")[k]
+    p = HydraulicSlaveParams()
+    th = mid_stroke_angle(getattr(p, name))
+    # about the centred spool, where K_u is linearised (it holds the unequal areas' force)
+    T0 = moment_arm(c["a"], c["b"], c["phi0"], th) * (c["A1"] - c["A2"]) * 0.5 * (ps + pt)
+    assert hy.bridge_command_volts(c, T0, th, 0.0, ps, pt) == pytest.approx(0.0, abs=1e-9)
+    dV = (hy.bridge_command_volts(c, T0 + 1.0, th, 0.0, ps, pt)
+          - hy.bridge_command_volts(c, T0 - 1.0, th, 0.0, ps, pt)) / 2.0
+    assert 1.0 / dV == pytest.approx(valve_torque_gain(p, name), rel=1e-3)

@@ -48,6 +48,7 @@ CYL_PARAMS = np.dtype([
     ("q_rated", "f8"),    # rated flow per land pair at dp_rated, full opening [m^3/s]
     ("dp_rated", "f8"),   # rated pressure drop per land [Pa]
     ("dp0", "f8"),        # square-root regularisation width [Pa]
+    ("k_orifice", "f8"),  # q_rated / sqrt(dp_rated), land flow coefficient [m^3/(s Pa^0.5)]
     ("c_leak", "f8"),     # laminar leakage conductance per land [m^3/(s Pa)]
     ("w_v", "f8"),        # spool natural frequency [rad/s]
     ("zeta_v", "f8"),     # spool damping ratio [-]
@@ -73,6 +74,10 @@ CYL_PARAMS = np.dtype([
     # link (eq. 3-4): J th'' + ... + g_amp cos(th + g_phase)
     ("J_link", "f8"),             # link inertia about the joint [kg m^2]
     ("g_amp", "f8"), ("g_phase", "f8"),  # gravity torque amplitude [N m], phase [rad]
+    # controller interface (not the plant): 1 = valve command from the inverse of the
+    # steady bridge (blocks.hydraulics.bridge_command_volts), 0 = linear K_u; the supply
+    # and tank pressures that inverse assumes [Pa abs]
+    ("itf_bridge", "f8"), ("itf_ps", "f8"), ("itf_pt", "f8"),
 ])
 
 SUP_PARAMS = np.dtype([
@@ -293,6 +298,7 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
         r = cyl[k]
         r["q_rated"], r["dp_rated"], r["dp0"], r["c_leak"] = (
             v.q_rated, v.dp_rated, v.dp0, v.c_leak)
+        r["k_orifice"] = v.q_rated / math.sqrt(v.dp_rated)
         r["w_v"], r["zeta_v"] = 2.0 * math.pi * v.f_n, v.zeta
         r["xv_bias"], r["u_max"] = v.xv_bias, v.u_max
         r["A1"], r["A2"], r["stroke"] = c.A1, c.A2, c.stroke
@@ -305,6 +311,8 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
         r["a"], r["b"], r["phi0"], r["L0"] = g.a, g.b, g.phi0, g.L0
         r["J_link"] = l.J_link
         r["g_amp"], r["g_phase"] = l.gravity_amp_phase()
+        r["itf_bridge"] = 0.0
+        r["itf_ps"], r["itf_pt"] = rest_supply_pressure(p), p.supply.p_tank
     sup = np.zeros(1, dtype=SUP_PARAMS)
     s, b, q = sup[0], p.base, p.supply
     s["q_pump"], s["p_pump_max"], s["dp_pump_cut"] = q.q_pump, q.p_pump_max, q.dp_pump_cut

@@ -41,12 +41,28 @@ import numpy as np
 from numba import njit
 
 from smcspo.blocks.gravity import gravity_torque
-from smcspo.blocks.linkage import cylinder_length, moment_arm, moment_arm_slope
+from smcspo.blocks.linkage import cylinder_length, moment_arm
 
 Z_XV, Z_VV, Z_P1, Z_P2 = 0, 1, 2, 3
 Z_CYL = 4  # states per cylinder
 Z_PS = 8
 N_Z = 9
+
+#: Arguments beyond which ``exp(-x)`` and ``1 - tanh(x)`` are below half a unit in the
+#: last place of 1 (2^-53 = 1.1e-16; e^-40 = 4e-18, 2 e^-40 = 8e-18): the kernels skip
+#: those evaluations there, with bit-identical results.
+EXP_NEGLIGIBLE = 40.0
+TANH_ONE = 20.0
+
+
+@njit(cache=True, inline="always")
+def smooth_sign(x):
+    """``tanh(x)``, returning +/-1 without evaluating it where it is 1 to the last bit."""
+    if x > TANH_ONE:
+        return 1.0
+    if x < -TANH_ONE:
+        return -1.0
+    return np.tanh(x)
 
 
 @njit(cache=True, inline="always")
@@ -86,8 +102,9 @@ def spool_rhs(c, u, xv, vv):
 def orifice_flow(c, xv_abs, dp):
     """Flow through one metering land ``Q = q_rated |xv| sqrt_reg(dp)/sqrt(dp_rated)``
     [m^3/s]; the rated-flow form of A1-A2 (``Cd w sqrt(2/rho) = q_rated /
-    sqrt(dp_rated)`` at full opening). Negative ``dp`` gives reverse flow."""
-    return c.q_rated * xv_abs * sqrt_reg(dp, c.dp0) / np.sqrt(c.dp_rated)
+    sqrt(dp_rated)`` at full opening, precomputed as ``k_orifice``). Negative ``dp``
+    gives reverse flow."""
+    return c.k_orifice * xv_abs * sqrt_reg(dp, c.dp0)
 
 
 @njit(cache=True)
@@ -134,6 +151,8 @@ def effective_bulk_modulus(c, p):
     pressure fall there, so ``p`` cannot run far below ``p_cav`` (see
     :func:`cavitation_flow`) without a stiff clamp."""
     dp = max(p - c.p_cav, 0.0)
+    if dp > EXP_NEGLIGIBLE * c.p_air:
+        return c.beta  # exp(-40) = 4e-18: below the last bit of (1 - exp)
     return c.beta_min + (c.beta - c.beta_min) * (1.0 - np.exp(-dp / c.p_air))
 
 
@@ -182,7 +201,7 @@ def end_stop_force(c, x, xd):
 def cylinder_force(c, x, xd, p1, p2):
     """Net force on the piston rod, extending positive [N] (A8 without ``M_p x''``):
     ``A1 p1 - A2 p2 - B_p x' - F_c tanh(x'/v_c) + F_stop``."""
-    return (c.A1 * p1 - c.A2 * p2 - c.B_p * xd - c.F_c * np.tanh(xd / c.v_c)
+    return (c.A1 * p1 - c.A2 * p2 - c.B_p * xd - c.F_c * smooth_sign(xd / c.v_c)
             + end_stop_force(c, x, xd))
 
 
@@ -221,17 +240,21 @@ def base_inertia(s):
 def base_friction(s, om):
     """Base friction torque, viscous (output + reflected motor) and tanh Coulomb [N m]."""
     B = s.B_out + s.n_gear * s.n_gear * s.B_motor
-    return B * om + s.T_c_out * np.tanh(om / s.om_c)
+    return B * om + s.T_c_out * smooth_sign(om / s.om_c)
 
 
 @njit(cache=True, inline="always")
 def piston_kinematics(c, th, om):
     """``(x, x', r, r')``: piston position [m] and speed [m/s], moment arm [m] and its
     slope [m/rad] at joint angle ``th`` [rad] and rate ``om`` [rad/s]."""
-    x = cylinder_length(c.a, c.b, c.phi0, th) - c.L0
-    r = moment_arm(c.a, c.b, c.phi0, th)
-    rp = moment_arm_slope(c.a, c.b, c.phi0, th)
-    return x, r * om, r, rp
+    # one cosine, sine and square root for L, r and r' (blocks.linkage's formulas)
+    ab = c.a * c.b
+    phi = th + c.phi0
+    cs = np.cos(phi)
+    L = np.sqrt(c.a * c.a + c.b * c.b - 2.0 * ab * cs)
+    r = ab * np.sin(phi) / L
+    rp = (ab * cs - r * r) / L
+    return L - c.L0, r * om, r, rp
 
 
 @njit(cache=True)
@@ -280,6 +303,138 @@ def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
                   - gravity_torque(c.g_amp, c.g_phase, th[j]) - tau_e[j]) / Jj
     qp, qr = supply_flows(s, ps)
     dz[Z_PS] = (qp - qr - q_out) / s.c_supply
+
+
+# ------------------------------------------- steady bridge: u_s <-> joint torque
+#
+# The valve-cylinder bridge with the chamber pressures in steady flow (A7 with p' = 0,
+# the assumption of A12-A13) but keeping the orifice law's square root, the leakage of
+# all four lands and the moment arm at the actual angle. For xv >= 0 (P->A, B->T), with
+# K = q_rated / sqrt(dp_rated), P = ps - pt, d1 = ps - p1 and d2 = p2 - pt (the drops
+# across the two metering lands), sigma = sign(d) sqrt|d|:
+#
+#     qa = K xv sigma1 + c (ps - p1) - c (p1 - pt) = A1 x'  ->  2 c d1 + K xv sigma1 = c P + A1 x'
+#     qb = K xv sigma2 + c (p2 - pt) - c (ps - p2) = A2 x'  ->  2 c d2 + K xv sigma2 = c P + A2 x'
+#
+# mirrored for xv < 0 (d1 = p1 - pt, d2 = ps - p2, x' -> -x'). Each is a quadratic in
+# sigma with one root of the sign of its right side, so the steady force
+# F = A1 p1 - A2 p2 is explicit in (xv, x'). A negative right side is a load that drives
+# the flow backwards through a land (an overrunning load); there the steady map can put a
+# chamber below the tank (the real chamber cavitates) and F is no longer monotonic in xv,
+# which :func:`spool_for_force` handles. The cross-port bypass (c_bypass, 0 by default)
+# is not in this map.
+
+
+@njit(cache=True, inline="always")
+def _land_root(cl, X, Q):
+    """Root ``sigma`` of ``2 cl sigma |sigma| + X sigma = Q``, of the sign of ``Q``: the
+    signed square root of the drop across a metering land of conductance ``X`` in
+    parallel with the bridge leakage, for a demanded net flow ``Q`` [Pa^(1/2)]."""
+    m = abs(Q)
+    w = 2.0 * m / (X + np.sqrt(X * X + 8.0 * cl * m))
+    return w if Q >= 0.0 else -w
+
+
+@njit(cache=True)
+def steady_bridge_force(c, xv, xd, ps, pt):
+    """Piston force of the valve-cylinder bridge in steady flow (A1-A2, A7 with
+    ``p' = 0``) at normalised spool ``xv`` and piston speed ``xd`` [m/s], supply and
+    tank pressures ``ps``, ``pt`` [Pa abs] (module comment above).
+
+    Returns ``(F, dF/dxv, p1, p2)``: ``A1 p1 - A2 p2`` [N], its slope per unit of spool
+    [N], the chamber pressures [Pa abs]. Without friction and end stops.
+    """
+    x = min(1.0, max(-1.0, xv))
+    cl = c.c_leak
+    Kf = c.k_orifice
+    X = Kf * abs(x)
+    cP = cl * (ps - pt)
+    if x >= 0.0:
+        s1 = _land_root(cl, X, cP + c.A1 * xd)
+        s2 = _land_root(cl, X, cP + c.A2 * xd)
+        p1 = ps - s1 * abs(s1)
+        p2 = pt + s2 * abs(s2)
+    else:
+        s1 = _land_root(cl, X, cP - c.A1 * xd)
+        s2 = _land_root(cl, X, cP - c.A2 * xd)
+        p1 = pt + s1 * abs(s1)
+        p2 = ps - s2 * abs(s2)
+    # implicit derivative of each root: (4 cl |sigma| + X) dsigma = -K sigma d|xv|
+    dF = 2.0 * Kf * (c.A1 * s1 * abs(s1) / (4.0 * cl * abs(s1) + X + 1e-300)
+                     + c.A2 * s2 * abs(s2) / (4.0 * cl * abs(s2) + X + 1e-300))
+    return c.A1 * p1 - c.A2 * p2, dF, p1, p2
+
+
+@njit(cache=True)
+def _spool_in(c, F, xd, ps, pt, lo, hi):
+    """Root of ``steady_bridge_force(xv) = F`` in ``[lo, hi]``, given that the force
+    at ``lo`` is below ``F`` and at ``hi`` above it: Newton's method kept inside the
+    shrinking bracket (bisection when a step leaves it)."""
+    x = 0.5 * (lo + hi)
+    tol = 1e-12 * c.A1 * ps
+    for _ in range(80):
+        f, df, _, _ = steady_bridge_force(c, x, xd, ps, pt)
+        f -= F
+        if abs(f) <= tol:
+            break
+        if f > 0.0:
+            hi = x
+        else:
+            lo = x
+        xn = x - f / df if df > 0.0 else 0.5 * (lo + hi)
+        if not (lo < xn < hi):
+            xn = 0.5 * (lo + hi)
+        if xn == x:
+            break
+        x = xn
+    return x
+
+
+@njit(cache=True)
+def spool_for_force(c, F, xd, ps, pt):
+    """Inverse of :func:`steady_bridge_force`: the normalised spool ``xv`` in [-1, 1]
+    whose steady force at piston speed ``xd`` is ``F`` [N].
+
+    The half of the travel is chosen by the force at the closed spool, ``F(0)``. Where
+    the wanted force is out of reach the spool goes to the end of its travel, or stays
+    closed when opening that way would lower the force (an overrunning load, which a
+    closed valve brakes hardest)."""
+    F0, dF0, _, _ = steady_bridge_force(c, 0.0, xd, ps, pt)
+    if F >= F0:
+        if dF0 <= 0.0 and steady_bridge_force(c, 1e-6, xd, ps, pt)[0] <= F0:
+            return 0.0
+        F1 = steady_bridge_force(c, 1.0, xd, ps, pt)[0]
+        if F >= F1:
+            return 1.0 if F1 > F0 else 0.0
+        return _spool_in(c, F, xd, ps, pt, 0.0, 1.0)
+    if steady_bridge_force(c, -1e-6, xd, ps, pt)[0] >= F0:
+        return 0.0
+    Fm = steady_bridge_force(c, -1.0, xd, ps, pt)[0]
+    if F <= Fm:
+        return -1.0 if Fm < F0 else 0.0
+    return _spool_in(c, F, xd, ps, pt, -1.0, 0.0)
+
+
+@njit(cache=True)
+def steady_joint_torque(c, xv, th, om, ps, pt):
+    """Joint torque [N m] the cylinder joint delivers in steady flow at spool ``xv``,
+    angle ``th`` and rate ``om``: ``r (F_bridge - B_p x' - F_c tanh(x'/v_c))`` with
+    ``x' = r om`` (:func:`steady_bridge_force`, A8 without the piston's inertia)."""
+    r = moment_arm(c.a, c.b, c.phi0, th)
+    xd = r * om
+    F = steady_bridge_force(c, xv, xd, ps, pt)[0]
+    return r * (F - c.B_p * xd - c.F_c * smooth_sign(xd / c.v_c))
+
+
+@njit(cache=True)
+def bridge_command_volts(c, T, th, om, ps, pt):
+    """Valve command [V] whose steady joint torque at angle ``th`` and rate ``om`` is
+    ``T`` [N m] (inverse of :func:`steady_joint_torque`; the valve's own null offset
+    ``xv_bias`` is taken as unknown, i.e. 0)."""
+    r = moment_arm(c.a, c.b, c.phi0, th)
+    xd = r * om
+    F = T / r + c.B_p * xd + c.F_c * smooth_sign(xd / c.v_c)
+    return c.u_max * spool_for_force(c, F, xd, ps, pt)
 
 
 @njit(cache=True)

@@ -552,6 +552,13 @@ class InterfaceConfig(_Section):
     """Scale the valve command by ``r(mid-stroke) / r(y_s)`` (the linkage's moment arm at
     the measured angle), so that ``u_s`` is the same torque over the whole stroke."""
     valve_gain_Nm_per_V: Optional[PosCyl2] = None
+    command: Literal["linear", "bridge"] = "bridge"
+    """How ``u_s`` becomes valve volts: ``"bridge"`` (default), the inverse of the
+    valve-cylinder bridge in steady flow at the measured angle and the slave SPO's rate
+    estimate, so that the joint delivers eq. 48's ``u_s - D_s th'`` in N m wherever the
+    linkage and the chamber pressures put it; or ``"linear"``, ``u_s / K_u + null_V``
+    (exact only at mid-stroke with the valve centred: the reaction-torque estimate is then
+    off by the arm ratio and the orifice's pressure factor, docs/hydraulic-model.md)."""
 
 
 class HydraulicConfig(_Section):

@@ -257,6 +257,7 @@ def compile_scenario(sc) -> Compiled:
         spo_reset(P[j]["alpha3_s"], obs_s0[j], q0, 0.0)
     if hydraulic:
         hydraulic_slave_rest_state(cyl, sup, x0[X_TH_S:X_TH_S + N_JOINTS], x0[X_Z:])
+        cyl["itf_bridge"] = 1.0 if sc.hydraulic.interface.command == "bridge" else 0.0
     if np.any(P["noise_std"] > 0.0):
         Z = np.random.default_rng(sc.seed).standard_normal((n_steps, 2 * N_JOINTS))
     else:

@@ -24,7 +24,9 @@ from smcspo.blocks.sensors import measure, saturate
 from smcspo.blocks.slave_controller import smcspo_control
 from smcspo.blocks.spo import psi_hat, spo_rhs, spo_update
 from smcspo.blocks.linkage import moment_arm
-from smcspo.blocks.hydraulics import N_Z, Z_CYL, Z_P1, Z_P2, Z_XV, valve_volts
+from smcspo.blocks.hydraulics import (
+    N_Z, Z_CYL, Z_P1, Z_P2, Z_XV, bridge_command_volts, valve_volts,
+)
 from smcspo.sim.params import (
     C_PID, C_XD, CTRL_PID, L_P1, L_P2, L_PERT_M, L_PERT_S, L_SPOOL, L_TAU_E, L_TAU_E_HAT,
     L_TAU_H, L_TAU_H_HAT, L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_JOINTS, N_LOG,
@@ -128,7 +130,7 @@ def control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, 
         log_row[L_U_M, j] = u[0, j]
         log_row[L_U_S, j] = u[1, j]
         # hydraulic slave: u_s (N m of eq. 48) to valve volts / motor torque
-        cmd[j] = actuator_command(p, cyl, j, u[1, j], y_s)
+        cmd[j] = actuator_command(p, cyl, j, u[1, j], y_s, obs_s[j, 1])
     if log_row.shape[0] > N_LOG:
         log_row[L_P1, 0] = np.nan
         log_row[L_P2, 0] = np.nan
@@ -159,9 +161,19 @@ def control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, 
 
 
 @njit(cache=True, inline="always")
-def actuator_command(p, cyl, j, u_s, y_s):
-    """The hydraulic slave's actuator command for ``u_s`` [N m]: ``cmd_gain u_s
-    (arm_ref / r(y_s)) + cmd_offset`` (valve volts; base motor torque, no arm)."""
+def actuator_command(p, cyl, j, u_s, y_s, om_s=np.nan):
+    """The hydraulic slave's actuator command for ``u_s`` [N m of eq. 48] at the measured
+    angle ``y_s`` [rad] and the slave SPO's rate estimate ``om_s`` [rad/s].
+
+    Base: motor torque ``cmd_gain u_s``. Cylinders with the bridge interface
+    (``cyl.itf_bridge``) and a rate given: the volts whose steady joint torque at
+    ``(y_s, om_s)`` is eq. 48's ``u_s - B_s om_s``
+    (:func:`smcspo.blocks.hydraulics.bridge_command_volts`); otherwise the linear map
+    ``cmd_gain u_s (arm_ref / r(y_s)) + cmd_offset`` (valve volts)."""
+    if j > 0 and om_s == om_s:
+        c = cyl[j - 1]
+        if c.itf_bridge > 0.0:
+            return bridge_command_volts(c, u_s - p.B_s * om_s, y_s, om_s, c.itf_ps, c.itf_pt)
     g = p.cmd_gain
     if p.arm_ref > 0.0:
         c = cyl[j - 1]

@@ -103,7 +103,11 @@ class Stepper:
         self.u = np.empty((2, N_JOINTS))
         self.cmd = np.empty(N_JOINTS)
         self.row = np.empty((log_rows(c), N_JOINTS))
-        self._z0 = np.zeros(2 * N_JOINTS)
+        # the kernel's arguments, bound once: every array is updated in place
+        self._head = (c.P, c.slave_model, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
+                      c.knot_kind, c.obstacles, c.disturbances, self.x, self.obs_m,
+                      self.obs_s, self.ctrl)
+        self._tail = (self._stage, self.y, self.u, self.cmd, self.row)
 
     @property
     def t(self) -> float:
@@ -112,12 +116,11 @@ class Stepper:
 
     def step(self) -> np.ndarray:
         c = self.compiled
-        z = c.Z[self.k % c.Z.shape[0]]
-        status = control_period(c.P, c.slave_model, c.cyl, c.sup, c.knot_t, c.knot_q,
-                                c.knot_n, c.knot_kind, c.obstacles, c.disturbances, self.x,
-                                self.obs_m, self.obs_s, self.ctrl, self.k * c.dt, c.dt,
-                                c.nsub, z, self._stage, self.y, self.u, self.cmd, self.row)
-        self.k += 1
+        k = self.k
+        Z = c.Z
+        status = control_period(*self._head, k * c.dt, c.dt, c.nsub, Z[k % Z.shape[0]],
+                                *self._tail)
+        self.k = k + 1
         if status:
             from smcspo.errors import DivergenceError
 

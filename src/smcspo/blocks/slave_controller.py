@@ -34,7 +34,7 @@ from __future__ import annotations
 from numba import njit
 
 from smcspo.blocks.gravity import gravity_torque
-from smcspo.blocks.spo import sat
+from smcspo.blocks.spo import psi_hat, sat
 
 
 @njit(cache=True, inline="always")
@@ -49,10 +49,10 @@ def smcspo_control(k1, k2, alpha3, eps0, c, K, e, J, B, g_amp, g_phase,
     """Slave control torque ``u`` (eq. 26 and 47 with eq. 8) [N*m]."""
     x1t = xh1 - y
     s_obs = sat(x1t, eps0)
-    shat = xh2 - k1 * s_obs - xd_dot + c * (xh1 - xd)
+    shat = sliding_variable(k1, eps0, c, xh1, xh2, y, xd, xd_dot)
     obs_term = (k2 + c * k1) * s_obs
     if abs(x1t) <= eps0:
         obs_term -= (k1 * k1 / eps0) * s_obs
-    psi = alpha3 * (alpha3 * xh2 - xh3)
+    psi = psi_hat(alpha3, xh2, xh3)
     ubar = (-K * sat(shat, e) + obs_term + xd_ddot - c * (xh2 - xd_dot) - psi) / alpha3
     return J * alpha3 * ubar + B * xh2 + gravity_torque(g_amp, g_phase, xh1)

@@ -241,9 +241,12 @@ def compile_scenario(sc) -> Compiled:
     dt = 1.0 / sc.control_rate_hz
     n_steps = int(round(sc.duration_s * sc.control_rate_hz))
     hydraulic = sc.slave.model == "hydraulic"
-    # plain structured ndarrays: a np.recarray misses Numba's fast argument dispatch
-    # (about 10 us per call of the kernel from Python)
-    cyl, sup = (a.view(np.ndarray) for a in hp.compile_hydraulic_params(hydraulic_params(sc)))
+    # plain structured ndarrays of the module's own dtype objects: a np.recarray, or a
+    # fresh dtype object per run, misses Numba's fast argument dispatch (up to ~10 us per
+    # call of the kernel from Python)
+    cyl, sup = hp.compile_hydraulic_params(hydraulic_params(sc))
+    cyl = cyl.view(np.ndarray).view(hp.CYL_PARAMS)
+    sup = sup.view(np.ndarray).view(hp.SUP_PARAMS)
     x0 = np.zeros(N_X + (N_Z if hydraulic else 0))
     obs_m0 = np.zeros((N_JOINTS, 3))
     obs_s0 = np.zeros((N_JOINTS, 3))

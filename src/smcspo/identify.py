@@ -94,13 +94,14 @@ def excite(P, slave_model, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub
             u = p.g_amp_s * np.cos(y + p.g_phase_s) + kp[j] * (th0[j] - y) + exc[k, j]
             u = saturate(u, p.u_s_max)
             u_s[j] = u
-            cmd[j] = actuator_command(p, cyl, j, u, y)
+            if cyl is not None:
+                cmd[j] = actuator_command(p, cyl, j, u, y)
             ylog[k, j] = y
             ulog[k, j] = u
-        if slave_model == SLAVE_HYDRAULIC:
-            integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub)
-        else:
+        if cyl is None:
             integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub)
+        else:
+            integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub)
         for i in range(x.shape[0]):
             if not np.isfinite(x[i]):
                 return k + 1

@@ -265,6 +265,8 @@ def compile_scenario(sc) -> Compiled:
         Z = np.random.default_rng(sc.seed).standard_normal((n_steps, 2 * N_JOINTS))
     else:
         Z = np.zeros((1, 2 * N_JOINTS))
+    if not hydraulic:  # None: the kernels prune the hydraulic branches when compiled
+        cyl = sup = None
     return Compiled(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
                     x0, obs_m0, obs_s0, ctrl0, dt, int(sc.plant_substeps), n_steps, Z,
                     SLAVE_HYDRAULIC if hydraulic else SLAVE_IDENTIFIED, cyl, sup)

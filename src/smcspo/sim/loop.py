@@ -30,7 +30,7 @@ from smcspo.blocks.hydraulics import (
 from smcspo.sim.params import (
     C_PID, C_XD, CTRL_PID, L_P1, L_P2, L_PERT_M, L_PERT_S, L_SPOOL, L_TAU_E, L_TAU_E_HAT,
     L_TAU_H, L_TAU_H_HAT, L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_JOINTS, N_LOG,
-    N_X, SLAVE_HYDRAULIC, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z,
+    N_X, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z,
 )
 from smcspo.sim.world import integrate_hydraulic_world, integrate_world, world_inputs
 
@@ -46,8 +46,9 @@ def control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, 
     P : record array (3,) of ``JOINT_PARAMS``
     slave_model : int
         ``SLAVE_IDENTIFIED`` (eq. 48) or ``SLAVE_HYDRAULIC`` (eq. 2-4, Appendix A).
-    cyl, sup : record arrays ``CYL_PARAMS[2]``, ``SUP_PARAMS[1]``
-        The hydraulic slave's parameters (unused on the identified model).
+    cyl, sup : record arrays ``CYL_PARAMS[2]``, ``SUP_PARAMS[1]``, or None
+        The hydraulic slave's parameters; ``None`` on the identified model, which prunes
+        the hydraulic branches at compile time.
     knot_t, knot_q : (3, K) float arrays; knot_n, knot_kind : (3,) int arrays
         The operator's intended motion (see :mod:`smcspo.blocks.operator`).
     obstacles : (N, 5) float array; disturbances : (M, 7) float array
@@ -130,24 +131,27 @@ def control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, 
         log_row[L_U_M, j] = u[0, j]
         log_row[L_U_S, j] = u[1, j]
         # hydraulic slave: u_s (N m of eq. 48) to valve volts / motor torque
-        cmd[j] = actuator_command(p, cyl, j, u[1, j], y_s, obs_s[j, 1])
-    if log_row.shape[0] > N_LOG:
-        log_row[L_P1, 0] = np.nan
-        log_row[L_P2, 0] = np.nan
-        log_row[L_SPOOL, 0] = np.nan
-        log_row[L_VALVE_V, 0] = np.nan
-        for k in range(2):
-            o = X_Z + Z_CYL * k
-            log_row[L_P1, k + 1] = x[o + Z_P1]
-            log_row[L_P2, k + 1] = x[o + Z_P2]
-            log_row[L_SPOOL, k + 1] = x[o + Z_XV]
-            log_row[L_VALVE_V, k + 1] = valve_volts(cyl[k], cmd[k + 1])
+        if cyl is not None:
+            cmd[j] = actuator_command(p, cyl, j, u[1, j], y_s, obs_s[j, 1])
+    if cyl is not None:
+        if log_row.shape[0] > N_LOG:
+            log_row[L_P1, 0] = np.nan
+            log_row[L_P2, 0] = np.nan
+            log_row[L_SPOOL, 0] = np.nan
+            log_row[L_VALVE_V, 0] = np.nan
+            for k in range(2):
+                o = X_Z + Z_CYL * k
+                log_row[L_P1, k + 1] = x[o + Z_P1]
+                log_row[L_P2, k + 1] = x[o + Z_P2]
+                log_row[L_SPOOL, k + 1] = x[o + Z_XV]
+                log_row[L_VALVE_V, k + 1] = valve_volts(cyl[k], cmd[k + 1])
 
-    # world: operator, plants and environment over the period
-    if slave_model == SLAVE_HYDRAULIC:
-        integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u[0], cmd, dt, nsub)
-    else:
+    # world: operator, plants and environment over the period (the identified model
+    # passes cyl = sup = None, so Numba never compiles the hydraulic world for it)
+    if cyl is None:
         integrate_world(P, obstacles, stage, x, u[0], u[1], dt, nsub)
+    else:
+        integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u[0], cmd, dt, nsub)
 
     # observers see the held measurement and input of this period
     for j in range(N_JOINTS):

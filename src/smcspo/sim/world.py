@@ -75,7 +75,7 @@ def joint_rhs(K_h, B_h, inv_J_m, B_m, inv_J_s, B_s, obstacles, with_contact, j,
             om_s, identified_slave_accel(inv_J_s, B_s, om_s, u_s, tau_e))
 
 
-@njit(cache=True, inline="always", fastmath=FAST)
+@njit(cache=True, fastmath=FAST)
 def integrate_joint(p, obstacles, with_contact, stage, j, x, um, us, h, nsub):
     """``nsub`` classical RK4 steps of one joint's four states, in scalars."""
     K_h = p.K_h

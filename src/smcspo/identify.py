@@ -41,6 +41,7 @@ from smcspo.sim.params import (
 )
 from smcspo.sim.loop import actuator_command
 from smcspo.sim.world import integrate_hydraulic_world, integrate_world
+from smcspo.blocks.gravity import gravity_torque
 
 #: Excitation: chirp band [Hz], velocity scale of the amplitude [rad/s], hold bandwidth
 #: [rad/s], length [s].
@@ -91,7 +92,7 @@ def excite(P, slave_model, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub
         for j in range(N_JOINTS):
             p = P[j]
             y = measure(x[X_TH_S + j], p.noise_std, p.resolution, noise[k, j])
-            u = p.g_amp_s * np.cos(y + p.g_phase_s) + kp[j] * (th0[j] - y) + exc[k, j]
+            u = gravity_torque(p.g_amp_s, p.g_phase_s, y) + kp[j] * (th0[j] - y) + exc[k, j]
             u = saturate(u, p.u_s_max)
             u_s[j] = u
             if cyl is not None:

@@ -73,7 +73,7 @@ def test_positive_command_moves_each_joint_positively():
         exc[:, j] = 0.5 * c.P["B_s"][j] * 0.1  # 0.05 rad/s worth of u_s
         ylog, ulog = np.zeros((n, 3)), np.zeros((n, 3))
         # kp = 0 everywhere; the other joints get only their gravity model
-        excite(c.P, c.slave_model, c.cyl, c.sup, np.zeros((0, 5)), x, th0, np.zeros(3), exc,
+        excite(c.P, c.cyl, c.sup, np.zeros((0, 5)), x, th0, np.zeros(3), exc,
                np.zeros((n, 3)), c.dt, c.nsub, ylog, ulog)
         assert ulog[-1, j] > 0.0
         assert c.P["cmd_gain"][j] > 0.0

@@ -77,7 +77,7 @@ class JointFit:
 
 
 @njit(cache=True)
-def excite(P, slave_model, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, ylog, ulog):
+def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, ylog, ulog):
     """Run the closed-loop excitation in place; returns the periods completed.
 
     ``u_j = tau_g(y_j) + kp_j (th0_j - y_j) + exc[k, j]`` saturated at ``u_s_max``, held
@@ -216,7 +216,7 @@ def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any]
         noise = rng.standard_normal((n, N_JOINTS))
         ylog = np.zeros((n, N_JOINTS))
         ulog = np.zeros((n, N_JOINTS))
-        done = excite(P, c.slave_model, c.cyl, c.sup, np.zeros((0, 5)), x, th0, kp, exc,
+        done = excite(P, c.cyl, c.sup, np.zeros((0, 5)), x, th0, kp, exc,
                       noise, c.dt, c.nsub, ylog, ulog)
         if done < n:
             raise ScenarioError(sc.source_file, "slave", f"identification of {name} diverged "

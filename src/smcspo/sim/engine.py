@@ -70,7 +70,7 @@ def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | 
     x, obs_m, obs_s = c.x0.copy(), c.obs_m0.copy(), c.obs_s0.copy()
     ctrl = c.ctrl0.copy()
     t0 = time.perf_counter()
-    done, status = run(c.P, c.slave_model, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
+    done, status = run(c.P, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
                        c.knot_kind, c.obstacles, c.disturbances, x, obs_m, obs_s, ctrl,
                        c.dt, c.nsub, c.n_steps, c.Z, log)
     wall = time.perf_counter() - t0
@@ -104,7 +104,7 @@ class Stepper:
         self.cmd = np.empty(N_JOINTS)
         self.row = np.empty((log_rows(c), N_JOINTS))
         # the kernel's arguments, bound once: every array is updated in place
-        self._head = (c.P, c.slave_model, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
+        self._head = (c.P, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
                       c.knot_kind, c.obstacles, c.disturbances, self.x, self.obs_m,
                       self.obs_s, self.ctrl)
         self._tail = (self._stage, self.y, self.u, self.cmd, self.row)

@@ -18,6 +18,7 @@ from numba import njit
 from smcspo.blocks.environment import contact_torque
 from smcspo.blocks.estimate import operator_torque_hat, reaction_torque_hat
 from smcspo.blocks.master_controller import impedance_control
+from smcspo.blocks.operator import hand_torque
 from smcspo.blocks.pid import pid_control
 from smcspo.blocks.reference import reference_rates
 from smcspo.blocks.sensors import measure, saturate
@@ -36,7 +37,7 @@ from smcspo.sim.world import integrate_hydraulic_world, integrate_world, world_i
 
 
 @njit(cache=True)
-def control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
                    disturbances, x, obs_m, obs_s, ctrl, t, dt, nsub, z, stage, y, u, cmd,
                    log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
@@ -44,11 +45,9 @@ def control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, 
     Parameters
     ----------
     P : record array (3,) of ``JOINT_PARAMS``
-    slave_model : int
-        ``SLAVE_IDENTIFIED`` (eq. 48) or ``SLAVE_HYDRAULIC`` (eq. 2-4, Appendix A).
     cyl, sup : record arrays ``CYL_PARAMS[2]``, ``SUP_PARAMS[1]``, or None
-        The hydraulic slave's parameters; ``None`` on the identified model, which prunes
-        the hydraulic branches at compile time.
+        The hydraulic slave's parameters (eq. 2-4, Appendix A); ``None`` selects the
+        identified model (eq. 48) and prunes the hydraulic branches at compile time.
     knot_t, knot_q : (3, K) float arrays; knot_n, knot_kind : (3,) int arrays
         The operator's intended motion (see :mod:`smcspo.blocks.operator`).
     obstacles : (N, 5) float array; disturbances : (M, 7) float array
@@ -121,8 +120,8 @@ def control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, 
         th_s = x[X_TH_S + j]
         log_row[L_THETA_M, j] = x[X_TH_M + j]
         log_row[L_THETA_S, j] = th_s
-        log_row[L_TAU_H, j] = p.K_h * (stage[0, j, 0] - x[X_TH_M + j]) + p.B_h * (
-            stage[1, j, 0] - x[X_OM_M + j])
+        log_row[L_TAU_H, j] = hand_torque(p.K_h, p.B_h, stage[0, j, 0], stage[1, j, 0],
+                                          x[X_TH_M + j], x[X_OM_M + j])
         log_row[L_TAU_E, j] = contact_torque(obstacles, j, th_s, x[X_OM_S + j]) + stage[2, j, 0]
         log_row[L_TAU_H_HAT, j] = tau_h_hat
         log_row[L_TAU_E_HAT, j] = tau_e_hat
@@ -231,7 +230,7 @@ def check_state(P, x, obs_m, obs_s):
 
 
 @njit(cache=True)
-def run(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+def run(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         disturbances, x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log):
     """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
 
@@ -247,7 +246,7 @@ def run(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     u = np.empty((2, N_JOINTS))
     cmd = np.empty(N_JOINTS)
     for k in range(n_steps):
-        status = control_period(P, slave_model, cyl, sup, knot_t, knot_q, knot_n, knot_kind,
+        status = control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind,
                                 obstacles, disturbances, x, obs_m, obs_s, ctrl, k * dt, dt,
                                 nsub, Z[k % nz], stage, y, u, cmd, log[k])
         if status != 0:

@@ -11,11 +11,13 @@ from smcspo.units import DEG
 
 
 
-def _rms(a: np.ndarray) -> float:
+def rms(a: np.ndarray) -> float:
+    """Root mean square (0 for an empty array)."""
     return float(np.sqrt(np.mean(np.square(a)))) if a.size else 0.0
 
 
-def _max_abs(a: np.ndarray) -> float:
+def max_abs(a: np.ndarray) -> float:
+    """Largest magnitude (0 for an empty array)."""
     return float(np.max(np.abs(a))) if a.size else 0.0
 
 
@@ -35,22 +37,22 @@ def joint_metrics(result, joint: str) -> dict[str, Any]:
     i_err = int(np.argmax(np.abs(err))) if err.size else 0
     active = tau_e != 0.0
     est_err = tau_e_hat - tau_e
-    peak_contact = _max_abs(tau_e)
+    peak_contact = max_abs(tau_e)
     out = {
-        "max_abs_error_deg": _max_abs(err),
+        "max_abs_error_deg": max_abs(err),
         "t_max_abs_error_s": float(t[i_err]) if t.size else 0.0,
-        "rms_error_deg": _rms(err),
-        "max_abs_theta_m_deg": _max_abs(th_m),
+        "rms_error_deg": rms(err),
+        "max_abs_theta_m_deg": max_abs(th_m),
         "max_abs_tau_e_Nm": peak_contact,
-        "rms_tau_e_error_Nm": _rms(est_err),
-        "max_abs_perturbation_m_Nm": _max_abs(result.signal("perturbation_m", joint)),
-        "max_abs_perturbation_s_Nm": _max_abs(result.signal("perturbation_s", joint)),
+        "rms_tau_e_error_Nm": rms(est_err),
+        "max_abs_perturbation_m_Nm": max_abs(result.signal("perturbation_m", joint)),
+        "max_abs_perturbation_s_Nm": max_abs(result.signal("perturbation_s", joint)),
         "contact_s": float(np.count_nonzero(active) * result.scenario.dt_s),
-        "rms_tau_e_error_contact_Nm": _rms(est_err[active]) if active.any() else None,
-        "rms_tau_e_error_contact_pct": (100.0 * _rms(est_err[active]) / peak_contact
+        "rms_tau_e_error_contact_Nm": rms(est_err[active]) if active.any() else None,
+        "rms_tau_e_error_contact_pct": (100.0 * rms(est_err[active]) / peak_contact
                                         if active.any() and peak_contact > 0 else None),
-        "max_abs_tau_e_error_contact_Nm": _max_abs(est_err[active]) if active.any() else None,
-        "max_abs_tau_e_error_contact_pct": (100.0 * _max_abs(est_err[active]) / peak_contact
+        "max_abs_tau_e_error_contact_Nm": max_abs(est_err[active]) if active.any() else None,
+        "max_abs_tau_e_error_contact_pct": (100.0 * max_abs(est_err[active]) / peak_contact
                                             if active.any() and peak_contact > 0 else None),
     }
     if getattr(result, "hydraulic", False) and joint != "base":
@@ -59,7 +61,7 @@ def joint_metrics(result, joint: str) -> dict[str, Any]:
         out["max_p2_bar"] = float(np.max(result.signal("p2", joint))) * 1e-5
         out["min_p1_bar"] = float(np.min(result.signal("p1", joint))) * 1e-5
         out["min_p2_bar"] = float(np.min(result.signal("p2", joint))) * 1e-5
-        out["max_abs_valve_V"] = _max_abs(result.signal("valve_V", joint))
+        out["max_abs_valve_V"] = max_abs(result.signal("valve_V", joint))
     return out
 
 

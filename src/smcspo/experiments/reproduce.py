@@ -41,7 +41,7 @@ from typing import Any, Callable
 import numpy as np
 
 from smcspo.analysis.plots import LABELS, MASTER, SLAVE, TRUE, pyplot
-from smcspo.analysis.summary import normalise_master, normalise_slave
+from smcspo.analysis.summary import max_abs, normalise_master, normalise_slave, rms
 from smcspo.config import load_scenario
 from smcspo.experiments.hydraulic import hydraulic_overrides
 from smcspo.errors import DivergenceError, ScenarioError
@@ -343,10 +343,6 @@ def _round(v, n: int = 4):
     return None if v is None else round(float(v), n)
 
 
-def _rms(a: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(a)))) if a.size else 0.0
-
-
 def contact_touches(result, joint: str) -> list[tuple[int, int]]:
     """Touches: maximal runs of periods with non-zero true contact torque, as
     ``(first, last + 1)`` period indices."""
@@ -435,19 +431,20 @@ def estimate_lag(result, joint: str) -> dict[str, Any]:
     te_hat = result.signal("tau_e_hat", joint)
     h_te = signal.lfilter(np.ravel(bd), ad, te)
     act = te != 0.0
-    peak = float(np.max(np.abs(te))) if te.size else 0.0
+    peak = max_abs(te)
     if not act.any() or peak == 0.0:
         return {"tau_lag_s": tau_lag, "alpha3": g.alpha3[j], "beta_per_s": beta,
                 "lag_pct": None, "rest_pct": None, "total_pct": None,
                 "max_abs_error_Nm": None, "rms_rate_pct_per_s": None}
     rate = np.gradient(te, dt)
+    m = result.summary()[joint]
     return {
         "tau_lag_s": tau_lag, "alpha3": g.alpha3[j], "beta_per_s": beta,
-        "total_pct": 100.0 * _rms((te_hat - te)[act]) / peak,
-        "lag_pct": 100.0 * _rms((h_te - te)[act]) / peak,
-        "rest_pct": 100.0 * _rms((te_hat - h_te)[act]) / peak,
-        "max_abs_error_Nm": float(np.max(np.abs(te_hat - te)[act])),
-        "rms_rate_pct_per_s": 100.0 * _rms(rate[act]) / peak,
+        "total_pct": m["rms_tau_e_error_contact_pct"],
+        "lag_pct": 100.0 * rms((h_te - te)[act]) / peak,
+        "rest_pct": 100.0 * rms((te_hat - h_te)[act]) / peak,
+        "max_abs_error_Nm": m["max_abs_tau_e_error_contact_Nm"],
+        "rms_rate_pct_per_s": 100.0 * rms(rate[act]) / peak,
     }
 
 

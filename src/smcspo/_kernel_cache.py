@@ -1,4 +1,5 @@
-"""Where Numba caches the compiled kernels: a folder keyed by the kernels' source.
+"""Where Numba caches the compiled kernels (a folder keyed by the kernels' source), and
+the options of the hot kernels.
 
 Numba's ``cache=True`` revalidates a cached function against its *own* file only, so a
 kernel in ``sim/loop.py`` would keep running an old ``blocks/spo.py`` after an edit.
@@ -36,3 +37,11 @@ def configure() -> None:
 
 
 configure()
+
+#: Numba options of the per-period kernels, which allocate nothing: no NRT reference
+#: counting. Numba increfs and decrefs (atomically) every array it passes to a function
+#: that is not inlined and every view it makes; in the 1 kHz loop that was about 40 % of
+#: the run time (perf: the hot instructions were NRT_incref/NRT_decref). A kernel so
+#: marked cannot allocate or return a new array (Numba refuses it at compile time); the
+#: arrays it is given belong to its caller for the whole call.
+NO_REFCOUNT = {"_nrt": False}

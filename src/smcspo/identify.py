@@ -39,7 +39,7 @@ from smcspo.blocks.sensors import measure, saturate
 from smcspo.sim.params import (
     JOINTS, N_JOINTS, N_X, SLAVE_HYDRAULIC, X_OM_S, X_TH_S,
 )
-from smcspo.sim.loop import actuator_command
+from smcspo.sim.loop import actuator_command, period_scratch
 from smcspo.sim.world import integrate_hydraulic_world, integrate_world
 from smcspo.blocks.gravity import gravity_torque
 
@@ -84,10 +84,10 @@ def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, ylog, ulog)
     over the period; the master is left at rest (no hand motion, no input).
     """
     n = exc.shape[0]
-    stage = np.zeros((3, N_JOINTS, 2 * nsub + 1))
+    stage, _, _, cmd, work = period_scratch(nsub, x.shape[0])
+    stage[:] = 0.0  # the operator's hand rests, no injected torque
     u_m = np.zeros(N_JOINTS)
     u_s = np.zeros(N_JOINTS)
-    cmd = np.zeros(N_JOINTS)
     for k in range(n):
         for j in range(N_JOINTS):
             p = P[j]
@@ -102,7 +102,7 @@ def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, ylog, ulog)
         if cyl is None:
             integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub)
         else:
-            integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub)
+            integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub, work)
         for i in range(x.shape[0]):
             if not np.isfinite(x[i]):
                 return k + 1

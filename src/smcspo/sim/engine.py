@@ -16,7 +16,7 @@ import numpy as np
 
 from smcspo.config import Scenario, load_scenario, validate_raw
 from smcspo.sim.compile import Compiled, compile_scenario
-from smcspo.sim.loop import control_period, run
+from smcspo.sim.loop import control_period, period_scratch, run
 from smcspo.sim.params import (
     JOINTS, N_JOINTS, N_LOG, N_LOG_HYDRAULIC, SLAVE_HYDRAULIC, STATE_SIGNALS,
 )
@@ -98,16 +98,13 @@ class Stepper:
         self.obs_s = c.obs_s0.copy()
         self.ctrl = c.ctrl0.copy()
         self.k = 0
-        self._stage = np.empty((3, N_JOINTS, 2 * c.nsub + 1))
-        self.y = np.empty((2, N_JOINTS))
-        self.u = np.empty((2, N_JOINTS))
-        self.cmd = np.empty(N_JOINTS)
+        self._stage, self.y, self.u, self.cmd, self._work = period_scratch(c.nsub, self.x.shape[0])
         self.row = np.empty((log_rows(c), N_JOINTS))
         # the kernel's arguments, bound once: every array is updated in place
         self._head = (c.P, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
                       c.knot_kind, c.obstacles, c.disturbances, self.x, self.obs_m,
                       self.obs_s, self.ctrl)
-        self._tail = (self._stage, self.y, self.u, self.cmd, self.row)
+        self._tail = (self._stage, self.y, self.u, self.cmd, self._work, self.row)
 
     @property
     def t(self) -> float:

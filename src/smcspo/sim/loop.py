@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from smcspo._kernel_cache import NO_REFCOUNT
+
 from smcspo.blocks.environment import contact_torque
 from smcspo.blocks.estimate import operator_torque_hat, reaction_torque_hat
 from smcspo.blocks.master_controller import impedance_control
@@ -36,10 +38,10 @@ from smcspo.sim.params import (
 from smcspo.sim.world import integrate_hydraulic_world, integrate_world, world_inputs
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
                    disturbances, x, obs_m, obs_s, ctrl, t, dt, nsub, z, stage, y, u, cmd,
-                   log_row):
+                   work, log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
 
     Parameters
@@ -65,8 +67,8 @@ def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         Start of the period and its length [s]; ``nsub`` RK4 substeps of the world.
     z : (6,) float array
         Standard normal draws for the sensor noise ``[master x3, slave x3]``.
-    stage, y, u, cmd : scratch of shapes (3, 3, 2 nsub + 1), (2, 3), (2, 3), (3,)
-        ``y`` returns the measured angles, ``u`` the applied inputs ``[u_m, u_s]`` and
+    stage, y, u, cmd, work : scratch of shapes (3, 3, 2 nsub + 1), (2, 3), (2, 3), (3,),
+        (6, len(x)), as :func:`period_scratch` makes them. ``y`` returns the measured angles, ``u`` the applied inputs ``[u_m, u_s]`` and
         ``cmd`` (hydraulic slave) the actuator commands ``cmd_gain u_s + cmd_offset``:
         base motor torque [N m, motor side], valve volts.
     log_row : (N_LOG, 3) or (N_LOG_HYDRAULIC, 3) float array
@@ -150,7 +152,7 @@ def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     if cyl is None:
         integrate_world(P, obstacles, stage, x, u[0], u[1], dt, nsub)
     else:
-        integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u[0], cmd, dt, nsub)
+        integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u[0], cmd, dt, nsub, work)
 
     # observers see the held measurement and input of this period
     for j in range(N_JOINTS):
@@ -197,10 +199,18 @@ def flush_tiny(x, obs_m, obs_s, ctrl):
     orders of magnitude slower; 1e-100 rad is physically nothing, and every product of
     such a value with the loop's coefficients stays a normal number.
     """
-    for a in (x, obs_m.ravel(), obs_s.ravel(), ctrl.ravel()):
-        for i in range(a.shape[0]):
-            if abs(a[i]) < TINY:
-                a[i] = 0.0
+    for i in range(x.shape[0]):
+        if abs(x[i]) < TINY:
+            x[i] = 0.0
+    for j in range(obs_m.shape[0]):
+        for i in range(obs_m.shape[1]):
+            if abs(obs_m[j, i]) < TINY:
+                obs_m[j, i] = 0.0
+            if abs(obs_s[j, i]) < TINY:
+                obs_s[j, i] = 0.0
+        for i in range(ctrl.shape[1]):
+            if abs(ctrl[j, i]) < TINY:
+                ctrl[j, i] = 0.0
 
 
 @njit(cache=True)
@@ -230,6 +240,14 @@ def check_state(P, x, obs_m, obs_s):
 
 
 @njit(cache=True)
+def period_scratch(nsub, n_x):
+    """The scratch arrays of :func:`control_period` for ``nsub`` world substeps and a world
+    state of ``n_x`` entries: ``(stage, y, u, cmd, work)``."""
+    return (np.empty((3, N_JOINTS, 2 * nsub + 1)), np.empty((2, N_JOINTS)),
+            np.empty((2, N_JOINTS)), np.empty(N_JOINTS), np.empty((6, n_x)))
+
+
+@njit(cache=True)
 def run(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         disturbances, x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log):
     """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
@@ -241,14 +259,11 @@ def run(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     on divergence ``steps_done`` counts the periods logged, the last one included.
     """
     nz = Z.shape[0]
-    stage = np.empty((3, N_JOINTS, 2 * nsub + 1))
-    y = np.empty((2, N_JOINTS))
-    u = np.empty((2, N_JOINTS))
-    cmd = np.empty(N_JOINTS)
+    stage, y, u, cmd, work = period_scratch(nsub, x.shape[0])
     for k in range(n_steps):
         status = control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind,
                                 obstacles, disturbances, x, obs_m, obs_s, ctrl, k * dt, dt,
-                                nsub, Z[k % nz], stage, y, u, cmd, log[k])
+                                nsub, Z[k % nz], stage, y, u, cmd, work, log[k])
         if status != 0:
             return k + 1, status
     return n_steps, 0

@@ -165,17 +165,21 @@ def hydraulic_world_rhs(P, cyl, sup, obstacles, stage, m, x, u_m, cmd, tau_e, dx
 
 
 @njit(cache=True)
-def integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub):
+def integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub, work):
     """Advance ``x`` (``N_X + N_Z`` states, in place) over one control period on the
-    hydraulic slave: ``nsub`` classical RK4 steps of the coupled state, inputs held."""
+    hydraulic slave: ``nsub`` classical RK4 steps of the coupled state, inputs held.
+
+    ``work``: scratch of shape ``(6, N_X + N_Z)`` (the stages, the trial state and the
+    external torques), owned by the caller so that a period allocates nothing.
+    """
     n = x.shape[0]
     h = dt / nsub
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    xt = np.empty(n)
-    tau_e = np.empty(N_JOINTS)
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    xt = work[4]
+    tau_e = work[5, :N_JOINTS]
     for i in range(nsub):
         m = 2 * i
         hydraulic_world_rhs(P, cyl, sup, obstacles, stage, m, x, u_m, cmd, tau_e, k1)

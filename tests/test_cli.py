@@ -69,7 +69,7 @@ def test_bad_scenarios_exit_2_with_file_and_key_and_no_traceback(tmp_path, body,
 def test_divergence_exits_1_and_keeps_the_log(tmp_path):
     out = tmp_path / "div"
     r = run_cli("simulate", "examples/free-motion", "--out", str(out), "--no-figures",
-                "--set", "mismatch.slave_inertia=1e-3", "--set", "duration_s=5")
+                "--set", "mismatch.slave_damping=0.3", "--set", "duration_s=5")
     assert r.returncode == 1, r.stderr
     assert "diverged at t =" in r.stderr and "Traceback" not in r.stderr
     df = pd.read_parquet(out / "log.parquet")

@@ -8,7 +8,7 @@ import pytest
 import smcspo
 from smcspo.sim.compile import compile_scenario
 from smcspo.sim.params import N_LOG, X_OM_M, X_TH_M
-from smcspo.sim.world import integrate_world, world_inputs
+from smcspo.sim.world import exact_step_matrices, integrate_world, world_inputs
 
 DEG = math.pi / 180
 
@@ -41,37 +41,84 @@ damping = 500.0
 """
 
 
-def test_rk4_is_fourth_order():
-    """The world integrator on a damped oscillator (master held by a hand spring, u = 0):
-    J th'' + (B + B_h) th' + K_h th = 0, exact solution known."""
+def _damped(th0, zeta_w, wd):
+    """Free response from rest of ``th'' + 2 zeta_w th' + (zeta_w^2 + wd^2) th = 0``."""
+    return lambda t: th0 * math.exp(-zeta_w * t) * (math.cos(wd * t) + zeta_w / wd * math.sin(wd * t))
+
+
+def _hold_still():
+    """Knot tables of an operator whose intention stays at 0 on every joint."""
+    return np.zeros((3, 1)), np.zeros((3, 1)), np.ones(3, np.int64), np.zeros(3, np.int64)
+
+
+def test_exact_world_steps_the_hand_held_master_exactly():
+    """The master held by the hand spring, u = 0, is a damped oscillator,
+    J th'' + (B + B_h) th' + K_h th = 0: the exact step matches its closed form to
+    round-off even at a 20 ms period, for any number of substeps."""
     sc = smcspo.loads_scenario(EE_MOVE.format(T=1.0), file="<test>")
     c = compile_scenario(sc)
     P = c.P.copy()
     j = 2
     J, B, Kh, Bh = 1.0, 0.5, 40.0, 1.0
+    dt, T, th0 = 0.02, 1.0, 0.3
     P["J_m_true"][j], P["B_m_true"][j], P["K_h"][j], P["B_h"][j] = J, B, Kh, Bh
-    knot_t = np.zeros((3, 1))
-    knot_q = np.zeros((3, 1))
-    knot_n = np.ones(3, np.int64)
-    kind = np.zeros(3, np.int64)
+    P[j]["F_m"], P[j]["H_m"] = exact_step_matrices(J, B + Bh, Kh, dt)
     zeta_w = (B + Bh) / (2 * J)
-    wd = math.sqrt(Kh / J - zeta_w**2)
-    th0, T = 0.3, 1.0
-
-    def exact(t):
-        return th0 * math.exp(-zeta_w * t) * (math.cos(wd * t) + zeta_w / wd * math.sin(wd * t))
-
-    errors = []
-    for nsub in (1, 2, 4, 8):
-        dt = 0.02
+    exact = _damped(th0, zeta_w, math.sqrt(Kh / J - zeta_w**2))
+    for nsub in (1, 7):
         x = np.zeros(12)
         x[X_TH_M + j] = th0
         stage = np.empty((3, 3, 2 * nsub + 1))
         zero = np.zeros(3)
         for k in range(int(round(T / dt))):
-            world_inputs(knot_t, knot_q, knot_n, kind, c.disturbances, k * dt, dt, nsub, stage)
+            world_inputs(*_hold_still(), c.disturbances, k * dt, dt, nsub, stage)
             integrate_world(P, c.obstacles, stage, x, zero, zero, dt, nsub)
-        errors.append(abs(x[X_TH_M + j] - exact(T)))
+        assert abs(x[X_TH_M + j] - exact(T)) < 1e-13
+
+
+@pytest.mark.parametrize("K", [0.0, 40.0])
+def test_exact_step_is_exact_for_a_quadratic_input(K):
+    """``F x0 + H [v(0), v(dt/2), v(dt)]`` against a tight adaptive solve of
+    ``J th'' + B th' + K th = v(t)`` with ``v`` quadratic."""
+    from scipy.integrate import solve_ivp
+
+    J, B, dt = 2.0, 3.0, 0.05
+    x0 = np.array([0.2, -1.5])
+    v = lambda t: 4.0 - 30.0 * t + 900.0 * t * t
+    F, H = exact_step_matrices(J, B, K, dt)
+    got = F @ x0 + H @ np.array([v(0.0), v(dt / 2), v(dt)])
+    ref = solve_ivp(lambda t, x: [x[1], (v(t) - B * x[1] - K * x[0]) / J], (0.0, dt), x0,
+                    method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
+    np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-14)
+
+
+def test_rk4_in_contact_is_fourth_order():
+    """A slave joint pressed into an object oscillates about its equilibrium inside it,
+    ``J th'' + (B + b) th' + k (th - pos) = u``, never leaving: the world takes RK4
+    substeps there, and the error falls as ``nsub^-4``."""
+    j = 1
+    pos, k_obs, b_obs = 0.5, 400.0, 2.0
+    J, B, u = 1.0, 0.5, 400.0 * 0.1  # equilibrium 0.1 rad inside the object
+    sc = smcspo.loads_scenario(EE_MOVE.format(T=1.0), file="<test>")
+    c = compile_scenario(sc)
+    P = c.P.copy()
+    P["J_s_true"][j], P["B_s_true"][j] = J, B
+    obstacles = np.array([[j, pos, 1.0, k_obs, b_obs]])
+    th_eq = pos + u / k_obs
+    zeta_w = (B + b_obs) / (2 * J)
+    exact = _damped(0.05, zeta_w, math.sqrt(k_obs / J - zeta_w**2))  # starts 0.05 from th_eq
+    dt, T = 0.02, 1.0
+    errors = []
+    for nsub in (1, 2, 4, 8):
+        x = np.zeros(12)
+        x[6 + j] = th_eq + 0.05
+        stage = np.empty((3, 3, 2 * nsub + 1))
+        u_s = np.zeros(3)
+        u_s[j] = u
+        for k in range(int(round(T / dt))):
+            world_inputs(*_hold_still(), c.disturbances, k * dt, dt, nsub, stage)
+            integrate_world(P, obstacles, stage, x, np.zeros(3), u_s, dt, nsub)
+        errors.append(abs(x[6 + j] - th_eq - exact(T)))
     orders = [math.log2(errors[i] / errors[i + 1]) for i in range(3)]
     assert all(3.8 < p < 4.3 for p in orders), orders
 
@@ -142,10 +189,11 @@ def test_force_scale_zero_feels_nothing_one_feels_contact():
 
 
 def test_divergence_is_reported_with_time_joint_and_signal():
-    # a slave 1000 times lighter than its model: its damping pole (-B/J ~ -6e4 1/s) is
-    # beyond the stability region of RK4 at h = 1e-4 s
+    # a slave with 30 % of its modelled damping: the SPO takes the deficit for an
+    # assisting reaction torque and the loop leaves the joint range (the robustness
+    # sweep's SMCSPO limit is near 0.5-0.6)
     sc = smcspo.loads_scenario(EE_MOVE.format(T=10.0), file="<test>",
-                               overrides={"mismatch.slave_inertia": 1e-3})
+                               overrides={"mismatch.slave_damping": 0.3})
     r = smcspo.simulate(sc)
     assert r.divergence is not None
     assert r.divergence.joint in smcspo.JOINTS

@@ -24,6 +24,7 @@ from smcspo.sim.params import (
     C_XD, CTRL_PID, CTRL_SMCSPO, JOINTS, N_CTRL, N_JOINTS, N_X, SLAVE_HYDRAULIC,
     SLAVE_IDENTIFIED, X_TH_M, X_TH_S, X_Z, empty_joint_params,
 )
+from smcspo.sim.world import exact_step_matrices
 from smcspo.units import DEG
 
 #: Rate bound beyond which a joint is taken to have diverged [rad/s] (about 2900 deg/s).
@@ -173,6 +174,11 @@ def joint_params(sc) -> np.ndarray:
     P["th_hi"] = np.multiply(sc.slave.max_deg, DEG) + ANGLE_MARGIN
     P["om_max"] = OMEGA_MAX
     P["cmd_gain"] = 1.0
+    dt = 1.0 / sc.control_rate_hz
+    for p in P:
+        p["F_m"], p["H_m"] = exact_step_matrices(p["J_m_true"], p["B_m_true"] + p["B_h"],
+                                                 p["K_h"], dt)
+        p["F_s"], p["H_s"] = exact_step_matrices(p["J_s_true"], p["B_s_true"], 0.0, dt)
     if sc.slave.model == "hydraulic":
         hpar = hydraulic_params(sc)
         P["cmd_gain"], P["cmd_offset"] = actuator_interface(sc, hpar)

@@ -1,4 +1,5 @@
-"""The engine: fixed-rate control, RK4 world, deterministic for a given seed.
+"""The engine: fixed-rate control, the world between samples (:mod:`smcspo.sim.world`),
+deterministic for a given seed.
 
 :func:`simulate` runs a whole scenario through :func:`smcspo.sim.loop.run`;
 :class:`Stepper` calls the very same :func:`smcspo.sim.loop.control_period` one period

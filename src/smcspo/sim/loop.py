@@ -2,7 +2,8 @@
 
     operator -> master SPO -> master controller (impedance, eq. 40-41)
              -> channel (x_d, x_d', x_d'') -> slave controller (SMCSPO, eq. 26, 47)
-             -> actuators -> world (master, slave, environment; RK4 substeps)
+             -> actuators -> world (master, slave, environment; exact steps where
+                linear, RK4 substeps in contact and on the hydraulic slave)
              -> observers (SPO, eq. 9-12) -> reaction-torque estimate (eq. 36-37)
              -> channel -> master (next period)
 
@@ -64,7 +65,8 @@ def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         see :mod:`smcspo.blocks.reference`) and the PID baseline's ``[I, e_f]``
         (columns ``C_PID:``).
     t, dt : float
-        Start of the period and its length [s]; ``nsub`` RK4 substeps of the world.
+        Start of the period and its length [s]; ``nsub``: the world's RK4 substeps where
+        it takes them (:mod:`smcspo.sim.world`).
     z : (6,) float array
         Standard normal draws for the sensor noise ``[master x3, slave x3]``.
     stage, y, u, cmd, work : scratch of shapes (3, 3, 2 nsub + 1), (2, 3), (2, 3), (3,),

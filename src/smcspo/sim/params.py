@@ -45,6 +45,9 @@ JOINT_PARAMS = np.dtype([
     # moment arm at which cmd_gain holds [m]; 0: fixed gain. Else the valve command is
     # scaled by arm_ref / r(y_s) so that u_s stays N m over the stroke
     ("arm_ref", "f8"),
+    # the world's exact one-period steps (smcspo.sim.world.exact_step_matrices) of the
+    # master with the hand and of the identified slave clear of contact
+    ("F_m", "f8", (2, 2)), ("H_m", "f8", (2, 3)), ("F_s", "f8", (2, 2)), ("H_s", "f8", (2, 3)),
 ])
 
 #: Slave plant models (``Compiled.slave_model``).

@@ -45,3 +45,8 @@ configure()
 #: marked cannot allocate or return a new array (Numba refuses it at compile time); the
 #: arrays it is given belong to its caller for the whole call.
 NO_REFCOUNT = {"_nrt": False}
+
+#: Floating-point licences of the plants' right-hand sides and RK4: fused multiply-add,
+#: reassociation, reciprocal multiplication; no "nnan"/"ninf", so non-finite states still
+#: reach the divergence check.
+FAST = {"contract", "reassoc", "nsz", "arcp"}

@@ -5,8 +5,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numba import njit
 
-from smcspo.sim.params import JOINTS
+from smcspo.sim.params import JOINTS, LOG_SIGNALS
 from smcspo.units import DEG
 
 
@@ -21,54 +22,91 @@ def max_abs(a: np.ndarray) -> float:
     return float(np.max(np.abs(a))) if a.size else 0.0
 
 
-def joint_metrics(result, joint: str) -> dict[str, Any]:
-    """Metrics of one joint: tracking error [deg], trajectory, torques and estimates [N*m].
+#: Rows of :func:`_joint_reductions`' result.
+(_R_MAX_ERR, _R_ARG_ERR, _R_SQ_ERR, _R_MAX_TH_M, _R_MAX_TAU_E, _R_SQ_EST, _R_MAX_PERT_M,
+ _R_MAX_PERT_S, _R_N_CONTACT, _R_SQ_EST_CONTACT, _R_MAX_EST_CONTACT) = range(11)
+
+
+@njit(cache=True)
+def _joint_reductions(log, i_th_m, i_th_s, i_te, i_teh, i_pm, i_ps):
+    """One pass over a run's log ``(period, signal, joint)``: per joint, the maxima,
+    sums of squares and contact counts of :func:`joint_metrics` (rows ``_R_*``)."""
+    n, _, nj = log.shape
+    r = np.zeros((11, nj))
+    for k in range(n):
+        for j in range(nj):
+            e = log[k, i_th_s, j] - log[k, i_th_m, j]
+            ae = abs(e)
+            if ae > r[_R_MAX_ERR, j]:
+                r[_R_MAX_ERR, j] = ae
+                r[_R_ARG_ERR, j] = k
+            r[_R_SQ_ERR, j] += e * e
+            r[_R_MAX_TH_M, j] = max(r[_R_MAX_TH_M, j], abs(log[k, i_th_m, j]))
+            te = log[k, i_te, j]
+            r[_R_MAX_TAU_E, j] = max(r[_R_MAX_TAU_E, j], abs(te))
+            d = log[k, i_teh, j] - te
+            r[_R_SQ_EST, j] += d * d
+            r[_R_MAX_PERT_M, j] = max(r[_R_MAX_PERT_M, j], abs(log[k, i_pm, j]))
+            r[_R_MAX_PERT_S, j] = max(r[_R_MAX_PERT_S, j], abs(log[k, i_ps, j]))
+            if te != 0.0:
+                r[_R_N_CONTACT, j] += 1.0
+                r[_R_SQ_EST_CONTACT, j] += d * d
+                r[_R_MAX_EST_CONTACT, j] = max(r[_R_MAX_EST_CONTACT, j], abs(d))
+    return r
+
+
+def joint_metrics(result) -> dict[str, dict[str, Any]]:
+    """Metrics of every joint (``{joint: {metric: value}}``): tracking error [deg],
+    trajectory, torques and estimates [N*m].
 
     ``*_contact`` metrics are over the periods where the true external torque is
     non-zero (``contact_s`` long); they are ``None`` when there is none. ``*_pct`` are
     in percent of the peak true external torque. Hydraulic runs add the extreme chamber
-    pressures and valve command of the cylinder joints.
+    pressures and valve command of the cylinder joints. The reductions are one compiled
+    pass over the log (a sweep computes this for every run).
     """
     t = result.time
-    err = result.signal("error", joint) / DEG
-    th_m = result.signal("theta_m", joint) / DEG
-    tau_e = result.signal("tau_e", joint)
-    tau_e_hat = result.signal("tau_e_hat", joint)
-    i_err = int(np.argmax(np.abs(err))) if err.size else 0
-    active = tau_e != 0.0
-    est_err = tau_e_hat - tau_e
-    peak_contact = max_abs(tau_e)
-    out = {
-        "max_abs_error_deg": max_abs(err),
-        "t_max_abs_error_s": float(t[i_err]) if t.size else 0.0,
-        "rms_error_deg": rms(err),
-        "max_abs_theta_m_deg": max_abs(th_m),
-        "max_abs_tau_e_Nm": peak_contact,
-        "rms_tau_e_error_Nm": rms(est_err),
-        "max_abs_perturbation_m_Nm": max_abs(result.signal("perturbation_m", joint)),
-        "max_abs_perturbation_s_Nm": max_abs(result.signal("perturbation_s", joint)),
-        "contact_s": float(np.count_nonzero(active) * result.scenario.dt_s),
-        "rms_tau_e_error_contact_Nm": rms(est_err[active]) if active.any() else None,
-        "rms_tau_e_error_contact_pct": (100.0 * rms(est_err[active]) / peak_contact
-                                        if active.any() and peak_contact > 0 else None),
-        "max_abs_tau_e_error_contact_Nm": max_abs(est_err[active]) if active.any() else None,
-        "max_abs_tau_e_error_contact_pct": (100.0 * max_abs(est_err[active]) / peak_contact
-                                            if active.any() and peak_contact > 0 else None),
-    }
-    if getattr(result, "hydraulic", False) and joint != "base":
-        # physical slave: chamber pressures [bar abs] and valve command [V]
-        out["max_p1_bar"] = float(np.max(result.signal("p1", joint))) * 1e-5
-        out["max_p2_bar"] = float(np.max(result.signal("p2", joint))) * 1e-5
-        out["min_p1_bar"] = float(np.min(result.signal("p1", joint))) * 1e-5
-        out["min_p2_bar"] = float(np.min(result.signal("p2", joint))) * 1e-5
-        out["max_abs_valve_V"] = max_abs(result.signal("valve_V", joint))
+    n = t.size
+    idx = [LOG_SIGNALS.index(k) for k in ("theta_m", "theta_s", "tau_e", "tau_e_hat",
+                                          "perturbation_m", "perturbation_s")]
+    r = _joint_reductions(result.log, *idx)
+    dt = result.scenario.dt_s
+    out: dict[str, dict[str, Any]] = {}
+    for j, joint in enumerate(JOINTS):
+        n_c = int(r[_R_N_CONTACT, j])
+        peak = float(r[_R_MAX_TAU_E, j])
+        rms_c = float(np.sqrt(r[_R_SQ_EST_CONTACT, j] / n_c)) if n_c else None
+        max_c = float(r[_R_MAX_EST_CONTACT, j]) if n_c else None
+        out[joint] = {
+            "max_abs_error_deg": float(r[_R_MAX_ERR, j]) / DEG,
+            "t_max_abs_error_s": float(t[int(r[_R_ARG_ERR, j])]) if n else 0.0,
+            "rms_error_deg": float(np.sqrt(r[_R_SQ_ERR, j] / n)) / DEG if n else 0.0,
+            "max_abs_theta_m_deg": float(r[_R_MAX_TH_M, j]) / DEG,
+            "max_abs_tau_e_Nm": peak,
+            "rms_tau_e_error_Nm": float(np.sqrt(r[_R_SQ_EST, j] / n)) if n else 0.0,
+            "max_abs_perturbation_m_Nm": float(r[_R_MAX_PERT_M, j]),
+            "max_abs_perturbation_s_Nm": float(r[_R_MAX_PERT_S, j]),
+            "contact_s": float(n_c * dt),
+            "rms_tau_e_error_contact_Nm": rms_c,
+            "rms_tau_e_error_contact_pct": 100.0 * rms_c / peak if n_c and peak > 0 else None,
+            "max_abs_tau_e_error_contact_Nm": max_c,
+            "max_abs_tau_e_error_contact_pct": 100.0 * max_c / peak if n_c and peak > 0 else None,
+        }
+        if getattr(result, "hydraulic", False) and joint != "base":
+            # physical slave: chamber pressures [bar abs] and valve command [V]
+            p1, p2 = result.signal("p1", joint), result.signal("p2", joint)
+            out[joint].update(max_p1_bar=float(np.max(p1)) * 1e-5,
+                              max_p2_bar=float(np.max(p2)) * 1e-5,
+                              min_p1_bar=float(np.min(p1)) * 1e-5,
+                              min_p2_bar=float(np.min(p2)) * 1e-5,
+                              max_abs_valve_V=max_abs(result.signal("valve_V", joint)))
     return out
 
 
 def summarize(result) -> dict[str, Any]:
     """The run's ``summary.json``: one object per joint, then the run's figures."""
     sc = result.scenario
-    out: dict[str, Any] = {j: joint_metrics(result, j) for j in JOINTS}
+    out: dict[str, Any] = joint_metrics(result)
     out.update({
         "scenario": sc.name,
         "slave_model": sc.slave.model,

@@ -175,10 +175,11 @@ def joint_params(sc) -> np.ndarray:
     P["om_max"] = OMEGA_MAX
     P["cmd_gain"] = 1.0
     dt = 1.0 / sc.control_rate_hz
-    for p in P:
-        p["F_m"], p["H_m"] = exact_step_matrices(p["J_m_true"], p["B_m_true"] + p["B_h"],
-                                                 p["K_h"], dt)
-        p["F_s"], p["H_s"] = exact_step_matrices(p["J_s_true"], p["B_s_true"], 0.0, dt)
+    F, H = exact_step_matrices(np.concatenate([P["J_m_true"], P["J_s_true"]]),
+                               np.concatenate([P["B_m_true"] + P["B_h"], P["B_s_true"]]),
+                               np.concatenate([P["K_h"], np.zeros(N_JOINTS)]), dt)
+    P["F_m"], P["F_s"] = F[:N_JOINTS], F[N_JOINTS:]
+    P["H_m"], P["H_s"] = H[:N_JOINTS], H[N_JOINTS:]
     if sc.slave.model == "hydraulic":
         hpar = hydraulic_params(sc)
         P["cmd_gain"], P["cmd_offset"] = actuator_interface(sc, hpar)

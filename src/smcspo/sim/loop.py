@@ -260,8 +260,19 @@ def run(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     ``(steps_done, status)``;
     on divergence ``steps_done`` counts the periods logged, the last one included.
     """
-    nz = Z.shape[0]
     stage, y, u, cmd, work = period_scratch(nsub, x.shape[0])
+    return run_periods(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                       disturbances, x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log,
+                       stage, y, u, cmd, work)
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def run_periods(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                disturbances, x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log,
+                stage, y, u, cmd, work):
+    """The loop of :func:`run` on its scratch arrays (no reference counting: the row
+    views ``Z[k]``, ``log[k]`` of every period are free)."""
+    nz = Z.shape[0]
     for k in range(n_steps):
         status = control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind,
                                 obstacles, disturbances, x, obs_m, obs_s, ctrl, k * dt, dt,

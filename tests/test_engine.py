@@ -68,7 +68,7 @@ def test_exact_world_steps_the_hand_held_master_exactly():
     for nsub in (1, 7):
         x = np.zeros(12)
         x[X_TH_M + j] = th0
-        stage = np.empty((3, 3, 2 * nsub + 1))
+        stage = np.zeros((3, 3, 2 * nsub + 1))
         zero = np.zeros(3)
         for k in range(int(round(T / dt))):
             world_inputs(*_hold_still(), c.disturbances, k * dt, dt, nsub, stage)
@@ -112,7 +112,7 @@ def test_rk4_in_contact_is_fourth_order():
     for nsub in (1, 2, 4, 8):
         x = np.zeros(12)
         x[6 + j] = th_eq + 0.05
-        stage = np.empty((3, 3, 2 * nsub + 1))
+        stage = np.zeros((3, 3, 2 * nsub + 1))
         u_s = np.zeros(3)
         u_s[j] = u
         for k in range(int(round(T / dt))):

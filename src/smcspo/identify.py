@@ -84,8 +84,7 @@ def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, ylog, ulog)
     over the period; the master is left at rest (no hand motion, no input).
     """
     n = exc.shape[0]
-    stage, _, _, cmd, work = period_scratch(nsub, x.shape[0])
-    stage[:] = 0.0  # the operator's hand rests, no injected torque
+    stage, _, _, cmd, work = period_scratch(nsub, x.shape[0])  # zeros: the hand rests
     u_m = np.zeros(N_JOINTS)
     u_s = np.zeros(N_JOINTS)
     for k in range(n):

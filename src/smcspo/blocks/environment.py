@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from smcspo._kernel_cache import NO_REFCOUNT
+
 STEP = 0
 SINE = 1
 ABOVE = 1.0
@@ -40,7 +42,7 @@ def contact_torque(obstacles, joint, th, om):
     return tau
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def disturbance_torque(disturbances, joint, t):
     """Sum of the injected torques on one slave joint at time ``t`` [N*m]."""
     tau = 0.0

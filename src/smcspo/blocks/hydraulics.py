@@ -40,6 +40,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from smcspo._kernel_cache import NO_REFCOUNT
+
 from smcspo.blocks.gravity import gravity_torque
 from smcspo.blocks.linkage import cylinder_length, moment_arm
 
@@ -107,7 +109,7 @@ def orifice_flow(c, xv_abs, dp):
     return c.k_orifice * xv_abs * sqrt_reg(dp, c.dp0)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def valve_flows(c, ps, pt, p1, p2, xv):
     """Flows of a 4/3 proportional valve, A1-A2 for both spool directions plus
     laminar leakage across each of its four lands.
@@ -257,7 +259,7 @@ def piston_kinematics(c, th, om):
     return L - c.L0, r * om, r, rp
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
     """Derivatives of the physical slave (eq. 2-4, A1-A8), written in place.
 
@@ -335,7 +337,7 @@ def _land_root(cl, X, Q):
     return w if Q >= 0.0 else -w
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def steady_bridge_force(c, xv, xd, ps, pt):
     """Piston force of the valve-cylinder bridge in steady flow (A1-A2, A7 with
     ``p' = 0``) at normalised spool ``xv`` and piston speed ``xd`` [m/s], supply and
@@ -365,7 +367,7 @@ def steady_bridge_force(c, xv, xd, ps, pt):
     return c.A1 * p1 - c.A2 * p2, dF, p1, p2
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def _spool_in(c, F, xd, ps, pt, lo, hi):
     """Root of ``steady_bridge_force(xv) = F`` in ``[lo, hi]``, given that the force
     at ``lo`` is below ``F`` and at ``hi`` above it: Newton's method kept inside the
@@ -390,7 +392,7 @@ def _spool_in(c, F, xd, ps, pt, lo, hi):
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def spool_for_force(c, F, xd, ps, pt):
     """Inverse of :func:`steady_bridge_force`: the normalised spool ``xv`` in [-1, 1]
     whose steady force at piston speed ``xd`` is ``F`` [N].
@@ -415,7 +417,7 @@ def spool_for_force(c, F, xd, ps, pt):
     return _spool_in(c, F, xd, ps, pt, -1.0, 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def steady_joint_torque(c, xv, th, om, ps, pt):
     """Joint torque [N m] the cylinder joint delivers in steady flow at spool ``xv``,
     angle ``th`` and rate ``om``: ``r (F_bridge - B_p x' - F_c tanh(x'/v_c))`` with
@@ -426,7 +428,7 @@ def steady_joint_torque(c, xv, th, om, ps, pt):
     return r * (F - c.B_p * xd - c.F_c * smooth_sign(xd / c.v_c))
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def bridge_command_volts(c, T, th, om, ps, pt):
     """Valve command [V] whose steady joint torque at angle ``th`` and rate ``om`` is
     ``T`` [N m] (inverse of :func:`steady_joint_torque`; the valve's own null offset
@@ -437,7 +439,7 @@ def bridge_command_volts(c, T, th, om, ps, pt):
     return c.u_max * spool_for_force(c, F, xd, ps, pt)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def hydraulic_slave_rest_state(cyl, sup, th, z):
     """Fill ``z`` with a state at rest at angles ``th``: spools centred, supply at the
     relief pressure plus the override that passes the whole pump flow, chamber pressures centred on ``(ps + pt)/2`` and split so that

@@ -23,6 +23,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from smcspo._kernel_cache import NO_REFCOUNT
+
 
 
 @njit(cache=True, inline="always")
@@ -47,7 +49,7 @@ def moment_arm_slope(a, b, phi0, th):
     return (a * b * np.cos(th + phi0) - r * r) / L
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def joint_angle_at_length(a, b, phi0, L):
     """Inverse of :func:`cylinder_length` on the branch ``0 <= th + phi0 <= pi`` [rad]."""
     c = (a * a + b * b - L * L) / (2.0 * a * b)

@@ -16,11 +16,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from smcspo._kernel_cache import NO_REFCOUNT
+
 MIN_JERK = 0
 LINEAR = 1
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def segment(knot_t, n, t):
     """Index ``i`` of the knot interval ``[knot_t[i], knot_t[i+1])`` holding ``t``
     (clipped to ``0 .. n-2``; 0 when ``n == 1``)."""
@@ -64,7 +66,7 @@ def blend(t0, inv_T, q0, dq, kind, t):
     return pos, vel
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def intended_motion(knot_t, knot_q, n, kind, t):
     """Intended angle [rad] and rate [rad/s] of one joint at time ``t``.
 

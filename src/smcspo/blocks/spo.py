@@ -32,6 +32,8 @@ from __future__ import annotations
 
 from numba import njit
 
+from smcspo._kernel_cache import NO_REFCOUNT
+
 from smcspo.blocks.gravity import gravity_torque
 
 
@@ -73,7 +75,7 @@ def spo_rhs(k1, k2, alpha3, eps0, J, B, g_amp, g_phase, xh1, xh2, xh3, y, u):
     return d1, d2, d3
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def spo_update(k1, k2, alpha3, eps0, J, B, g_amp, g_phase, xhat, y, u, dt):
     """Advance one observer ``xhat = [xhat1, xhat2, xhat3]`` (in place) over one control
     period ``dt``: forward Euler on the sample ``y`` taken at the period's start."""
@@ -84,7 +86,7 @@ def spo_update(k1, k2, alpha3, eps0, J, B, g_amp, g_phase, xhat, y, u, dt):
     xhat[2] += dt * d3
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def spo_reset(alpha3, xhat, x1, x2):
     """Start an observer at position ``x1``, velocity ``x2`` and zero perturbation
     (``xhat3 = alpha3 xhat2`` makes eq. 12 vanish)."""

@@ -192,50 +192,51 @@ def actuator_command(p, cyl, j, u_s, y_s, om_s=np.nan):
 TINY = 1e-100
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def flush_tiny(x, obs_m, obs_s, ctrl):
     """Set magnitudes below :data:`TINY` to exactly 0.
 
     A joint at rest decays towards 0 exponentially and its states would end in the
     subnormal range (below 2.2e-308), where floating-point arithmetic is one to two
     orders of magnitude slower; 1e-100 rad is physically nothing, and every product of
-    such a value with the loop's coefficients stays a normal number.
+    such a value with the loop's coefficients stays a normal number. (Written as
+    selects, without branches, so that LLVM vectorises it.)
     """
     for i in range(x.shape[0]):
-        if abs(x[i]) < TINY:
-            x[i] = 0.0
+        v = x[i]
+        x[i] = 0.0 if abs(v) < TINY else v
     for j in range(obs_m.shape[0]):
         for i in range(obs_m.shape[1]):
-            if abs(obs_m[j, i]) < TINY:
-                obs_m[j, i] = 0.0
-            if abs(obs_s[j, i]) < TINY:
-                obs_s[j, i] = 0.0
+            v = obs_m[j, i]
+            obs_m[j, i] = 0.0 if abs(v) < TINY else v
+            v = obs_s[j, i]
+            obs_s[j, i] = 0.0 if abs(v) < TINY else v
         for i in range(ctrl.shape[1]):
-            if abs(ctrl[j, i]) < TINY:
-                ctrl[j, i] = 0.0
+            v = ctrl[j, i]
+            ctrl[j, i] = 0.0 if abs(v) < TINY else v
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def check_state(P, x, obs_m, obs_s):
-    """0 if every state is finite and within bounds, else ``1 + 3 * slot + joint``."""
+    """0 if every state is finite and within bounds, else ``1 + 3 * slot + joint``.
+
+    Each test is one comparison that a NaN fails (``not (lo <= v <= hi)``)."""
     for j in range(N_JOINTS):
         p = P[j]
         for slot in range(4):
             v = x[3 * slot + j]
-            if not np.isfinite(v):
-                return 1 + 3 * slot + j
             if slot % 2 == 0:
-                if v < p.th_lo or v > p.th_hi:
+                if not (p.th_lo <= v <= p.th_hi):
                     return 1 + 3 * slot + j
-            elif abs(v) > p.om_max:
+            elif not (abs(v) <= p.om_max):
                 return 1 + 3 * slot + j
         for i in range(3):
-            if not np.isfinite(obs_m[j, i]):
+            if not (abs(obs_m[j, i]) < np.inf):
                 return 1 + 3 * 4 + j
-            if not np.isfinite(obs_s[j, i]):
+            if not (abs(obs_s[j, i]) < np.inf):
                 return 1 + 3 * 5 + j
     for i in range(N_X, x.shape[0]):
-        if not np.isfinite(x[i]):
+        if not (abs(x[i]) < np.inf):
             k = i - N_X
             return 1 + 3 * 6 + (k // Z_CYL + 1 if k < N_Z - 1 else 0)
     return 0
@@ -244,8 +245,9 @@ def check_state(P, x, obs_m, obs_s):
 @njit(cache=True)
 def period_scratch(nsub, n_x):
     """The scratch arrays of :func:`control_period` for ``nsub`` world substeps and a world
-    state of ``n_x`` entries: ``(stage, y, u, cmd, work)``."""
-    return (np.empty((3, N_JOINTS, 2 * nsub + 1)), np.empty((2, N_JOINTS)),
+    state of ``n_x`` entries: ``(stage, y, u, cmd, work)``; ``stage`` starts at zero (no
+    injected torque, see :func:`smcspo.sim.world.world_inputs`)."""
+    return (np.zeros((3, N_JOINTS, 2 * nsub + 1)), np.empty((2, N_JOINTS)),
             np.empty((2, N_JOINTS)), np.empty(N_JOINTS), np.empty((6, n_x)))
 
 

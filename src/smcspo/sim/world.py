@@ -24,7 +24,7 @@ import functools
 import numpy as np
 from numba import njit
 
-from smcspo._kernel_cache import FAST
+from smcspo._kernel_cache import FAST, NO_REFCOUNT
 from smcspo.blocks.environment import contact_torque, disturbance_torque
 from smcspo.blocks.hydraulics import hydraulic_slave_rhs
 from smcspo.blocks.operator import blend, segment, segment_coefficients
@@ -72,13 +72,14 @@ def _blas_threads():
     return ThreadpoolController()
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, stage):
     """Fill the period's time-dependent inputs of every joint ``j``:
     ``stage[0|1, j, k]``, the intended angle and rate at ``t + k dt/2`` (``k = 0, 1, 2``,
     the exact steps' samples), and ``stage[2, j, m]``, the injected torque at the RK4
     stage times ``t + m dt/(2 nsub)`` (``m = 0 .. 2 nsub``; ``m = k nsub`` are the
-    exact steps' samples)."""
+    exact steps' samples). Without disturbances ``stage[2]`` is left as it is: zeros,
+    from :func:`smcspo.sim.loop.period_scratch`."""
     half = 0.5 * dt / nsub
     n_stage = 2 * nsub + 1
     for j in range(N_JOINTS):
@@ -100,9 +101,7 @@ def world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, s
                 q, w = blend(t0, inv_T, q0, dq, kind, tk)
                 stage[0, j, k] = q
                 stage[1, j, k] = w
-        for m in range(n_stage):
-            stage[2, j, m] = 0.0
-        if disturbances.shape[0] > 0:
+        if disturbances.shape[0] > 0:  # else stage[2] keeps the zeros of period_scratch
             for m in range(n_stage):
                 stage[2, j, m] = disturbance_torque(disturbances, j, t + m * half)
 
@@ -114,7 +113,7 @@ def exact_step(F, H, a, b, v0, v1, v2):
             F[1, 0] * a + F[1, 1] * b + H[1, 0] * v0 + H[1, 1] * v1 + H[1, 2] * v2)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def integrate_masters(P, stage, x, u_m):
     """Advance every master (eq. 38) with the operator's hand over one period, exactly:
     ``v = u_m + K_h q + B_h q'`` on the model ``J_m th'' + (B_m + B_h) th' + K_h th = v``."""
@@ -139,7 +138,7 @@ def slave_rhs(inv_J_s, B_s, obstacles, j, tau_d, th_s, om_s, u_s):
     return om_s, identified_slave_accel(inv_J_s, B_s, om_s, u_s, tau_e)
 
 
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True, fastmath=FAST, **NO_REFCOUNT)
 def integrate_slave_rk4(p, obstacles, stage, j, x, us, h, nsub):
     """``nsub`` classical RK4 steps of one identified slave joint, in scalars."""
     inv_J_s = 1.0 / p.J_s_true
@@ -176,7 +175,7 @@ def clear_of_obstacles(obstacles, j, th0, th1, reach):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub):
     """Advance ``x`` (in place) over one control period on the identified model.
 
@@ -202,7 +201,7 @@ def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub):
             integrate_slave_rk4(p, obstacles, stage, j, x, us, dt / nsub, nsub)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def hydraulic_world_rhs(obstacles, cyl, sup, stage, m, x, cmd, tau_e, dx):
     """Derivatives of the hydraulic slave's states (``x[X_TH_S:]``, into ``dx[X_TH_S:]``)
     at RK4 stage ``m``: the physical slave
@@ -221,7 +220,7 @@ def hydraulic_world_rhs(obstacles, cyl, sup, stage, m, x, cmd, tau_e, dx):
                         dx[X_OM_S:X_OM_S + N_JOINTS], dx[X_Z:])
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub, work):
     """Advance ``x`` (``N_X + N_Z`` states, in place) over one control period on the
     hydraulic slave: the masters exactly (:func:`integrate_masters`), the slave's coupled

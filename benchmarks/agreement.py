@@ -22,9 +22,11 @@ class Tolerance(NamedTuple):
     tau_rel: float
 
 
-#: Engines with smcspo's discretisation (RK4 world in ``nsub`` substeps, one forward-Euler
-#: step of each observer and of ``x_d`` per period): they may differ by floating-point
-#: rounding only (measured: at most 7e-14 deg and 8e-13 of the peak torque).
+#: Engines with smcspo's discretisation of the controller (one forward-Euler step of each
+#: observer and of ``x_d`` per period) and a world of RK4 in ``nsub`` substeps throughout.
+#: smcspo steps the world's linear parts exactly (masters with the hand, the slave clear
+#: of contact), where RK4 at h = 1e-4 s is exact to round-off, and takes the same RK4
+#: substeps in contact: measured at most 8e-14 deg and 8e-13 of the peak torque.
 SAME_DISCRETISATION = Tolerance(angle_deg=1e-8, tau_rel=1e-8)
 #: ``solve_ivp`` integrates the world adaptively (RK45, rtol 1e-10) instead of by fixed
 #: RK4 substeps: about 1e-11 deg in free motion; across a contact's kink smcspo's fixed

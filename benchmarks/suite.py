@@ -62,6 +62,10 @@ def scenarios(skipped: list[str] | None = None) -> list[tuple[str, Any]]:
                 skipped.append(f"{label.replace('identified', 'hydraulic')}: {exc}")
             continue
         out.append((label.replace("identified", "hydraulic"), hyd))
+        # fewer substeps agree with 40 as closely as the default 10 do, below one sensor
+        # step (docs/hydraulic-model.md, "Substeps"): the speed a hydraulic sweep can use
+        out.append((label.replace("identified", "hydraulic, 3 substeps"), smcspo.load_scenario(
+            sc.source_file, overrides=hydraulic_overrides({"plant_substeps": 3}))))
     return out
 
 

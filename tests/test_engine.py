@@ -221,3 +221,20 @@ def test_base_tracks_with_table3_robust_gain(K_base):
     s = smcspo.simulate(sc).summary()["base"]
     assert s["max_abs_theta_m_deg"] > 95.0
     assert s["max_abs_error_deg"] < 0.6
+
+
+def test_period_kernels_compile_without_reference_counting():
+    """Every kernel of the control period that allocates nothing is compiled without NRT
+    reference counting, explicitly: Numba would otherwise compile a callee with its first
+    caller's flag and reuse that overload in the loop (see smcspo._kernel_cache)."""
+    from smcspo.blocks import environment, hydraulics, operator, spo
+    from smcspo.sim import loop, world
+
+    kernels = (loop.control_period, loop.run_periods, loop.flush_tiny, loop.check_state,
+               world.world_inputs, world.integrate_world, world.integrate_masters,
+               world.integrate_slave_rk4, world.integrate_hydraulic_world,
+               world.hydraulic_world_rhs, spo.spo_update, operator.segment,
+               environment.disturbance_torque, hydraulics.hydraulic_slave_rhs,
+               hydraulics.valve_flows, hydraulics.bridge_command_volts)
+    assert all(k.targetoptions.get("_nrt") is False for k in kernels), [
+        k.__name__ for k in kernels if k.targetoptions.get("_nrt") is not False]

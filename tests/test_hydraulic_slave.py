@@ -142,3 +142,25 @@ def test_bridge_interface_realises_eq48_in_steady_flow():
             assert T == pytest.approx(u - p["B_s"] * om, abs=1e-6)
             assert actuator_command(p, c.cyl, j, u, th) == pytest.approx(
                 p["cmd_gain"] * u + p["cmd_offset"])
+
+
+#: One step of the paper's position transducer (sensors.resolution_deg).
+SENSOR_STEP_DEG = 0.00275
+
+
+def test_three_substeps_stay_within_a_sensor_step_of_forty_on_contact():
+    """The hydraulic world's RK4 converges: on the 2nd link's contact run, 3 and 10
+    substeps both stay within one sensor step of 40 (docs/hydraulic-model.md,
+    "Substeps"), and the contact estimate's RMS error agrees to 0.01 points."""
+    runs = {n: smcspo.simulate("paper/link2-contact",
+                               overrides=hydraulic_overrides({"plant_substeps": n}))
+            for n in (3, 10, 40)}
+    ref = runs[40]
+    for n in (3, 10):
+        r = runs[n]
+        assert r.divergence is None
+        dev = np.abs(r.signal("theta_s", "link2") - ref.signal("theta_s", "link2")).max() / DEG
+        assert dev < SENSOR_STEP_DEG, (n, dev)
+        a = r.summary()["link2"]["rms_tau_e_error_contact_pct"]
+        b = ref.summary()["link2"]["rms_tau_e_error_contact_pct"]
+        assert abs(a - b) < 0.01, (n, a, b)

@@ -15,7 +15,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
     ap.add_argument("--horizon", type=float, default=3.0,
                     help="seconds the slow alternatives simulate (extrapolated per step)")
-    ap.add_argument("--repeats", type=int, default=5, help="repeats of smcspo (median)")
+    ap.add_argument("--repeats", type=int, default=11,
+                    help="repeats of smcspo (median; its runs take 0.01-1 s on a shared machine)")
     ap.add_argument("--alt-repeats", type=int, default=3, help="repeats of each alternative")
     ap.add_argument("--engines", default="python,numpy,scipy,control")
     ap.add_argument("--out", type=Path, default=RESULTS)

@@ -32,7 +32,6 @@ from smcspo.blocks.plants import identified_slave_accel
 from smcspo.sim.params import N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z
 
 
-
 def exact_step_matrices(J, B, K, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """``(F, H)`` of one period ``dt`` of ``J th'' + B th' + K th = v(t)``, state
     ``[th, th']``: ``x(dt) = F x(0) + H [v(0), v(dt/2), v(dt)]``, exact for ``v``
@@ -55,14 +54,15 @@ def exact_step_matrices(J, B, K, dt: float) -> tuple[np.ndarray, np.ndarray]:
     M[..., 1, 2] = 1.0 / J
     M[..., 2, 3] = 1.0
     M[..., 3, 4] = 1.0
+    T = np.array([[1.0, 0.0, 0.0],
+                  [-3.0 / dt, 4.0 / dt, -1.0 / dt],
+                  [4.0 / dt**2, -8.0 / dt**2, 4.0 / dt**2]])
     # one BLAS thread: OpenBLAS's idle workers spin for a while after a call, which on a
     # small machine takes a core from the simulation and from the other sweep workers
     with _blas_threads().limit(limits=1, user_api="blas"):
         E = expm(M * dt)
-    T = np.array([[1.0, 0.0, 0.0],
-                  [-3.0 / dt, 4.0 / dt, -1.0 / dt],
-                  [4.0 / dt**2, -8.0 / dt**2, 4.0 / dt**2]])
-    return E[..., :2, :2].copy(), E[..., :2, 2:] @ T
+        H = E[..., :2, 2:] @ T
+    return E[..., :2, :2].copy(), H
 
 
 @functools.cache
@@ -186,14 +186,13 @@ def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub):
     chord deviation ``a dt^2 / 8`` of a trajectory of constant acceleration ``a``.
     """
     integrate_masters(P, stage, x, u_m)
-    nh = nsub
     for j in range(N_JOINTS):
         p = P[j]
         th0 = x[X_TH_S + j]
         om0 = x[X_OM_S + j]
         us = u_s[j]
         th1, om1 = exact_step(p.F_s, p.H_s, th0, om0, us - stage[2, j, 0],
-                              us - stage[2, j, nh], us - stage[2, j, 2 * nh])
+                              us - stage[2, j, nsub], us - stage[2, j, 2 * nsub])
         if clear_of_obstacles(obstacles, j, th0, th1, abs(om1 - om0) * dt * 0.25):
             x[X_TH_S + j] = th1
             x[X_OM_S + j] = om1

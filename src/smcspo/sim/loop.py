@@ -39,11 +39,17 @@ from smcspo.sim.params import (
 from smcspo.sim.world import integrate_hydraulic_world, integrate_world, world_inputs
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always", **NO_REFCOUNT)
 def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
                    disturbances, x, obs_m, obs_s, ctrl, t, dt, nsub, z, stage, y, u, cmd,
                    work, log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
+
+    Inlined (Numba level) into :func:`run_periods`, as are the world's per-period steps:
+    a call passes each of its 17 arrays as a struct of 7-11 words, and the call cost
+    about a sixth of the period (30 s run: 7.0 -> 5.9 ms, then 5.2 ms with the world's
+    steps inlined too; cold compile 5.7 -> 6.8 s). :class:`~smcspo.sim.engine.Stepper`
+    compiles it as its own entry point.
 
     Parameters
     ----------

@@ -72,7 +72,7 @@ def _blas_threads():
     return ThreadpoolController()
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always", **NO_REFCOUNT)
 def world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, stage):
     """Fill the period's time-dependent inputs of every joint ``j``:
     ``stage[0|1, j, k]``, the intended angle and rate at ``t + k dt/2`` (``k = 0, 1, 2``,
@@ -113,7 +113,7 @@ def exact_step(F, H, a, b, v0, v1, v2):
             F[1, 0] * a + F[1, 1] * b + H[1, 0] * v0 + H[1, 1] * v1 + H[1, 2] * v2)
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always", **NO_REFCOUNT)
 def integrate_masters(P, stage, x, u_m):
     """Advance every master (eq. 38) with the operator's hand over one period, exactly:
     ``v = u_m + K_h q + B_h q'`` on the model ``J_m th'' + (B_m + B_h) th' + K_h th = v``."""
@@ -175,7 +175,7 @@ def clear_of_obstacles(obstacles, j, th0, th1, reach):
     return True
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always", **NO_REFCOUNT)
 def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub):
     """Advance ``x`` (in place) over one control period on the identified model.
 

@@ -259,7 +259,7 @@ def piston_kinematics(c, th, om):
     return L - c.L0, r * om, r, rp
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always", **NO_REFCOUNT)
 def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
     """Derivatives of the physical slave (eq. 2-4, A1-A8), written in place.
 

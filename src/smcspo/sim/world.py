@@ -200,7 +200,7 @@ def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub):
             integrate_slave_rk4(p, obstacles, stage, j, x, us, dt / nsub, nsub)
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always", **NO_REFCOUNT)
 def hydraulic_world_rhs(obstacles, cyl, sup, stage, m, x, cmd, tau_e, dx):
     """Derivatives of the hydraulic slave's states (``x[X_TH_S:]``, into ``dx[X_TH_S:]``)
     at RK4 stage ``m``: the physical slave
@@ -226,28 +226,28 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, ns
     state by ``nsub`` classical RK4 steps, inputs held.
 
     ``work``: scratch of shape ``(6, N_X + N_Z)`` (the stages, the trial state and the
-    external torques), owned by the caller so that a period allocates nothing.
+    external torques), owned by the caller so that a period allocates nothing. The right-
+    hand side is inlined at its single call site (30 s run 0.23 -> 0.19 s; with four
+    call sites the cold compile took 16 s instead of 10.7 s).
     """
     integrate_masters(P, stage, x, u_m)
     n = x.shape[0]
     h = dt / nsub
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
     xt = work[4]
     tau_e = work[5, :N_JOINTS]
     for i in range(nsub):
-        m = 2 * i
-        hydraulic_world_rhs(obstacles, cyl, sup, stage, m, x, cmd, tau_e, k1)
-        for q in range(X_TH_S, n):
-            xt[q] = x[q] + 0.5 * h * k1[q]
-        hydraulic_world_rhs(obstacles, cyl, sup, stage, m + 1, xt, cmd, tau_e, k2)
-        for q in range(X_TH_S, n):
-            xt[q] = x[q] + 0.5 * h * k2[q]
-        hydraulic_world_rhs(obstacles, cyl, sup, stage, m + 1, xt, cmd, tau_e, k3)
-        for q in range(X_TH_S, n):
-            xt[q] = x[q] + h * k3[q]
-        hydraulic_world_rhs(obstacles, cyl, sup, stage, m + 2, xt, cmd, tau_e, k4)
+        # the four stages through one call site: the right-hand side is inlined once
+        for st in range(4):
+            if st == 0:
+                for q in range(X_TH_S, n):
+                    xt[q] = x[q]
+            else:
+                a = h if st == 3 else 0.5 * h
+                k = work[st - 1]
+                for q in range(X_TH_S, n):
+                    xt[q] = x[q] + a * k[q]
+            hydraulic_world_rhs(obstacles, cyl, sup, stage, 2 * i + (st + 1) // 2, xt, cmd,
+                                tau_e, work[st])
+        k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
         for q in range(X_TH_S, n):
             x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])

@@ -59,12 +59,19 @@ TANH_ONE = 20.0
 
 @njit(cache=True, inline="always")
 def smooth_sign(x):
-    """``tanh(x)``, returning +/-1 without evaluating it where it is 1 to the last bit."""
+    """``tanh(x)``, returning +/-1 without evaluating it where it is 1 to the last bit.
+
+    Evaluated as ``(1 - e)/(1 + e)`` with ``e = exp(-2|x|)``: one ``exp`` instead of
+    libm's ``tanh`` (``expm1`` inside, a fifth of a hydraulic run's time); the same
+    function to 2e-16 absolute (the cancellation in ``1 - e`` near 0 costs relative, not
+    absolute, precision, and the smooth Coulomb friction multiplies it by a force)."""
     if x > TANH_ONE:
         return 1.0
     if x < -TANH_ONE:
         return -1.0
-    return np.tanh(x)
+    e = np.exp(-2.0 * abs(x))
+    t = (1.0 - e) / (1.0 + e)
+    return t if x >= 0.0 else -t
 
 
 @njit(cache=True, inline="always")

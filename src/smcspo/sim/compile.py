@@ -174,10 +174,9 @@ def joint_params(sc) -> np.ndarray:
     P["th_hi"] = np.multiply(sc.slave.max_deg, DEG) + ANGLE_MARGIN
     P["om_max"] = OMEGA_MAX
     P["cmd_gain"] = 1.0
-    dt = 1.0 / sc.control_rate_hz
     F, H = exact_step_matrices(np.concatenate([P["J_m_true"], P["J_s_true"]]),
                                np.concatenate([P["B_m_true"] + P["B_h"], P["B_s_true"]]),
-                               np.concatenate([P["K_h"], np.zeros(N_JOINTS)]), dt)
+                               np.concatenate([P["K_h"], np.zeros(N_JOINTS)]), sc.dt_s)
     P["F_m"], P["F_s"] = F[:N_JOINTS], F[N_JOINTS:]
     P["H_m"], P["H_s"] = H[:N_JOINTS], H[N_JOINTS:]
     if sc.slave.model == "hydraulic":

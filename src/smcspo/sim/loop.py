@@ -205,8 +205,7 @@ def flush_tiny(x, obs_m, obs_s, ctrl):
     A joint at rest decays towards 0 exponentially and its states would end in the
     subnormal range (below 2.2e-308), where floating-point arithmetic is one to two
     orders of magnitude slower; 1e-100 rad is physically nothing, and every product of
-    such a value with the loop's coefficients stays a normal number. (Written as
-    selects, without branches, so that LLVM vectorises it.)
+    such a value with the loop's coefficients stays a normal number.
     """
     for i in range(x.shape[0]):
         v = x[i]

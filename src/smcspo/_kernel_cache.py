@@ -43,10 +43,13 @@ configure()
 #: that is not inlined and every view it makes; in the 1 kHz loop that was about 40 % of
 #: the run time (perf: the hot instructions were NRT_incref/NRT_decref). A kernel so
 #: marked cannot allocate or return a new array (Numba refuses it at compile time); the
-#: arrays it is given belong to its caller for the whole call.
+#: arrays it is given belong to its caller for the whole call. Each kernel carries the
+#: option itself: Numba compiles an unmarked callee with its first caller's setting and
+#: keys the result by signature only, so a helper first called from Python would keep
+#: its reference counting inside the loop.
 NO_REFCOUNT = {"_nrt": False}
 
-#: Floating-point licences of the plants' right-hand sides and RK4: fused multiply-add,
+#: Floating-point licences of the identified slave's RK4 in contact: fused multiply-add,
 #: reassociation, reciprocal multiplication; no "nnan"/"ninf", so non-finite states still
 #: reach the divergence check.
 FAST = {"contract", "reassoc", "nsz", "arcp"}

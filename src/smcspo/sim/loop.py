@@ -76,8 +76,9 @@ def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     z : (6,) float array
         Standard normal draws for the sensor noise ``[master x3, slave x3]``.
     stage, y, u, cmd, work : scratch of shapes (3, 3, 2 nsub + 1), (2, 3), (2, 3), (3,),
-        (6, len(x)), as :func:`period_scratch` makes them. ``y`` returns the measured angles, ``u`` the applied inputs ``[u_m, u_s]`` and
-        ``cmd`` (hydraulic slave) the actuator commands ``cmd_gain u_s + cmd_offset``:
+        (6, len(x)), as :func:`period_scratch` makes them. ``y`` returns the measured
+        angles, ``u`` the applied inputs ``[u_m, u_s]`` and ``cmd`` (hydraulic slave)
+        the actuator commands ``cmd_gain u_s + cmd_offset``:
         base motor torque [N m, motor side], valve volts.
     log_row : (N_LOG, 3) or (N_LOG_HYDRAULIC, 3) float array
         Receives the logged signals at ``t`` (:data:`smcspo.sim.params.LOG_SIGNALS`,

@@ -481,7 +481,7 @@ def _from_validation_error(exc: ValidationError, file: str, override_keys: list[
     if etype not in ("missing",) and "input" in err and not isinstance(err["input"], (dict, list)):
         value = err["input"]
         if etype not in ("number_type", "int_type", "string_type", "per_joint_type",
-                         "list_type"):
+                         "per_cylinder_type", "list_type"):
             message += f", got {value!r}"
     if loc and isinstance(loc[-1], int) and len(loc) >= 2 and isinstance(loc[-2], str):
         j = loc[-1]

@@ -97,44 +97,30 @@ def _string(value: Any) -> str:
     return value
 
 
-def _per_joint(value: Any) -> Any:
-    """Broadcast one number to the three joints; check a list has three entries."""
-    if isinstance(value, (list, tuple)):
-        if len(value) != N_JOINTS:
-            raise PydanticCustomError(
-                "per_joint_length",
-                "must be one number or a list of 3 numbers [base, link2, end_effector]; "
-                "got a list of {n}",
-                {"n": len(value)},
-            )
-        return tuple(value)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise PydanticCustomError(
-            "per_joint_type",
-            "must be one number or a list of 3 numbers [base, link2, end_effector], "
-            "got {kind} {value}",
-            {"kind": type(value).__name__, "value": repr(value)},
-        )
-    return (value,) * N_JOINTS
+def _broadcaster(names: tuple[str, ...], kind: str):
+    """A validator that broadcasts one number to the joints ``names`` and checks that a
+    list has one entry per joint; its errors are ``<kind>_length`` and ``<kind>_type``."""
+    n = len(names)
+    expected = f"must be one number or a list of {n} numbers [{', '.join(names)}]"
+
+    def validate(value: Any) -> Any:
+        if isinstance(value, (list, tuple)):
+            if len(value) != n:
+                raise PydanticCustomError(f"{kind}_length", expected + "; got a list of {n}",
+                                          {"n": len(value)})
+            return tuple(value)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise PydanticCustomError(f"{kind}_type", expected + ", got {kind} {value}",
+                                      {"kind": type(value).__name__, "value": repr(value)})
+        return (value,) * n
+
+    validate.__doc__ = f"Broadcast one number to the joints {list(names)}; check a list's length."
+    return validate
 
 
-def _per_cylinder(value: Any) -> Any:
-    """Broadcast one number to the two cylinder joints; check a list has two entries."""
-    if isinstance(value, (list, tuple)):
-        if len(value) != len(CYLINDER_JOINTS):
-            raise PydanticCustomError(
-                "per_cylinder_length",
-                "must be one number or a list of 2 numbers [link2, end_effector]; "
-                "got a list of {n}",
-                {"n": len(value)},
-            )
-        return tuple(value)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise PydanticCustomError(
-            "per_cylinder_type",
-            "must be one number or a list of 2 numbers [link2, end_effector]",
-        )
-    return (value,) * len(CYLINDER_JOINTS)
+#: The per-joint validator (the loader recognises per-joint fields by it).
+_per_joint = _broadcaster(JOINTS, "per_joint")
+_per_cylinder = _broadcaster(CYLINDER_JOINTS, "per_cylinder")
 
 
 def _boolean(value: Any) -> bool:

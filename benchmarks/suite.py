@@ -62,10 +62,11 @@ def scenarios(skipped: list[str] | None = None) -> list[tuple[str, Any]]:
                 skipped.append(f"{label.replace('identified', 'hydraulic')}: {exc}")
             continue
         out.append((label.replace("identified", "hydraulic"), hyd))
-        # fewer substeps agree with 40 as closely as the default 10 do, below one sensor
-        # step (docs/hydraulic-model.md, "Substeps"): the speed a hydraulic sweep can use
-        out.append((label.replace("identified", "hydraulic, 3 substeps"), smcspo.load_scenario(
-            sc.source_file, overrides=hydraulic_overrides({"plant_substeps": 3}))))
+        # the default is adaptive (cost follows the physics); fixed RK4 substeps are the
+        # constant-cost choice for a real-time loop (docs/hydraulic-model.md, "Integration")
+        out.append((label.replace("identified", "hydraulic, RK4 10 substeps"),
+                    smcspo.load_scenario(sc.source_file, overrides=hydraulic_overrides(
+                        {"plant_integrator": "rk4", "plant_substeps": 10}))))
     return out
 
 

@@ -247,6 +247,9 @@ def test_ranges_of_top_level_numbers():
     refused("duration_s = 0\n", "duration_s", "must be > 0")
     refused("duration_s = 1e6\n", "duration_s", "must be <= 100000")
     refused("plant_substeps = 0\n", "plant_substeps", "must be >= 1")
+    refused("plant_tolerance = 0\n", "plant_tolerance", "must be >= 1e-12")
+    refused("plant_tolerance = 0.1\n", "plant_tolerance", "must be <= 0.01")
+    refused('plant_integrator = "euler"\n', "plant_integrator", "'adaptive'", "'rk4'")
     refused("seed = -1\n", "seed", "must be >= 0")
     refused("control_rate_hz = 2e6\n", "control_rate_hz", "<= 1000000")
     with pytest.raises(ScenarioError) as info:

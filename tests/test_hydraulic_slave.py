@@ -74,7 +74,7 @@ def test_positive_command_moves_each_joint_positively():
         ylog, ulog = np.zeros((n, 3)), np.zeros((n, 3))
         # kp = 0 everywhere; the other joints get only their gravity model
         excite(c.P, c.cyl, c.sup, np.zeros((0, 5)), x, th0, np.zeros(3), exc,
-               np.zeros((n, 3)), c.dt, c.nsub, ylog, ulog)
+               np.zeros((n, 3)), c.dt, c.nsub, c.tol, ylog, ulog)
         assert ulog[-1, j] > 0.0
         assert c.P["cmd_gain"][j] > 0.0
         assert ylog[-1, j] > th0[j] + 0.002, j
@@ -117,6 +117,7 @@ def test_stepper_matches_simulate_on_the_hydraulic_slave():
     st = smcspo.Stepper(sc)
     rows = np.array([st.step().copy() for _ in range(r.time.size)])
     assert np.array_equal(rows, r.log, equal_nan=True)
+    assert st.plant_steps == r.plant_steps and r.plant_steps[0] >= r.time.size
 
 
 def test_bridge_interface_realises_eq48_in_steady_flow():
@@ -148,15 +149,16 @@ def test_bridge_interface_realises_eq48_in_steady_flow():
 SENSOR_STEP_DEG = 0.00275
 
 
-def test_three_substeps_stay_within_a_sensor_step_of_forty_on_contact():
-    """The hydraulic world's RK4 converges: on the 2nd link's contact run, 3 and 10
-    substeps both stay within one sensor step of 40 (docs/hydraulic-model.md,
-    "Substeps"), and the contact estimate's RMS error agrees to 0.01 points."""
-    runs = {n: smcspo.simulate("paper/link2-contact",
-                               overrides=hydraulic_overrides({"plant_substeps": n}))
-            for n in (3, 10, 40)}
+def test_adaptive_and_three_rk4_substeps_stay_within_a_sensor_step_of_forty_on_contact():
+    """On the 2nd link's contact run with the paper's sensors, the adaptive default and
+    3 and 10 fixed RK4 substeps all stay within one sensor step of 40 RK4 substeps
+    (docs/hydraulic-model.md, "Integration"), and the contact estimate's RMS error
+    agrees to 0.01 points."""
+    runs = {n: smcspo.simulate("paper/link2-contact", overrides=hydraulic_overrides(
+        {"plant_integrator": "rk4", "plant_substeps": n})) for n in (3, 10, 40)}
+    runs["adaptive"] = smcspo.simulate("paper/link2-contact", overrides=hydraulic_overrides())
     ref = runs[40]
-    for n in (3, 10):
+    for n in (3, 10, "adaptive"):
         r = runs[n]
         assert r.divergence is None
         dev = np.abs(r.signal("theta_s", "link2") - ref.signal("theta_s", "link2")).max() / DEG
@@ -164,3 +166,146 @@ def test_three_substeps_stay_within_a_sensor_step_of_forty_on_contact():
         a = r.summary()["link2"]["rms_tau_e_error_contact_pct"]
         b = ref.summary()["link2"]["rms_tau_e_error_contact_pct"]
         assert abs(a - b) < 0.01, (n, a, b)
+
+
+# ------------------------------------------------- the adaptive integrator (DP5)
+
+
+def _dp5_fixed_step(f, t, y, h):
+    """One Dormand-Prince step of the module's tableau: ``(5th order, embedded 4th)``."""
+    from smcspo.sim.world import DP5_A, DP5_C, DP5_E
+
+    k = []
+    for st in range(7):
+        k.append(f(t + DP5_C[st] * h, y + h * sum(DP5_A[st, r] * k[r] for r in range(st))))
+    y5 = y + h * sum(DP5_A[6, r] * k[r] for r in range(6))
+    return y5, y5 - h * sum(DP5_E[r] * k[r] for r in range(7))
+
+
+def test_dormand_prince_tableau_has_orders_five_and_four():
+    """The tableau's weights give a 5th-order solution and a 4th-order embedded one
+    (typos in a coefficient would drop the order): fixed steps on a nonlinear,
+    non-autonomous ODE, global error at t = 1 against DOP853 at rtol 1e-13."""
+    from scipy.integrate import solve_ivp
+    from smcspo.sim.world import DP5_A, DP5_C
+
+    assert np.allclose(DP5_A.sum(axis=1), DP5_C, rtol=0, atol=1e-15)  # row sums = nodes
+
+    def f(t, y):
+        return np.array([y[1], -y[0] - 0.5 * y[1] * (y[0] ** 2 - 1.0) + np.sin(3.0 * t)])
+
+    y0 = np.array([1.0, 0.5])
+    exact = solve_ivp(f, (0.0, 1.0), y0, method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1]
+    errs = {}
+    for n in (8, 16, 32):  # errors 3e-8 .. 1e-11 (5th order), above DOP853's 1e-13
+        y5 = y4 = y0
+        for i in range(n):
+            # each solution on its own trajectory, so that the global order shows
+            y5 = _dp5_fixed_step(f, i / n, y5, 1.0 / n)[0]
+            y4 = _dp5_fixed_step(f, i / n, y4, 1.0 / n)[1]
+        errs[n] = (np.abs(y5 - exact).max(), np.abs(y4 - exact).max())
+    for a, b in ((8, 16), (16, 32)):
+        p5 = math.log2(errs[a][0] / errs[b][0])
+        p4 = math.log2(errs[a][1] / errs[b][1])
+        assert 4.6 < p5 < 6.5 and 3.6 < p4 < 4.6, (errs, p5, p4)
+
+
+def _hydraulic_start():
+    """A hydraulic world state away from rest (spools moving, pressures off balance),
+    its held commands and an injected step that starts inside the first period and ends
+    on the sixth period's end."""
+    from smcspo.sim.params import X_TH_S, X_Z
+
+    sc = smcspo.load_scenario("paper/end-effector", overrides=hydraulic_overrides(
+        {"disturbances": [{"joint": "link2", "kind": "step", "amplitude_Nm": -800.0,
+                           "start_s": 3.7e-4, "end_s": 6e-3}]}))
+    c = compile_scenario(sc)
+    x = c.x0.copy()
+    x[X_Z + 0] = 0.2   # link2 spool
+    x[X_Z + 1] = -30.0
+    x[X_Z + 4] = -0.1  # end-effector spool
+    x[X_Z + 6] *= 1.3  # end-effector chamber A
+    cmd = np.array([2.0, 3.0, -2.0])  # base motor torque [N m], valve volts
+    return c, x, cmd, X_TH_S, X_Z
+
+
+def _reference_slave(c, x, cmd, t_end, X_TH_S, X_Z):
+    """The slave's states at ``t_end`` by DOP853 at rtol 1e-12, split at the step's
+    start and end."""
+    from scipy.integrate import solve_ivp
+    from smcspo.blocks.environment import disturbance_torque
+    from smcspo.blocks.hydraulics import hydraulic_slave_rhs
+
+    def f(t, y):
+        tau = np.array([disturbance_torque(c.disturbances, j, t) for j in range(3)])
+        d = np.empty_like(y)
+        hydraulic_slave_rhs(c.cyl, c.sup, y[:3], y[3:6], y[6:], cmd, tau, d[:3], d[3:6],
+                            d[6:])
+        return d
+
+    y = x[X_TH_S:].copy()
+    t_on, t_off = c.disturbances[0, 4], c.disturbances[0, 5]
+    for a, b in ((0.0, t_on), (t_on, t_off), (t_off, t_end)):
+        y = solve_ivp(f, (a, b), y, method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]
+    return y
+
+
+def test_adaptive_steps_meet_their_tolerance_against_dop853():
+    """Ten periods of the hydraulic world with the commands held and a step torque on
+    between 0.37 ms and 6 ms: every slave state ends within ``tol (scale + |x|)`` of
+    DOP853 (the steps end on the step's edges, :func:`next_breakpoint`; without that the
+    error at 1e-6 was 49 times the tolerance), and a tighter tolerance takes more
+    steps."""
+    from smcspo.sim.loop import period_scratch
+    from smcspo.sim.world import W_ACCEPTED, W_MISC, W_SCALE, integrate_hydraulic_world
+
+    c, x0, cmd, X_TH_S, X_Z = _hydraulic_start()
+    n_periods = 10
+    ref = _reference_slave(c, x0, cmd, n_periods * c.dt, X_TH_S, X_Z)
+    steps = {}
+    for tol in (1e-5, 1e-7, 1e-9):
+        x = x0.copy()
+        stage, _, _, _, work = period_scratch(c.nsub, x.shape[0])
+        for k in range(n_periods):
+            integrate_hydraulic_world(c.P, c.cyl, c.sup, c.obstacles, c.disturbances, stage,
+                                      x, np.zeros(3), cmd, k * c.dt, c.dt, c.nsub, tol, work)
+        scale = work[W_SCALE, X_TH_S:]
+        err = np.abs(x[X_TH_S:] - ref) / (tol * (scale + np.abs(ref)))
+        assert err.max() < 1.0, (tol, err.max(), np.argmax(err))
+        steps[tol] = work[W_MISC, W_ACCEPTED]
+    assert n_periods <= steps[1e-5] < steps[1e-7] < steps[1e-9], steps
+
+
+def test_adaptive_integrator_refuses_a_tolerance_it_cannot_meet():
+    """A tolerance below round-off can never be met: the step shrinks to ``H_MIN dt``,
+    the supply pressure becomes NaN and the loop's state check reports the hydraulic
+    states (a divergence, not an endless loop)."""
+    from smcspo.sim.loop import check_state, period_scratch
+    from smcspo.sim.world import integrate_hydraulic_world
+
+    c, x, cmd, X_TH_S, X_Z = _hydraulic_start()
+    stage, _, _, _, work = period_scratch(c.nsub, x.shape[0])
+    integrate_hydraulic_world(c.P, c.cyl, c.sup, c.obstacles, c.disturbances, stage, x,
+                              np.zeros(3), cmd, 0.0, c.dt, c.nsub, 1e-30, work)
+    assert math.isnan(x[X_Z + 8])
+    assert check_state(c.P, x, np.zeros((3, 3)), np.zeros((3, 3))) == 1 + 3 * 6
+
+
+def test_adaptive_error_falls_with_the_tolerance_on_a_contact_run():
+    """Ideal sensors (no noise or quantisation, so that the integration error alone
+    shows), 2nd-link contact run: the largest ``theta_s`` difference from 40 RK4
+    substeps falls with the tolerance, and at the default tolerance is below that of
+    10 RK4 substeps (docs/hydraulic-model.md, "Integration")."""
+    ideal = {"sensors.noise_std_deg": 0.0, "sensors.resolution_deg": 0.0}
+
+    def dev(extra):
+        r = smcspo.simulate("paper/link2-contact", overrides=hydraulic_overrides({**ideal, **extra}))
+        assert r.divergence is None
+        return np.abs(r.signal("theta_s", "link2") - ref.signal("theta_s", "link2")).max() / DEG
+
+    ref = smcspo.simulate("paper/link2-contact", overrides=hydraulic_overrides(
+        {**ideal, "plant_integrator": "rk4", "plant_substeps": 40}))
+    d5, d7, d9 = (dev({"plant_tolerance": tol}) for tol in (1e-5, 1e-7, 1e-9))
+    rk4_10 = dev({"plant_integrator": "rk4", "plant_substeps": 10})
+    assert d9 < d7 < d5 and d9 < d5 / 10.0, (d5, d7, d9)
+    assert d7 < rk4_10, (d7, rk4_10)

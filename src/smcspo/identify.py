@@ -77,7 +77,7 @@ class JointFit:
 
 
 @njit(cache=True)
-def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, ylog, ulog):
+def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, tol, ylog, ulog):
     """Run the closed-loop excitation in place; returns the periods completed.
 
     ``u_j = tau_g(y_j) + kp_j (th0_j - y_j) + exc[k, j]`` saturated at ``u_s_max``, held
@@ -101,7 +101,8 @@ def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, ylog, ulog)
         if cyl is None:
             integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub)
         else:
-            integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub, work)
+            integrate_hydraulic_world(P, cyl, sup, obstacles, np.zeros((0, 7)), stage, x, u_m,
+                                      cmd, k * dt, dt, nsub, tol, work)
         for i in range(x.shape[0]):
             if not np.isfinite(x[i]):
                 return k + 1
@@ -216,7 +217,7 @@ def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any]
         ylog = np.zeros((n, N_JOINTS))
         ulog = np.zeros((n, N_JOINTS))
         done = excite(P, c.cyl, c.sup, np.zeros((0, 5)), x, th0, kp, exc,
-                      noise, c.dt, c.nsub, ylog, ulog)
+                      noise, c.dt, c.nsub, c.tol, ylog, ulog)
         if done < n:
             raise ScenarioError(sc.source_file, "slave", f"identification of {name} diverged "
                                 f"at t = {done * c.dt:.3f} s")

@@ -24,6 +24,8 @@ PAPER: dict[str, Any] = {
     "duration_s": 30.0,
     "control_rate_hz": 1000.0,
     "plant_substeps": 10,
+    "plant_integrator": "adaptive",
+    "plant_tolerance": 1e-7,
     "seed": 0,
     "master": {
         # Table 2, master: J_m (kg m^2), B_m (N m s/rad).

@@ -577,6 +577,12 @@ class Scenario(_Section):
     duration_s: Annotated[Num, Field(gt=0, le=1e5)]
     control_rate_hz: Annotated[Num, Field(gt=0, le=1e6)] = 1000.0
     plant_substeps: Annotated[Int, Field(ge=1, le=1000)] = 10
+    plant_integrator: Literal["adaptive", "rk4"] = "adaptive"
+    """Hydraulic slave: ``adaptive`` (error-controlled Dormand-Prince 5(4) steps to
+    ``plant_tolerance``) or ``rk4`` (``plant_substeps`` fixed steps, constant cost per
+    period). The identified slave always steps exactly, by RK4 substeps in contact."""
+    plant_tolerance: Annotated[Num, Field(ge=1e-12, le=1e-2)] = 1e-7
+    """Local error per adaptive step, relative to each state's scale plus its size."""
     seed: Annotated[Int, Field(ge=0)] = 0
 
     master: MasterConfig

@@ -49,6 +49,8 @@ class Compiled(NamedTuple):
     ctrl0: np.ndarray
     dt: float
     nsub: int
+    #: local error tolerance of the hydraulic slave's adaptive steps; 0: nsub RK4 steps
+    tol: float
     n_steps: int
     Z: np.ndarray
     #: SLAVE_IDENTIFIED or SLAVE_HYDRAULIC
@@ -274,5 +276,7 @@ def compile_scenario(sc) -> Compiled:
     if not hydraulic:  # None: the kernels prune the hydraulic branches when compiled
         cyl = sup = None
     return Compiled(P, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                    x0, obs_m0, obs_s0, ctrl0, dt, int(sc.plant_substeps), n_steps, Z,
+                    x0, obs_m0, obs_s0, ctrl0, dt, int(sc.plant_substeps),
+                    float(sc.plant_tolerance) if hydraulic and sc.plant_integrator == "adaptive"
+                    else 0.0, n_steps, Z,
                     SLAVE_HYDRAULIC if hydraulic else SLAVE_IDENTIFIED, cyl, sup)

@@ -18,6 +18,7 @@ import numpy as np
 from smcspo.config import Scenario, load_scenario, validate_raw
 from smcspo.sim.compile import Compiled, compile_scenario
 from smcspo.sim.loop import control_period, period_scratch, run
+from smcspo.sim.world import W_ACCEPTED, W_MISC, W_REJECTED
 from smcspo.sim.params import (
     JOINTS, N_JOINTS, N_LOG, N_LOG_HYDRAULIC, SLAVE_HYDRAULIC, STATE_SIGNALS,
 )
@@ -71,13 +72,14 @@ def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | 
     x, obs_m, obs_s = c.x0.copy(), c.obs_m0.copy(), c.obs_s0.copy()
     ctrl = c.ctrl0.copy()
     t0 = time.perf_counter()
-    done, status = run(c.P, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
+    done, status, accepted, rejected = run(c.P, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
                        c.knot_kind, c.obstacles, c.disturbances, x, obs_m, obs_s, ctrl,
-                       c.dt, c.nsub, c.n_steps, c.Z, log)
+                       c.dt, c.nsub, c.tol, c.n_steps, c.Z, log)
     wall = time.perf_counter() - t0
     divergence = Divergence.from_status(status, done * c.dt) if status else None
     return Result(scenario=sc, time=np.arange(done) * c.dt, log=log[:done],
-                  wall_time_s=wall, divergence=divergence)
+                  wall_time_s=wall, divergence=divergence,
+                  plant_steps=(accepted, rejected) if c.tol > 0.0 else None)
 
 
 class Stepper:
@@ -108,6 +110,14 @@ class Stepper:
         self._tail = (self._stage, self.y, self.u, self.cmd, self._work, self.row)
 
     @property
+    def plant_steps(self) -> tuple[int, int] | None:
+        """``(accepted, rejected)`` adaptive steps of the hydraulic slave so far; None for
+        fixed steps (``plant_integrator = "rk4"``, or the identified slave)."""
+        if self.compiled.tol == 0.0:
+            return None
+        return int(self._work[W_MISC, W_ACCEPTED]), int(self._work[W_MISC, W_REJECTED])
+
+    @property
     def t(self) -> float:
         """Time at the start of the next period [s]."""
         return self.k * self.compiled.dt
@@ -116,7 +126,7 @@ class Stepper:
         c = self.compiled
         k = self.k
         Z = c.Z
-        status = control_period(*self._head, k * c.dt, c.dt, c.nsub, Z[k % Z.shape[0]],
+        status = control_period(*self._head, k * c.dt, c.dt, c.nsub, c.tol, Z[k % Z.shape[0]],
                                 *self._tail)
         self.k = k + 1
         if status:

@@ -3,7 +3,8 @@
     operator -> master SPO -> master controller (impedance, eq. 40-41)
              -> channel (x_d, x_d', x_d'') -> slave controller (SMCSPO, eq. 26, 47)
              -> actuators -> world (master, slave, environment; exact steps where
-                linear, RK4 substeps in contact and on the hydraulic slave)
+                linear, RK4 substeps in contact, adaptive or RK4 steps on the
+                hydraulic slave)
              -> observers (SPO, eq. 9-12) -> reaction-torque estimate (eq. 36-37)
              -> channel -> master (next period)
 
@@ -36,12 +37,15 @@ from smcspo.sim.params import (
     L_TAU_H, L_TAU_H_HAT, L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_JOINTS, N_LOG,
     N_X, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z,
 )
-from smcspo.sim.world import integrate_hydraulic_world, integrate_world, world_inputs
+from smcspo.sim.world import (
+    N_WORK, W_ACCEPTED, W_MISC, W_REJECTED, integrate_hydraulic_world, integrate_world,
+    world_inputs,
+)
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
 def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                   disturbances, x, obs_m, obs_s, ctrl, t, dt, nsub, z, stage, y, u, cmd,
+                   disturbances, x, obs_m, obs_s, ctrl, t, dt, nsub, tol, z, stage, y, u, cmd,
                    work, log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
 
@@ -72,11 +76,13 @@ def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         (columns ``C_PID:``).
     t, dt : float
         Start of the period and its length [s]; ``nsub``: the world's RK4 substeps where
-        it takes them (:mod:`smcspo.sim.world`).
+        it takes them; ``tol``: the hydraulic slave's adaptive-step tolerance, 0 for
+        ``nsub`` RK4 steps (:mod:`smcspo.sim.world`).
     z : (6,) float array
         Standard normal draws for the sensor noise ``[master x3, slave x3]``.
     stage, y, u, cmd, work : scratch of shapes (3, 3, 2 nsub + 1), (2, 3), (2, 3), (3,),
-        (6, len(x)), as :func:`period_scratch` makes them. ``y`` returns the measured
+        (N_WORK, len(x)), as :func:`period_scratch` makes them (``work`` carries the
+        adaptive step size from period to period). ``y`` returns the measured
         angles, ``u`` the applied inputs ``[u_m, u_s]`` and ``cmd`` (hydraulic slave)
         the actuator commands ``cmd_gain u_s + cmd_offset``:
         base motor torque [N m, motor side], valve volts.
@@ -161,7 +167,8 @@ def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     if cyl is None:
         integrate_world(P, obstacles, stage, x, u[0], u[1], dt, nsub)
     else:
-        integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u[0], cmd, dt, nsub, work)
+        integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, u[0], cmd, t,
+                                  dt, nsub, tol, work)
 
     # observers see the held measurement and input of this period
     for j in range(N_JOINTS):
@@ -252,31 +259,34 @@ def check_state(P, x, obs_m, obs_s):
 def period_scratch(nsub, n_x):
     """The scratch arrays of :func:`control_period` for ``nsub`` world substeps and a world
     state of ``n_x`` entries: ``(stage, y, u, cmd, work)``; ``stage`` starts at zero (no
-    injected torque, see :func:`smcspo.sim.world.world_inputs`)."""
+    injected torque, see :func:`smcspo.sim.world.world_inputs`), and so does ``work``
+    (no step size carried yet, no steps counted)."""
     return (np.zeros((3, N_JOINTS, 2 * nsub + 1)), np.empty((2, N_JOINTS)),
-            np.empty((2, N_JOINTS)), np.empty(N_JOINTS), np.empty((6, n_x)))
+            np.empty((2, N_JOINTS)), np.empty(N_JOINTS), np.zeros((N_WORK, n_x)))
 
 
 @njit(cache=True)
 def run(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-        disturbances, x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log):
+        disturbances, x, obs_m, obs_s, ctrl, dt, nsub, tol, n_steps, Z, log):
     """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
 
     ``Z`` holds the standard normal sensor draws, one row of six per period (a single
     row is reused when the sensors are noise-free). ``log`` has ``N_LOG`` rows per
     period, or ``N_LOG_HYDRAULIC`` to log the hydraulic signals too. Returns
-    ``(steps_done, status)``;
-    on divergence ``steps_done`` counts the periods logged, the last one included.
+    ``(steps_done, status, accepted, rejected)``: on divergence ``steps_done`` counts the
+    periods logged, the last one included; the last two count the hydraulic slave's
+    adaptive steps (0 otherwise).
     """
     stage, y, u, cmd, work = period_scratch(nsub, x.shape[0])
-    return run_periods(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                       disturbances, x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log,
-                       stage, y, u, cmd, work)
+    done, status = run_periods(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                               disturbances, x, obs_m, obs_s, ctrl, dt, nsub, tol, n_steps,
+                               Z, log, stage, y, u, cmd, work)
+    return done, status, int(work[W_MISC, W_ACCEPTED]), int(work[W_MISC, W_REJECTED])
 
 
 @njit(cache=True, **NO_REFCOUNT)
 def run_periods(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                disturbances, x, obs_m, obs_s, ctrl, dt, nsub, n_steps, Z, log,
+                disturbances, x, obs_m, obs_s, ctrl, dt, nsub, tol, n_steps, Z, log,
                 stage, y, u, cmd, work):
     """The loop of :func:`run` on its scratch arrays (no reference counting: the row
     views ``Z[k]``, ``log[k]`` of every period are free)."""
@@ -284,7 +294,7 @@ def run_periods(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     for k in range(n_steps):
         status = control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind,
                                 obstacles, disturbances, x, obs_m, obs_s, ctrl, k * dt, dt,
-                                nsub, Z[k % nz], stage, y, u, cmd, work, log[k])
+                                nsub, tol, Z[k % nz], stage, y, u, cmd, work, log[k])
         if status != 0:
             return k + 1, status
     return n_steps, 0

@@ -54,6 +54,9 @@ class Result:
         Wall time of the simulation kernel.
     divergence : Divergence or None
         Set when the run stopped early.
+    plant_steps : (accepted, rejected) or None
+        The hydraulic slave's adaptive steps over the run (``plant_integrator =
+        "adaptive"``); None for fixed steps.
     """
 
     scenario: Any
@@ -61,6 +64,7 @@ class Result:
     log: np.ndarray
     wall_time_s: float
     divergence: Any = None
+    plant_steps: tuple[int, int] | None = None
     _summary: dict | None = field(default=None, repr=False)
 
     def signal(self, name: str, joint: str | int) -> np.ndarray:

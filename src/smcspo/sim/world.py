@@ -10,9 +10,11 @@ The control inputs are held over the period (zero-order hold). Two integrators:
   :func:`exact_step_matrices` gives the period's transition ``x(t + dt) = F x(t) + H
   [v0, v1, v2]``, exact for any ``v`` quadratic over the period (the augmented matrix
   exponential, Van Loan's method), computed once per scenario.
-- **Classical RK4** in ``nsub`` equal substeps for the rest: an identified slave joint
-  in (or within reach of) contact, whose spring-damper is unilateral, and the hydraulic
-  slave (eq. 2-4 and Appendix A: one coupled RK4, the cylinders sharing the supply).
+- **Classical RK4** in ``nsub`` equal substeps for an identified slave joint in (or
+  within reach of) contact, whose spring-damper is unilateral.
+- The **hydraulic slave** (eq. 2-4 and Appendix A, the cylinders sharing the supply) as
+  one coupled system: error-controlled Dormand-Prince 5(4) steps by default, or ``nsub``
+  RK4 substeps (:func:`integrate_hydraulic_world`).
 
 Time-dependent inputs are evaluated once per period by :func:`world_inputs`.
 """
@@ -26,7 +28,7 @@ from numba import njit
 
 from smcspo._kernel_cache import FAST, NO_REFCOUNT
 from smcspo.blocks.environment import contact_torque, disturbance_torque
-from smcspo.blocks.hydraulics import hydraulic_slave_rhs
+from smcspo.blocks.hydraulics import Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV, hydraulic_slave_rhs
 from smcspo.blocks.operator import blend, segment, segment_coefficients
 from smcspo.blocks.plants import identified_slave_accel
 from smcspo.sim.params import N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z
@@ -200,54 +202,220 @@ def integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub):
             integrate_slave_rk4(p, obstacles, stage, j, x, us, dt / nsub, nsub)
 
 
+#: Dormand-Prince 5(4) (Dormand & Prince 1980; Hairer, Norsett & Wanner, Solving ODEs I,
+#: Table II.5.2): nodes, stage matrix, 5th-order weights (the last stage is evaluated at
+#: the new state: first same as last) and the error weights ``b - b_hat``.
+DP5_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+DP5_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
+    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+])
+DP5_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525,
+                  -1 / 40])
+#: Classical RK4 in the same form (its weights are applied as ``h/6 (k1 + 2 k2 + 2 k3 +
+#: k4)``).
+RK4_C = np.array([0.0, 0.5, 0.5, 1.0])
+RK4_A = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]])
+
+#: Rows of the hydraulic world's scratch ``work`` (:func:`smcspo.sim.loop.period_scratch`):
+#: seven stage derivatives, the trial state, the error scales, and a row of integrator
+#: data: the injected/external torques (0..2), the step size carried to the next period
+#: (3), accepted and rejected steps so far (4, 5).
+W_XT, W_SCALE, W_MISC = 7, 8, 9
+N_WORK = 10
+W_TAU, W_H, W_ACCEPTED, W_REJECTED = 0, 3, 4, 5
+#: Step-size control (Hairer et al., II.4): safety factor, bounds of the change per step.
+SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 5.0
+#: A period that needs more steps than this, or a step shorter than ``H_MIN dt``, is a
+#: singular plant: the supply pressure is set to NaN, which the loop reports as diverged.
+MAX_STEPS, H_MIN = 100000, 1e-12
+
+
 @njit(cache=True, inline="always", **NO_REFCOUNT)
-def hydraulic_world_rhs(obstacles, cyl, sup, stage, m, x, cmd, tau_e, dx):
-    """Derivatives of the hydraulic slave's states (``x[X_TH_S:]``, into ``dx[X_TH_S:]``)
-    at RK4 stage ``m``: the physical slave
-    (:func:`smcspo.blocks.hydraulics.hydraulic_slave_rhs`) loaded by the environment.
+def hydraulic_world_rhs(obstacles, cyl, sup, x, cmd, tau_e, dx):
+    """Derivatives of the hydraulic slave's states (``x[X_TH_S:]``, into ``dx[X_TH_S:]``):
+    the physical slave (:func:`smcspo.blocks.hydraulics.hydraulic_slave_rhs`) loaded by
+    the environment.
 
     ``x``, ``dx``: ``(N_X + N_Z,)``; ``cmd``: the slave's actuator commands (base motor
-    torque [N m], valve volts); ``tau_e``: scratch (3,), the external torques.
+    torque [N m], valve volts); ``tau_e``: (3,), the injected torques on entry, the
+    external torques (injected plus contact) on return.
     """
-    for j in range(N_JOINTS):
-        te = stage[2, j, m]
-        if obstacles.shape[0] > 0:
-            te += contact_torque(obstacles, j, x[X_TH_S + j], x[X_OM_S + j])
-        tau_e[j] = te
+    if obstacles.shape[0] > 0:
+        for j in range(N_JOINTS):
+            tau_e[j] += contact_torque(obstacles, j, x[X_TH_S + j], x[X_OM_S + j])
     hydraulic_slave_rhs(cyl, sup, x[X_TH_S:X_TH_S + N_JOINTS], x[X_OM_S:X_OM_S + N_JOINTS],
                         x[X_Z:], cmd, tau_e, dx[X_TH_S:X_TH_S + N_JOINTS],
                         dx[X_OM_S:X_OM_S + N_JOINTS], dx[X_Z:])
 
 
-@njit(cache=True, **NO_REFCOUNT)
-def integrate_hydraulic_world(P, cyl, sup, obstacles, stage, x, u_m, cmd, dt, nsub, work):
-    """Advance ``x`` (``N_X + N_Z`` states, in place) over one control period on the
-    hydraulic slave: the masters exactly (:func:`integrate_masters`), the slave's coupled
-    state by ``nsub`` classical RK4 steps, inputs held.
+@njit(cache=True, inline="always")
+def next_breakpoint(disturbances, t0, t1):
+    """The earliest start or end of an injected torque in ``(t0, t1]``, else ``inf``
+    [s]: where the adaptive steps must end (:func:`integrate_hydraulic_world`)."""
+    tb = np.inf
+    for i in range(disturbances.shape[0]):
+        for col in (4, 5):
+            v = disturbances[i, col]
+            if t0 < v <= t1 and v < tb:
+                tb = v
+    return tb
 
-    ``work``: scratch of shape ``(6, N_X + N_Z)`` (the stages, the trial state and the
-    external torques), owned by the caller so that a period allocates nothing. The right-
-    hand side is inlined at its single call site (30 s run 0.23 -> 0.19 s; with four
-    call sites the cold compile took 16 s instead of 10.7 s).
+
+@njit(cache=True, inline="always")
+def error_scales(cyl, sup, scale):
+    """Per-state scales of the step-size control: 1 rad, 1 rad/s, a full spool stroke,
+    the spool's ``w_v`` strokes per second, the relief pressure (the tolerance is relative
+    to ``scale + |x|``)."""
+    for j in range(N_JOINTS):
+        scale[X_TH_S + j] = 1.0
+        scale[X_OM_S + j] = 1.0
+    for k in range(2):
+        o = X_Z + Z_CYL * k
+        scale[o + Z_XV] = 1.0
+        scale[o + Z_VV] = cyl[k].w_v
+        scale[o + Z_P1] = sup[0].p_relief
+        scale[o + Z_P2] = sup[0].p_relief
+    scale[X_Z + Z_PS] = sup[0].p_relief
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, u_m, cmd, t,
+                              dt, nsub, tol, work):
+    """Advance ``x`` (``N_X + N_Z`` states, in place) over the control period ``[t, t +
+    dt]`` on the hydraulic slave, inputs held: the masters exactly
+    (:func:`integrate_masters`), the slave's coupled state by
+
+    - ``tol > 0``: error-controlled Dormand-Prince 5(4) steps (:data:`DP5_A`), each
+      step's local error at most ``tol (scale + |x|)`` in every state
+      (:func:`error_scales`); the step size is carried from period to period in
+      ``work``, the period's last step is shortened to end on ``t + dt``, and a step
+      ends on an injected torque's start or end (:func:`next_breakpoint`), the torques
+      evaluated at each stage's time;
+    - ``tol == 0``: ``nsub`` classical RK4 steps (constant cost, for real time), the
+      torques taken from ``stage[2]`` (:func:`world_inputs`).
+
+    See docs/hydraulic-model.md, "Integration", for the accuracy and cost of both.
+
+    ``work``: scratch of shape ``(N_WORK, N_X + N_Z)`` (rows :data:`W_XT` ...), owned by
+    the caller so that a period allocates nothing. Both methods go through one call site
+    of the right-hand side, inlined there (with four call sites the cold compile took
+    16 s instead of 10.7 s).
     """
     integrate_masters(P, stage, x, u_m)
     n = x.shape[0]
-    h = dt / nsub
-    xt = work[4]
-    tau_e = work[5, :N_JOINTS]
-    for i in range(nsub):
-        # the four stages through one call site: the right-hand side is inlined once
-        for st in range(4):
+    xt = work[W_XT]
+    misc = work[W_MISC]
+    tau_e = misc[W_TAU:W_TAU + N_JOINTS]
+    adaptive = tol > 0.0
+    if adaptive:
+        A, C, ns = DP5_A, DP5_C, 7
+        scale = work[W_SCALE]
+        error_scales(cyl, sup, scale)
+        h = misc[W_H]
+        if not (0.0 < h < dt):
+            h = dt
+    else:
+        A, C, ns = RK4_A, RK4_C, 4
+        h = dt / nsub
+    s = 0.0  # time into the period
+    i = 0  # steps tried in this period
+    have_k1 = False  # work[0] holds f at (t + s, x)
+    rejected = False
+    cut = last = False
+    tb = tb_left = t_floor = -np.inf
+    breaks = adaptive and disturbances.shape[0] > 0
+    while True:
+        h_try = h  # the step size control's proposal
+        if adaptive:
+            if s + 1.01 * h >= dt:
+                h = dt - s
+                last = True
+            cut = False
+            if breaks:
+                # an injected torque that starts or ends within the step: the step ends on
+                # it, its stages there see the torque before the jump, the next one after
+                tb = next_breakpoint(disturbances, t + s, t + s + h)
+                if tb <= t + s + h:
+                    cut = True
+                    if tb < t + s + h:
+                        h = tb - (t + s)
+                        last = False
+                    tb_left = np.nextafter(tb, -np.inf)
+        for st in range(ns):
             if st == 0:
+                if have_k1:
+                    continue
                 for q in range(X_TH_S, n):
                     xt[q] = x[q]
             else:
-                a = h if st == 3 else 0.5 * h
-                k = work[st - 1]
                 for q in range(X_TH_S, n):
-                    xt[q] = x[q] + a * k[q]
-            hydraulic_world_rhs(obstacles, cyl, sup, stage, 2 * i + (st + 1) // 2, xt, cmd,
-                                tau_e, work[st])
-        k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
+                    acc = 0.0
+                    for r in range(st):
+                        acc += A[st, r] * work[r, q]
+                    xt[q] = x[q] + h * acc
+            if breaks:
+                ts = max(t + s + C[st] * h, t_floor)
+                if cut:
+                    ts = min(ts, tb_left)
+                for j in range(N_JOINTS):
+                    tau_e[j] = disturbance_torque(disturbances, j, ts)
+            elif adaptive:
+                for j in range(N_JOINTS):
+                    tau_e[j] = 0.0
+            else:
+                for j in range(N_JOINTS):
+                    tau_e[j] = stage[2, j, 2 * i + (st + 1) // 2]
+            hydraulic_world_rhs(obstacles, cyl, sup, xt, cmd, tau_e, work[st])
+        if not adaptive:
+            k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
+            for q in range(X_TH_S, n):
+                x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            i += 1
+            if i == nsub:
+                return
+            continue
+        # the 7th stage was evaluated at the 5th-order solution xt (DP5_A's last row)
+        err = 0.0
         for q in range(X_TH_S, n):
-            x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            e = 0.0
+            for r in range(7):
+                e += DP5_E[r] * work[r, q]
+            e = abs(h * e) / (tol * (scale[q] + max(abs(x[q]), abs(xt[q]))))
+            if e > err or e != e:  # a NaN sticks
+                err = e
+        i += 1
+        have_k1 = True  # work[0] is still f(x) at t + s if the step is rejected
+        if err <= 1.0:
+            for q in range(X_TH_S, n):
+                x[q] = xt[q]
+                work[0, q] = work[6, q]  # first same as last
+            misc[W_ACCEPTED] += 1.0
+            fac = FAC_MAX if err == 0.0 else min(FAC_MAX, SAFETY * err ** -0.2)
+            if rejected:
+                fac = min(fac, 1.0)
+            if last:
+                # carry what the control asked for before the step was cut to the period
+                misc[W_H] = min(dt, h_try, h * fac)
+                return
+            s += h
+            if cut:
+                have_k1 = False  # the last stage saw the torque before the jump
+                t_floor = tb
+                h = h_try
+            else:
+                h *= fac
+            rejected = False
+        else:
+            misc[W_REJECTED] += 1.0
+            if not (err == err) or i >= MAX_STEPS or h < H_MIN * dt:
+                x[X_Z + Z_PS] = np.nan
+                return
+            last = False
+            rejected = True
+            h *= max(FAC_MIN, SAFETY * err ** -0.2)

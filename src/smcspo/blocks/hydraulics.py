@@ -375,11 +375,12 @@ def steady_bridge_force(c, xv, xd, ps, pt):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def _spool_in(c, F, xd, ps, pt, lo, hi):
+def _spool_in(c, F, xd, ps, pt, lo, hi, guess):
     """Root of ``steady_bridge_force(xv) = F`` in ``[lo, hi]``, given that the force
-    at ``lo`` is below ``F`` and at ``hi`` above it: Newton's method kept inside the
-    shrinking bracket (bisection when a step leaves it)."""
-    x = 0.5 * (lo + hi)
+    at ``lo`` is below ``F`` and at ``hi`` above it: Newton's method from ``guess`` (the
+    bracket's middle when it is outside, or NaN), kept inside the shrinking bracket
+    (bisection when a step leaves it)."""
+    x = guess if lo < guess < hi else 0.5 * (lo + hi)
     tol = 1e-12 * c.A1 * ps
     for _ in range(80):
         f, df, _, _ = steady_bridge_force(c, x, xd, ps, pt)
@@ -400,9 +401,10 @@ def _spool_in(c, F, xd, ps, pt, lo, hi):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def spool_for_force(c, F, xd, ps, pt):
+def spool_for_force(c, F, xd, ps, pt, guess=np.nan):
     """Inverse of :func:`steady_bridge_force`: the normalised spool ``xv`` in [-1, 1]
-    whose steady force at piston speed ``xd`` is ``F`` [N].
+    whose steady force at piston speed ``xd`` is ``F`` [N]; ``guess`` starts the Newton
+    iteration (the previous period's spool, in the loop).
 
     The half of the travel is chosen by the force at the closed spool, ``F(0)``. Where
     the wanted force is out of reach the spool goes to the end of its travel, or stays
@@ -415,13 +417,13 @@ def spool_for_force(c, F, xd, ps, pt):
         F1 = steady_bridge_force(c, 1.0, xd, ps, pt)[0]
         if F >= F1:
             return 1.0 if F1 > F0 else 0.0
-        return _spool_in(c, F, xd, ps, pt, 0.0, 1.0)
+        return _spool_in(c, F, xd, ps, pt, 0.0, 1.0, guess)
     if steady_bridge_force(c, -1e-6, xd, ps, pt)[0] >= F0:
         return 0.0
     Fm = steady_bridge_force(c, -1.0, xd, ps, pt)[0]
     if F <= Fm:
         return -1.0 if Fm < F0 else 0.0
-    return _spool_in(c, F, xd, ps, pt, -1.0, 0.0)
+    return _spool_in(c, F, xd, ps, pt, -1.0, 0.0, guess)
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -436,14 +438,15 @@ def steady_joint_torque(c, xv, th, om, ps, pt):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def bridge_command_volts(c, T, th, om, ps, pt):
+def bridge_command_volts(c, T, th, om, ps, pt, guess_volts=np.nan):
     """Valve command [V] whose steady joint torque at angle ``th`` and rate ``om`` is
     ``T`` [N m] (inverse of :func:`steady_joint_torque`; the valve's own null offset
-    ``xv_bias`` is taken as unknown, i.e. 0)."""
+    ``xv_bias`` is taken as unknown, i.e. 0). ``guess_volts``, e.g. the previous
+    period's command, starts the inversion's Newton iteration."""
     r = moment_arm(c.a, c.b, c.phi0, th)
     xd = r * om
     F = T / r + c.B_p * xd + c.F_c * smooth_sign(xd / c.v_c)
-    return c.u_max * spool_for_force(c, F, xd, ps, pt)
+    return c.u_max * spool_for_force(c, F, xd, ps, pt, guess_volts / c.u_max)
 
 
 @njit(cache=True, **NO_REFCOUNT)

@@ -148,7 +148,7 @@ def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         log_row[L_U_S, j] = u[1, j]
         # hydraulic slave: u_s (N m of eq. 48) to valve volts / motor torque
         if cyl is not None:
-            cmd[j] = actuator_command(p, cyl, j, u[1, j], y_s, obs_s[j, 1])
+            cmd[j] = actuator_command(p, cyl, j, u[1, j], y_s, obs_s[j, 1], cmd[j])
     if cyl is not None:
         if log_row.shape[0] > N_LOG:
             log_row[L_P1, 0] = np.nan
@@ -182,19 +182,21 @@ def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
 
 
 @njit(cache=True, inline="always")
-def actuator_command(p, cyl, j, u_s, y_s, om_s=np.nan):
+def actuator_command(p, cyl, j, u_s, y_s, om_s=np.nan, previous=np.nan):
     """The hydraulic slave's actuator command for ``u_s`` [N m of eq. 48] at the measured
     angle ``y_s`` [rad] and the slave SPO's rate estimate ``om_s`` [rad/s].
 
     Base: motor torque ``cmd_gain u_s``. Cylinders with the bridge interface
     (``cyl.itf_bridge``) and a rate given: the volts whose steady joint torque at
     ``(y_s, om_s)`` is eq. 48's ``u_s - B_s om_s``
-    (:func:`smcspo.blocks.hydraulics.bridge_command_volts`); otherwise the linear map
-    ``cmd_gain u_s (arm_ref / r(y_s)) + cmd_offset`` (valve volts)."""
+    (:func:`smcspo.blocks.hydraulics.bridge_command_volts`, its iteration started from
+    the ``previous`` command); otherwise the linear map ``cmd_gain u_s (arm_ref /
+    r(y_s)) + cmd_offset`` (valve volts)."""
     if j > 0 and om_s == om_s:
         c = cyl[j - 1]
         if c.itf_bridge > 0.0:
-            return bridge_command_volts(c, u_s - p.B_s * om_s, y_s, om_s, c.itf_ps, c.itf_pt)
+            return bridge_command_volts(c, u_s - p.B_s * om_s, y_s, om_s, c.itf_ps, c.itf_pt,
+                                        previous)
     g = p.cmd_gain
     if p.arm_ref > 0.0:
         c = cyl[j - 1]
@@ -262,7 +264,7 @@ def period_scratch(nsub, n_x):
     injected torque, see :func:`smcspo.sim.world.world_inputs`), and so does ``work``
     (no step size carried yet, no steps counted)."""
     return (np.zeros((3, N_JOINTS, 2 * nsub + 1)), np.empty((2, N_JOINTS)),
-            np.empty((2, N_JOINTS)), np.empty(N_JOINTS), np.zeros((N_WORK, n_x)))
+            np.empty((2, N_JOINTS)), np.zeros(N_JOINTS), np.zeros((N_WORK, n_x)))
 
 
 @njit(cache=True)

@@ -514,6 +514,11 @@ def test_spool_for_force_inverts_the_steady_bridge(k):
         for xd in (-0.01, 0.0, 0.01):
             F = hy.steady_bridge_force(c, xv, xd, ps, pt)[0]
             assert hy.spool_for_force(c, F, xd, ps, pt) == pytest.approx(xv, abs=1e-9)
+            # started from a previous spool (the loop's warm start), near, far, outside
+            # the half-travel or at its end: the same root
+            for guess in (xv + 1e-3, -xv, 0.5, 1.0, 7.0):
+                assert hy.spool_for_force(c, F, xd, ps, pt, guess) == pytest.approx(
+                    xv, abs=1e-9), guess
     # out of reach: the end of the travel
     assert hy.spool_for_force(c, 1e6, 0.0, ps, pt) == 1.0
     assert hy.spool_for_force(c, -1e6, 0.0, ps, pt) == -1.0

@@ -118,6 +118,13 @@ def test_stepper_matches_simulate_on_the_hydraulic_slave():
     rows = np.array([st.step().copy() for _ in range(r.time.size)])
     assert np.array_equal(rows, r.log, equal_nan=True)
     assert st.plant_steps == r.plant_steps and r.plant_steps[0] >= r.time.size
+    s = r.summary()
+    assert s["plant_integrator"] == "adaptive"
+    assert (s["plant_steps"]["accepted"], s["plant_steps"]["rejected"]) == r.plant_steps
+    fixed = smcspo.simulate(sc.source_file, overrides={"slave.model": "hydraulic",
+                                                       "duration_s": 0.2,
+                                                       "plant_integrator": "rk4"})
+    assert fixed.plant_steps is None and "plant_steps" not in fixed.summary()
 
 
 def test_bridge_interface_realises_eq48_in_steady_flow():

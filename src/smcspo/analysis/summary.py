@@ -114,7 +114,6 @@ def summarize(result) -> dict[str, Any]:
         "simulated_s": float(result.time.size * sc.dt_s),
         "control_rate_hz": float(sc.control_rate_hz),
         "plant_substeps": int(sc.plant_substeps),
-        "plant_integrator": sc.plant_integrator if sc.slave.model == "hydraulic" else "exact",
         "seed": int(sc.seed),
         "wall_time_s": float(result.wall_time_s),
         "diverged": result.divergence is not None,
@@ -122,6 +121,8 @@ def summarize(result) -> dict[str, Any]:
             "time_s": result.divergence.time_s, "joint": result.divergence.joint,
             "signal": result.divergence.signal},
     })
+    if sc.slave.model == "hydraulic":  # the identified slave: exact steps, RK4 in contact
+        out["plant_integrator"] = sc.plant_integrator
     if result.plant_steps is not None:
         acc, rej = result.plant_steps
         out["plant_tolerance"] = float(sc.plant_tolerance)

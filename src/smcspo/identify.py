@@ -87,6 +87,7 @@ def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, tol, ylog, 
     stage, _, _, cmd, work = period_scratch(nsub, x.shape[0])  # zeros: the hand rests
     u_m = np.zeros(N_JOINTS)
     u_s = np.zeros(N_JOINTS)
+    no_disturbances = np.zeros((0, 7))
     for k in range(n):
         for j in range(N_JOINTS):
             p = P[j]
@@ -101,8 +102,8 @@ def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, tol, ylog, 
         if cyl is None:
             integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub)
         else:
-            integrate_hydraulic_world(P, cyl, sup, obstacles, np.zeros((0, 7)), stage, x, u_m,
-                                      cmd, k * dt, dt, nsub, tol, work)
+            integrate_hydraulic_world(P, cyl, sup, obstacles, no_disturbances, stage, x,
+                                      u_m, cmd, k * dt, dt, nsub, tol, work)
         for i in range(x.shape[0]):
             if not np.isfinite(x[i]):
                 return k + 1

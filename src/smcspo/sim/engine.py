@@ -72,9 +72,9 @@ def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | 
     x, obs_m, obs_s = c.x0.copy(), c.obs_m0.copy(), c.obs_s0.copy()
     ctrl = c.ctrl0.copy()
     t0 = time.perf_counter()
-    done, status, accepted, rejected = run(c.P, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
-                       c.knot_kind, c.obstacles, c.disturbances, x, obs_m, obs_s, ctrl,
-                       c.dt, c.nsub, c.tol, c.n_steps, c.Z, log)
+    done, status, accepted, rejected = run(
+        c.P, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n, c.knot_kind, c.obstacles,
+        c.disturbances, x, obs_m, obs_s, ctrl, c.dt, c.nsub, c.tol, c.n_steps, c.Z, log)
     wall = time.perf_counter() - t0
     divergence = Divergence.from_status(status, done * c.dt) if status else None
     return Result(scenario=sc, time=np.arange(done) * c.dt, log=log[:done],

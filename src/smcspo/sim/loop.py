@@ -261,8 +261,9 @@ def check_state(P, x, obs_m, obs_s):
 def period_scratch(nsub, n_x):
     """The scratch arrays of :func:`control_period` for ``nsub`` world substeps and a world
     state of ``n_x`` entries: ``(stage, y, u, cmd, work)``; ``stage`` starts at zero (no
-    injected torque, see :func:`smcspo.sim.world.world_inputs`), and so does ``work``
-    (no step size carried yet, no steps counted)."""
+    injected torque, see :func:`smcspo.sim.world.world_inputs`), and so do ``cmd`` (the
+    first bridge inversion starts from a closed valve) and ``work`` (no step size carried
+    yet, no steps counted)."""
     return (np.zeros((3, N_JOINTS, 2 * nsub + 1)), np.empty((2, N_JOINTS)),
             np.empty((2, N_JOINTS)), np.zeros(N_JOINTS), np.zeros((N_WORK, n_x)))
 

@@ -217,9 +217,8 @@ DP5_A = np.array([
 ])
 DP5_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525,
                   -1 / 40])
-#: Classical RK4 in the same form (its weights are applied as ``h/6 (k1 + 2 k2 + 2 k3 +
-#: k4)``).
-RK4_C = np.array([0.0, 0.5, 0.5, 1.0])
+#: Classical RK4's stage matrix (its weights are applied as ``h/6 (k1 + 2 k2 + 2 k3 +
+#: k4)``, its stage times are those of ``stage[2]``).
 RK4_A = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]])
 
 #: Rows of the hydraulic world's scratch ``work`` (:func:`smcspo.sim.loop.period_scratch`):
@@ -314,14 +313,14 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, u_
     tau_e = misc[W_TAU:W_TAU + N_JOINTS]
     adaptive = tol > 0.0
     if adaptive:
-        A, C, ns = DP5_A, DP5_C, 7
+        A, ns = DP5_A, 7
         scale = work[W_SCALE]
         error_scales(cyl, sup, scale)
         h = misc[W_H]
         if not (0.0 < h < dt):
             h = dt
     else:
-        A, C, ns = RK4_A, RK4_C, 4
+        A, ns = RK4_A, 4
         h = dt / nsub
     s = 0.0  # time into the period
     i = 0  # steps tried in this period
@@ -360,7 +359,7 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, u_
                         acc += A[st, r] * work[r, q]
                     xt[q] = x[q] + h * acc
             if breaks:
-                ts = max(t + s + C[st] * h, t_floor)
+                ts = max(t + s + DP5_C[st] * h, t_floor)
                 if cut:
                     ts = min(ts, tb_left)
                 for j in range(N_JOINTS):

@@ -133,6 +133,15 @@ def test_same_seed_same_log_and_seed_matters():
     assert not np.array_equal(a.log, c.log)
 
 
+def test_sensor_draws_are_numpys_standard_normal_stream():
+    """The compiled draws (a Numba kernel) are NumPy's ``standard_normal`` of the seed, bit
+    for bit, so seeded runs and stored references do not depend on which one draws."""
+    sc = smcspo.load_scenario("paper/end-effector", overrides={"seed": 7, "duration_s": 2.0})
+    c = compile_scenario(sc)
+    assert c.Z.shape == (c.n_steps, 6)
+    assert np.array_equal(c.Z, np.random.default_rng(7).standard_normal((c.n_steps, 6)))
+
+
 def test_free_motion_exact_model_tracks_within_half_a_degree():
     r = smcspo.simulate(smcspo.loads_scenario(EE_MOVE.format(T=30.0), file="<test>"))
     s = r.summary()["end_effector"]

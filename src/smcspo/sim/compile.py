@@ -16,6 +16,7 @@ import numpy as np
 from smcspo.blocks.environment import ABOVE, BELOW, SINE, STEP
 from smcspo.blocks.operator import LINEAR, MIN_JERK
 from smcspo.blocks.pid import pid_gains_from_bandwidth
+from smcspo.blocks.sensors import standard_normal_draws
 from smcspo.blocks.spo import spo_reset
 from smcspo import hydraulic_params as hp
 from smcspo.blocks.hydraulics import N_Z, hydraulic_slave_rest_state
@@ -270,7 +271,8 @@ def compile_scenario(sc) -> Compiled:
         hydraulic_slave_rest_state(cyl, sup, x0[X_TH_S:X_TH_S + N_JOINTS], x0[X_Z:])
         cyl["itf_bridge"] = 1.0 if sc.hydraulic.interface.command == "bridge" else 0.0
     if np.any(P["noise_std"] > 0.0):
-        Z = np.random.default_rng(sc.seed).standard_normal((n_steps, 2 * N_JOINTS))
+        Z = np.empty((n_steps, 2 * N_JOINTS))
+        standard_normal_draws(np.random.default_rng(sc.seed), Z)
     else:
         Z = np.zeros((1, 2 * N_JOINTS))
     if not hydraulic:  # None: the kernels prune the hydraulic branches when compiled

@@ -22,7 +22,7 @@ def standard_normal_draws(rng, out):
     """Fill ``out`` (C order) with ``rng``'s standard normal draws, the same numbers, bit
     for bit, as ``rng.standard_normal(out.shape)`` (Numba's port of NumPy's ziggurat on
     the same bit generator): a 30 s run's (30 000, 6) draws in 0.65 ms instead of 1.9 ms,
-    a seventh of a sweep run."""
+    which was a fifth of a sweep run."""
     flat = out.reshape(-1)
     for i in range(flat.shape[0]):
         flat[i] = rng.standard_normal()

@@ -53,9 +53,10 @@ import numpy as np
 
 MIN_JERK, LINEAR = 0, 1
 CTRL_PID = 1.0
-#: Magnitudes below this are flushed to 0 after each period (smcspo.sim.loop.TINY).
+#: Magnitudes below this are flushed to 0 after each period (smcspo.control.state.TINY).
 TINY = 1e-100
-#: Names of the JOINT_PARAMS fields the engines read.
+#: Names of the per-joint parameters the engines read (:func:`joint_table` gathers them
+#: from the world's and the stations' records).
 FIELDS = ("J_m", "B_m", "J_s", "B_s", "g_amp_s", "g_phase_s", "J_m_true", "B_m_true",
           "J_s_true", "B_s_true", "u_m_max", "u_s_max", "k1_m", "k2_m", "alpha3_m", "eps0_m",
           "k1_s", "k2_s", "alpha3_s", "eps0_s", "c", "K", "e", "ctrl_kind", "kp", "ki", "kd",
@@ -79,21 +80,47 @@ class Problem(NamedTuple):
     nsub: int
 
 
+def joint_table(c) -> dict[str, list[float]]:
+    """``name -> [base, link2, end_effector]`` of every :data:`FIELDS` entry, read from a
+    :class:`smcspo.sim.compile.Compiled`'s records (``_true``: the world's plant)."""
+    w, m, s = c.world.P, c.master, c.slave
+    src = {
+        "J_m": m["spo"]["J"], "B_m": m["spo"]["B"], "J_s": s["spo"]["J"], "B_s": s["spo"]["B"],
+        "g_amp_s": s["spo"]["g_amp"], "g_phase_s": s["spo"]["g_phase"],
+        "J_m_true": w["J_m"], "B_m_true": w["B_m"], "J_s_true": w["J_s"], "B_s_true": w["B_s"],
+        "u_m_max": m["u_max"], "u_s_max": s["u_max"],
+        "c": s["smc"]["c"], "K": s["smc"]["K"], "e": s["smc"]["e"],
+        "ctrl_kind": s["controller"], "K_h": w["K_h"], "B_h": w["B_h"],
+        "noise_std": w["noise_std"], "resolution": w["resolution"],
+    }
+    for side, rec in (("_m", m), ("_s", s)):
+        for f in ("k1", "k2", "alpha3", "eps0"):
+            src[f + side] = rec["spo"][f]
+    for f in ("kp", "ki", "kd", "tau_f", "i_lim"):
+        src[f] = s["pid"][f]
+    for f in ("J_d", "B_d", "K_d", "k_f", "th_ref"):
+        src[f] = m["impedance"][f]
+    return {f: [float(v) for v in src[f]] for f in FIELDS}
+
+
 def problem_from_compiled(c, **alter) -> Problem:
     """The plain-Python problem of a :class:`smcspo.sim.compile.Compiled`.
 
     ``alter`` multiplies parameters, e.g. ``B_s_true=1.1`` (for testing that the
     agreement check catches a wrong engine).
     """
-    p = {f: [float(c.P[j][f]) for j in range(3)] for f in FIELDS}
+    p = joint_table(c)
     for k, factor in alter.items():
         p[k] = [v * factor for v in p[k]]
-    knots = [(list(map(float, c.knot_t[j, :c.knot_n[j]])), list(map(float, c.knot_q[j, :c.knot_n[j]])),
-              int(c.knot_kind[j])) for j in range(3)]
-    return Problem(p, knots, [tuple(map(float, r)) for r in c.obstacles],
-                   [tuple(map(float, r)) for r in c.disturbances], list(map(float, c.x0)),
-                   [list(map(float, r)) for r in c.obs_m0], [list(map(float, r)) for r in c.obs_s0],
-                   [list(map(float, r)) for r in c.ctrl0], c.Z, float(c.dt), int(c.nsub))
+    w = c.world
+    knots = [(list(map(float, w.knot_t[j, :w.knot_n[j]])), list(map(float, w.knot_q[j, :w.knot_n[j]])),
+              int(w.knot_kind[j])) for j in range(3)]
+    ctrl0 = [[float(c.slave0["x_d"][0, j]), *map(float, c.slave0["pid"][0, j])] for j in range(3)]
+    return Problem(p, knots, [tuple(map(float, r)) for r in w.obstacles],
+                   [tuple(map(float, r)) for r in w.disturbances], list(map(float, w.x0)),
+                   [list(map(float, r)) for r in c.master0["obs"][0]],
+                   [list(map(float, r)) for r in c.slave0["obs"][0]],
+                   ctrl0, w.Z, float(c.dt), int(c.nsub))
 
 
 # ------------------------------------------------------------ scalar building blocks

@@ -7,8 +7,11 @@ import pytest
 
 import smcspo
 from smcspo.sim.compile import compile_scenario
-from smcspo.sim.params import N_LOG, X_OM_M, X_TH_M
-from smcspo.sim.world import exact_step_matrices, integrate_world, world_inputs
+from smcspo.sim.params import N_LOG
+from smcspo.world.identified import integrate_world
+from smcspo.world.inputs import world_inputs
+from smcspo.world.integrators.exact import exact_step_matrices
+from smcspo.world.params import X_OM_M, X_TH_M
 
 DEG = math.pi / 180
 
@@ -57,11 +60,11 @@ def test_exact_world_steps_the_hand_held_master_exactly():
     round-off even at a 20 ms period, for any number of substeps."""
     sc = smcspo.loads_scenario(EE_MOVE.format(T=1.0), file="<test>")
     c = compile_scenario(sc)
-    P = c.P.copy()
+    P = c.world.P.copy()
     j = 2
     J, B, Kh, Bh = 1.0, 0.5, 40.0, 1.0
     dt, T, th0 = 0.02, 1.0, 0.3
-    P["J_m_true"][j], P["B_m_true"][j], P["K_h"][j], P["B_h"][j] = J, B, Kh, Bh
+    P["J_m"][j], P["B_m"][j], P["K_h"][j], P["B_h"][j] = J, B, Kh, Bh
     P[j]["F_m"], P[j]["H_m"] = exact_step_matrices(J, B + Bh, Kh, dt)
     zeta_w = (B + Bh) / (2 * J)
     exact = _damped(th0, zeta_w, math.sqrt(Kh / J - zeta_w**2))
@@ -71,8 +74,8 @@ def test_exact_world_steps_the_hand_held_master_exactly():
         stage = np.zeros((3, 3, 2 * nsub + 1))
         zero = np.zeros(3)
         for k in range(int(round(T / dt))):
-            world_inputs(*_hold_still(), c.disturbances, k * dt, dt, nsub, stage)
-            integrate_world(P, c.obstacles, stage, x, zero, zero, dt, nsub)
+            world_inputs(*_hold_still(), c.world.disturbances, k * dt, dt, nsub, stage)
+            integrate_world(P, c.world.obstacles, stage, x, zero, zero, dt, nsub)
         assert abs(x[X_TH_M + j] - exact(T)) < 1e-13
 
 
@@ -101,8 +104,8 @@ def test_rk4_in_contact_is_fourth_order():
     J, B, u = 1.0, 0.5, 400.0 * 0.1  # equilibrium 0.1 rad inside the object
     sc = smcspo.loads_scenario(EE_MOVE.format(T=1.0), file="<test>")
     c = compile_scenario(sc)
-    P = c.P.copy()
-    P["J_s_true"][j], P["B_s_true"][j] = J, B
+    P = c.world.P.copy()
+    P["J_s"][j], P["B_s"][j] = J, B
     obstacles = np.array([[j, pos, 1.0, k_obs, b_obs]])
     th_eq = pos + u / k_obs
     zeta_w = (B + b_obs) / (2 * J)
@@ -116,7 +119,7 @@ def test_rk4_in_contact_is_fourth_order():
         u_s = np.zeros(3)
         u_s[j] = u
         for k in range(int(round(T / dt))):
-            world_inputs(*_hold_still(), c.disturbances, k * dt, dt, nsub, stage)
+            world_inputs(*_hold_still(), c.world.disturbances, k * dt, dt, nsub, stage)
             integrate_world(P, obstacles, stage, x, np.zeros(3), u_s, dt, nsub)
         errors.append(abs(x[6 + j] - th_eq - exact(T)))
     orders = [math.log2(errors[i] / errors[i + 1]) for i in range(3)]
@@ -236,14 +239,19 @@ def test_period_kernels_compile_without_reference_counting():
     """Every kernel of the control period that allocates nothing is compiled without NRT
     reference counting, explicitly: Numba would otherwise compile a callee with its first
     caller's flag and reuse that overload in the loop (see smcspo._kernel_cache)."""
-    from smcspo.blocks import environment, hydraulics, operator, spo
-    from smcspo.sim import loop, world
+    from smcspo.control import interface, master, slave
+    from smcspo.sim import loop
+    from smcspo.world import (
+        environment, hydraulic, hydraulics, identified, inputs, operator, master as device,
+    )
 
-    kernels = (loop.control_period, loop.run_periods, loop.flush_tiny, loop.check_state,
-               world.world_inputs, world.integrate_world, world.integrate_masters,
-               world.integrate_slave_rk4, world.integrate_hydraulic_world,
-               world.hydraulic_world_rhs, spo.spo_update, operator.segment,
+    kernels = (loop.control_period, loop.run_periods, loop.step_period, loop.check_state,
+               loop.log_period, master.master_step, master.master_period, slave.slave_step,
+               slave.slave_period, slave.slave_message, inputs.world_inputs,
+               identified.integrate_world, device.integrate_masters,
+               identified.integrate_slave_rk4, hydraulic.integrate_hydraulic_world,
+               hydraulic.hydraulic_world_rhs, operator.segment,
                environment.disturbance_torque, hydraulics.hydraulic_slave_rhs,
-               hydraulics.valve_flows, hydraulics.bridge_command_volts)
+               hydraulics.valve_flows, interface.bridge_command_volts)
     assert all(k.targetoptions.get("_nrt") is False for k in kernels), [
         k.__name__ for k in kernels if k.targetoptions.get("_nrt") is not False]

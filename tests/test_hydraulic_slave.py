@@ -9,7 +9,7 @@ import pytest
 
 import smcspo
 from smcspo.errors import ScenarioError
-from smcspo.blocks.hydraulics import hydraulic_slave_rest_state
+from smcspo.world.hydraulics import hydraulic_slave_rest_state
 from smcspo.experiments.hydraulic import hydraulic_overrides
 from smcspo.identify import excite
 from smcspo.sim.compile import compile_scenario
@@ -66,17 +66,18 @@ def test_positive_command_moves_each_joint_positively():
     n = 300
     for j in range(3):
         th0 = np.array([0.5, 0.6, 0.6])
-        x = c.x0.copy()
+        w = c.world
+        x = w.x0.copy()
         x[6:9] = th0
-        hydraulic_slave_rest_state(c.cyl, c.sup, x[6:9], x[12:])
+        hydraulic_slave_rest_state(w.cyl, w.sup, x[6:9], x[12:])
         exc = np.zeros((n, 3))
-        exc[:, j] = 0.5 * c.P["B_s"][j] * 0.1  # 0.05 rad/s worth of u_s
+        exc[:, j] = 0.5 * c.slave["spo"]["B"][j] * 0.1  # 0.05 rad/s worth of u_s
         ylog, ulog = np.zeros((n, 3)), np.zeros((n, 3))
         # kp = 0 everywhere; the other joints get only their gravity model
-        excite(c.P, c.cyl, c.sup, np.zeros((0, 5)), x, th0, np.zeros(3), exc,
+        excite(w.P, c.slave, w.cyl, w.sup, np.zeros((0, 5)), x, th0, np.zeros(3), exc,
                np.zeros((n, 3)), c.dt, c.nsub, c.tol, ylog, ulog)
         assert ulog[-1, j] > 0.0
-        assert c.P["cmd_gain"][j] > 0.0
+        assert c.slave["interface"]["cmd_gain"][j] > 0.0
         assert ylog[-1, j] > th0[j] + 0.002, j
 
 
@@ -131,24 +132,29 @@ def test_bridge_interface_realises_eq48_in_steady_flow():
     """``command = "bridge"``: with a rate given, the valve volts make the steady joint
     torque eq. 48's ``u_s - D_s om``; without one, ``actuator_command`` keeps the linear
     map (so a caller that passes no rate is unchanged)."""
-    from smcspo.blocks.hydraulics import steady_joint_torque
-    from smcspo.sim.loop import actuator_command
+    from smcspo.control.interface import actuator_command, steady_joint_torque
+    from smcspo.control.params import ITF_BRIDGE, ITF_LINEAR
 
     c = compile_scenario(smcspo.load_scenario(
         "paper/end-effector-contact",
         overrides=hydraulic_overrides({"hydraulic.interface.command": "bridge"})))
-    assert list(c.cyl["itf_bridge"]) == [1.0, 1.0]
+    itf = c.slave["interface"]
+    assert list(itf["kind"]) == [ITF_LINEAR, ITF_BRIDGE, ITF_BRIDGE]
     lin = compile_scenario(smcspo.load_scenario(
         "paper/end-effector-contact",
         overrides=hydraulic_overrides({"hydraulic.interface.command": "linear"})))
-    assert list(lin.cyl["itf_bridge"]) == [0.0, 0.0]
+    assert list(lin.slave["interface"]["kind"]) == [ITF_LINEAR] * 3
     for j in (1, 2):
-        p, cy = c.P[j], c.cyl[j - 1]
+        p = itf[j]
+        cy = c.world.cyl[j - 1]
         for th, om, u in ((0.1, 0.3, 3000.0), (1.4, 0.0, 1500.0), (0.8, -0.2, -2000.0)):
-            V = actuator_command(p, c.cyl, j, u, th, om)
-            T = steady_joint_torque(cy, V / cy["u_max"], th, om, cy["itf_ps"], cy["itf_pt"])
-            assert T == pytest.approx(u - p["B_s"] * om, abs=1e-6)
-            assert actuator_command(p, c.cyl, j, u, th) == pytest.approx(
+            V = actuator_command(p, u, th, om)
+            # the interface's model is the plant's by default: the plant's record
+            # gives the same steady torque
+            for model in (p, cy):
+                T = steady_joint_torque(model, V / p["u_max"], th, om, p["ps"], p["pt"])
+                assert T == pytest.approx(u - p["D_s"] * om, abs=1e-6)
+            assert actuator_command(p, u, th) == pytest.approx(
                 p["cmd_gain"] * u + p["cmd_offset"])
 
 
@@ -180,7 +186,7 @@ def test_adaptive_and_three_rk4_substeps_stay_within_a_sensor_step_of_forty_on_c
 
 def _dp5_fixed_step(f, t, y, h):
     """One Dormand-Prince step of the module's tableau: ``(5th order, embedded 4th)``."""
-    from smcspo.sim.world import DP5_A, DP5_C, DP5_E
+    from smcspo.world.integrators.dopri5 import DP5_A, DP5_C, DP5_E
 
     k = []
     for st in range(7):
@@ -194,7 +200,7 @@ def test_dormand_prince_tableau_has_orders_five_and_four():
     (typos in a coefficient would drop the order): fixed steps on a nonlinear,
     non-autonomous ODE, global error at t = 1 against DOP853 at rtol 1e-13."""
     from scipy.integrate import solve_ivp
-    from smcspo.sim.world import DP5_A, DP5_C
+    from smcspo.world.integrators.dopri5 import DP5_A, DP5_C
 
     assert np.allclose(DP5_A.sum(axis=1), DP5_C, rtol=0, atol=1e-15)  # row sums = nodes
 
@@ -221,13 +227,13 @@ def _hydraulic_start():
     """A hydraulic world state away from rest (spools moving, pressures off balance),
     its held commands and an injected step that starts inside the first period and ends
     on the sixth period's end."""
-    from smcspo.sim.params import X_TH_S, X_Z
+    from smcspo.world.params import X_TH_S, X_Z
 
     sc = smcspo.load_scenario("paper/end-effector", overrides=hydraulic_overrides(
         {"disturbances": [{"joint": "link2", "kind": "step", "amplitude_Nm": -800.0,
                            "start_s": 3.7e-4, "end_s": 6e-3}]}))
     c = compile_scenario(sc)
-    x = c.x0.copy()
+    x = c.world.x0.copy()
     x[X_Z + 0] = 0.2   # link2 spool
     x[X_Z + 1] = -30.0
     x[X_Z + 4] = -0.1  # end-effector spool
@@ -240,18 +246,20 @@ def _reference_slave(c, x, cmd, t_end, X_TH_S, X_Z):
     """The slave's states at ``t_end`` by DOP853 at rtol 1e-12, split at the step's
     start and end."""
     from scipy.integrate import solve_ivp
-    from smcspo.blocks.environment import disturbance_torque
-    from smcspo.blocks.hydraulics import hydraulic_slave_rhs
+    from smcspo.world.environment import disturbance_torque
+    from smcspo.world.hydraulics import hydraulic_slave_rhs
+
+    w = c.world
 
     def f(t, y):
-        tau = np.array([disturbance_torque(c.disturbances, j, t) for j in range(3)])
+        tau = np.array([disturbance_torque(w.disturbances, j, t) for j in range(3)])
         d = np.empty_like(y)
-        hydraulic_slave_rhs(c.cyl, c.sup, y[:3], y[3:6], y[6:], cmd, tau, d[:3], d[3:6],
+        hydraulic_slave_rhs(w.cyl, w.sup, y[:3], y[3:6], y[6:], cmd, tau, d[:3], d[3:6],
                             d[6:])
         return d
 
     y = x[X_TH_S:].copy()
-    t_on, t_off = c.disturbances[0, 4], c.disturbances[0, 5]
+    t_on, t_off = w.disturbances[0, 4], w.disturbances[0, 5]
     for a, b in ((0.0, t_on), (t_on, t_off), (t_off, t_end)):
         y = solve_ivp(f, (a, b), y, method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]
     return y
@@ -264,22 +272,26 @@ def test_adaptive_steps_meet_their_tolerance_against_dop853():
     error at 1e-6 was 49 times the tolerance), and a tighter tolerance takes more
     steps."""
     from smcspo.sim.loop import period_scratch
-    from smcspo.sim.world import W_ACCEPTED, W_MISC, W_SCALE, integrate_hydraulic_world
+    from smcspo.world.hydraulic import W_SCALE, integrate_hydraulic_world
+    from smcspo.world.params import I_ACCEPTED, N_INTEG
 
     c, x0, cmd, X_TH_S, X_Z = _hydraulic_start()
+    w = c.world
     n_periods = 10
     ref = _reference_slave(c, x0, cmd, n_periods * c.dt, X_TH_S, X_Z)
     steps = {}
     for tol in (1e-5, 1e-7, 1e-9):
         x = x0.copy()
-        stage, _, _, _, work = period_scratch(c.nsub, x.shape[0])
+        integ = np.zeros(N_INTEG)
+        stage, work = period_scratch(c.nsub, x.shape[0])
         for k in range(n_periods):
-            integrate_hydraulic_world(c.P, c.cyl, c.sup, c.obstacles, c.disturbances, stage,
-                                      x, np.zeros(3), cmd, k * c.dt, c.dt, c.nsub, tol, work)
+            integrate_hydraulic_world(w.P, w.cyl, w.sup, w.obstacles, w.disturbances, stage,
+                                      x, integ, np.zeros(3), cmd, k * c.dt, c.dt, c.nsub, tol,
+                                      work)
         scale = work[W_SCALE, X_TH_S:]
         err = np.abs(x[X_TH_S:] - ref) / (tol * (scale + np.abs(ref)))
         assert err.max() < 1.0, (tol, err.max(), np.argmax(err))
-        steps[tol] = work[W_MISC, W_ACCEPTED]
+        steps[tol] = integ[I_ACCEPTED]
     assert n_periods <= steps[1e-5] < steps[1e-7] < steps[1e-9], steps
 
 
@@ -288,14 +300,17 @@ def test_adaptive_integrator_refuses_a_tolerance_it_cannot_meet():
     the supply pressure becomes NaN and the loop's state check reports the hydraulic
     states (a divergence, not an endless loop)."""
     from smcspo.sim.loop import check_state, period_scratch
-    from smcspo.sim.world import integrate_hydraulic_world
+    from smcspo.world.hydraulic import integrate_hydraulic_world
+    from smcspo.world.params import N_INTEG
 
     c, x, cmd, X_TH_S, X_Z = _hydraulic_start()
-    stage, _, _, _, work = period_scratch(c.nsub, x.shape[0])
-    integrate_hydraulic_world(c.P, c.cyl, c.sup, c.obstacles, c.disturbances, stage, x,
-                              np.zeros(3), cmd, 0.0, c.dt, c.nsub, 1e-30, work)
+    w = c.world
+    stage, work = period_scratch(c.nsub, x.shape[0])
+    integrate_hydraulic_world(w.P, w.cyl, w.sup, w.obstacles, w.disturbances, stage, x,
+                              np.zeros(N_INTEG), np.zeros(3), cmd, 0.0, c.dt, c.nsub, 1e-30,
+                              work)
     assert math.isnan(x[X_Z + 8])
-    assert check_state(c.P, x, np.zeros((3, 3)), np.zeros((3, 3))) == 1 + 3 * 6
+    assert check_state(w.P, x, np.zeros((3, 3)), np.zeros((3, 3))) == 1 + 3 * 6
 
 
 def test_adaptive_error_falls_with_the_tolerance_on_a_contact_run():

@@ -1,4 +1,5 @@
-"""Physics of the hydraulic slave (smcspo.blocks.hydraulics, linkage, hydraulic_params).
+"""Physics of the hydraulic slave (smcspo.world.hydraulics, smcspo.models.linkage,
+hydraulic_params).
 
 Steady states against hand calculations, sign conventions, mass balance, valve
 passivity, linkage identities and the linearised model against Table 2. Runs use a
@@ -14,20 +15,27 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from smcspo.blocks import hydraulics as hy
-from smcspo.blocks.gravity import gravity_torque
-from smcspo.blocks.linkage import (
+from smcspo.control import interface as itf
+from smcspo.models.gravity import gravity_torque
+from smcspo.world import hydraulics as hy
+from smcspo.models.linkage import (
     cylinder_length, joint_angle_at_length, moment_arm, moment_arm_slope,
 )
 from smcspo.hydraulic_params import (
     BAR, TABLE2_D_S, TABLE2_J_S, HydraulicSlaveParams, compile_hydraulic_params,
-    linearised_joint, mid_stroke_angle,
+    linearised_joint, mid_stroke_angle, rest_supply_pressure,
 )
 
 JOINTS = ("base", "link2", "end_effector")
 #: relative tolerance on the linearised model vs Table 2
 TABLE2_RTOL = 0.01
 
+
+
+def piston_positions(cyl, th):
+    """Piston positions ``[link2, end_effector]`` at the joint angles ``th`` [m]."""
+    return np.array([cylinder_length(c["a"], c["b"], c["phi0"], th[k + 1]) - c["L0"]
+                     for k, c in enumerate(cyl)])
 
 def params(**cyl_changes):
     """Default parameters with fields of both cylinders' ``CylinderParams`` or
@@ -319,14 +327,16 @@ def test_positive_command_extends_cylinder_and_moves_joint_positively(sign):
     p = HydraulicSlaveParams()
     u = 3.0 * sign
     Y, _, cyl, _ = simulate(p, TH0, cmd=(0.0, u, u), T=0.2, dt=1e-4)
-    x0 = hy.piston_positions(cyl, np.array(TH0))
-    x1 = hy.piston_positions(cyl, Y[0:3])
+    x0 = piston_positions(cyl, np.array(TH0))
+    x1 = piston_positions(cyl, Y[0:3])
     assert np.all(sign * (x1 - x0) > 1e-3)
     assert np.all(sign * (Y[1:3] - np.array(TH0[1:])) > 0.01)
     assert np.all(sign * Y[4:6] > 0.0)
     # spools follow the command: xv = u / 10 V
-    np.testing.assert_allclose(hy.spool_positions(Y[6:6 + hy.N_Z]), u / 10.0, rtol=1e-3)
-    np.testing.assert_allclose(hy.valve_command_volts(cyl, np.array([0.0, u, u])), u)
+    z = Y[6:6 + hy.N_Z]
+    np.testing.assert_allclose([z[hy.Z_CYL * k + hy.Z_XV] for k in range(2)], u / 10.0,
+                               rtol=1e-3)
+    assert [hy.valve_volts(cyl[k], u) for k in range(2)] == [u, u]
 
 
 def test_base_motor_limits_and_sign():
@@ -360,8 +370,8 @@ def test_chamber_mass_balance():
     p = HydraulicSlaveParams()
     Y, _, cyl, _ = simulate(p, TH0, cmd=(0.0, 4.0, -6.0), T=0.3, dt=1e-4)
     ex = Y[6 + hy.N_Z:]
-    x0 = hy.piston_positions(cyl, np.array(TH0))
-    x1 = hy.piston_positions(cyl, Y[0:3])
+    x0 = piston_positions(cyl, np.array(TH0))
+    x1 = piston_positions(cyl, Y[0:3])
     for k in range(2):
         c = cyl[k]
         dx = x1[k] - x0[k]
@@ -467,6 +477,10 @@ def _records():
     return cyl.view(np.ndarray), sup.view(np.ndarray)
 
 
+#: The supply and tank pressures the bridge interface assumes [Pa abs].
+PS_PT = (rest_supply_pressure(HydraulicSlaveParams()), HydraulicSlaveParams().supply.p_tank)
+
+
 @pytest.mark.parametrize("k", [0, 1])
 def test_steady_bridge_pressures_balance_the_valve_flows(k):
     """At the pressures of ``steady_bridge_force`` the kernel's own valve flows equal the
@@ -474,10 +488,10 @@ def test_steady_bridge_pressures_balance_the_valve_flows(k):
     above 20 bar of drop), and the centred, held bridge sits at ``pm`` on both sides."""
     cyl, _ = _records()
     c = cyl[k]
-    ps, pt = c["itf_ps"], c["itf_pt"]
+    ps, pt = PS_PT
     for xv in (-0.6, -0.05, -0.004, 0.003, 0.04, 0.5):
         for xd in (-0.01, 0.0, 0.012):
-            F, _, p1, p2 = hy.steady_bridge_force(c, xv, xd, ps, pt)
+            F, _, p1, p2 = itf.steady_bridge_force(c, xv, xd, ps, pt)
             drops = (ps - p1, p2 - pt) if xv >= 0.0 else (p1 - pt, ps - p2)
             if min(drops) < 20.0 * BAR:
                 continue  # a nearly closed land: sqrt_reg is not the square root there
@@ -486,7 +500,7 @@ def test_steady_bridge_pressures_balance_the_valve_flows(k):
             assert abs(qa - c["A1"] * xd) < 2e-3 * scale
             assert abs(qb - c["A2"] * xd) < 2e-3 * scale
             assert F == pytest.approx(c["A1"] * p1 - c["A2"] * p2)
-    F0, _, p1, p2 = hy.steady_bridge_force(c, 0.0, 0.0, ps, pt)
+    F0, _, p1, p2 = itf.steady_bridge_force(c, 0.0, 0.0, ps, pt)
     pm = 0.5 * (ps + pt)
     assert p1 == pytest.approx(pm) and p2 == pytest.approx(pm)
     assert F0 == pytest.approx((c["A1"] - c["A2"]) * pm)
@@ -496,32 +510,32 @@ def test_steady_bridge_pressures_balance_the_valve_flows(k):
 def test_steady_bridge_slope_is_its_derivative(k):
     cyl, _ = _records()
     c = cyl[k]
-    ps, pt = c["itf_ps"], c["itf_pt"]
+    ps, pt = PS_PT
     for xv in (-0.3, -0.01, 0.02, 0.4):
         for xd in (-0.01, 0.0, 0.01):
             h = 1e-6
-            num = (hy.steady_bridge_force(c, xv + h, xd, ps, pt)[0]
-                   - hy.steady_bridge_force(c, xv - h, xd, ps, pt)[0]) / (2 * h)
-            assert hy.steady_bridge_force(c, xv, xd, ps, pt)[1] == pytest.approx(num, rel=1e-5)
+            num = (itf.steady_bridge_force(c, xv + h, xd, ps, pt)[0]
+                   - itf.steady_bridge_force(c, xv - h, xd, ps, pt)[0]) / (2 * h)
+            assert itf.steady_bridge_force(c, xv, xd, ps, pt)[1] == pytest.approx(num, rel=1e-5)
 
 
 @pytest.mark.parametrize("k", [0, 1])
 def test_spool_for_force_inverts_the_steady_bridge(k):
     cyl, _ = _records()
     c = cyl[k]
-    ps, pt = c["itf_ps"], c["itf_pt"]
+    ps, pt = PS_PT
     for xv in (-0.8, -0.1, -0.003, 0.0, 0.002, 0.07, 0.9):
         for xd in (-0.01, 0.0, 0.01):
-            F = hy.steady_bridge_force(c, xv, xd, ps, pt)[0]
-            assert hy.spool_for_force(c, F, xd, ps, pt) == pytest.approx(xv, abs=1e-9)
+            F = itf.steady_bridge_force(c, xv, xd, ps, pt)[0]
+            assert itf.spool_for_force(c, F, xd, ps, pt) == pytest.approx(xv, abs=1e-9)
             # started from a previous spool (the loop's warm start), near, far, outside
             # the half-travel or at its end: the same root
             for guess in (xv + 1e-3, -xv, 0.5, 1.0, 7.0):
-                assert hy.spool_for_force(c, F, xd, ps, pt, guess) == pytest.approx(
+                assert itf.spool_for_force(c, F, xd, ps, pt, guess) == pytest.approx(
                     xv, abs=1e-9), guess
     # out of reach: the end of the travel
-    assert hy.spool_for_force(c, 1e6, 0.0, ps, pt) == 1.0
-    assert hy.spool_for_force(c, -1e6, 0.0, ps, pt) == -1.0
+    assert itf.spool_for_force(c, 1e6, 0.0, ps, pt) == 1.0
+    assert itf.spool_for_force(c, -1e6, 0.0, ps, pt) == -1.0
 
 
 @pytest.mark.parametrize("k", [0, 1])
@@ -533,21 +547,21 @@ def test_bridge_command_gives_the_wanted_steady_torque(k):
 
     cyl, _ = _records()
     c = cyl[k]
-    ps, pt = c["itf_ps"], c["itf_pt"]
+    ps, pt = PS_PT
     for th_deg in (2.0, 44.3, 80.0):
         th = math.radians(th_deg)
         for om in (-0.2, 0.0, 0.2):
             for T in (-1500.0, -100.0, 0.0, 300.0, 1500.0):
-                V = hy.bridge_command_volts(c, T, th, om, ps, pt)
+                V = itf.bridge_command_volts(c, T, th, om, ps, pt)
                 assert abs(V) < c["u_max"]
-                assert hy.steady_joint_torque(c, V / c["u_max"], th, om, ps, pt) == pytest.approx(
+                assert itf.steady_joint_torque(c, V / c["u_max"], th, om, ps, pt) == pytest.approx(
                     T, abs=1e-6)
     name = ("link2", "end_effector")[k]
     p = HydraulicSlaveParams()
     th = mid_stroke_angle(getattr(p, name))
     # about the centred spool, where K_u is linearised (it holds the unequal areas' force)
     T0 = moment_arm(c["a"], c["b"], c["phi0"], th) * (c["A1"] - c["A2"]) * 0.5 * (ps + pt)
-    assert hy.bridge_command_volts(c, T0, th, 0.0, ps, pt) == pytest.approx(0.0, abs=1e-9)
-    dV = (hy.bridge_command_volts(c, T0 + 1.0, th, 0.0, ps, pt)
-          - hy.bridge_command_volts(c, T0 - 1.0, th, 0.0, ps, pt)) / 2.0
+    assert itf.bridge_command_volts(c, T0, th, 0.0, ps, pt) == pytest.approx(0.0, abs=1e-9)
+    dV = (itf.bridge_command_volts(c, T0 + 1.0, th, 0.0, ps, pt)
+          - itf.bridge_command_volts(c, T0 - 1.0, th, 0.0, ps, pt)) / 2.0
     assert 1.0 / dV == pytest.approx(valve_torque_gain(p, name), rel=1e-3)

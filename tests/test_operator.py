@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from smcspo.blocks.operator import LINEAR, MIN_JERK, intended_motion
+from smcspo.world.operator import LINEAR, MIN_JERK, intended_motion
 
 KT = np.array([0.0, 2.0, 6.0, 10.0])
 KQ = np.array([0.0, 0.5, 0.5, -0.2])

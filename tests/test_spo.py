@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from smcspo.blocks.spo import psi_hat, spo_reset, spo_update
+from smcspo.control.params import SPO_PARAMS
+from smcspo.control.spo import psi_hat, spo_reset, spo_update
 from smcspo.gains import design_gains
 
 DEG = math.pi / 180
@@ -15,6 +16,8 @@ def run_open_loop(J, B, psi_fn, lam=13.0, eps0_deg=1.0, T=6.0, dt=1e-3, sub=10):
     """Plant ``x'' = -(B/J) x' + psi(t)`` (u = 0), integrated finely; SPO at ``dt``."""
     g = design_gains(lambda_d=lam, eps0_deg=eps0_deg)
     k1, k2, a3, eps0 = g.k1_rad, g.k2_rad, g.alpha3, g.eps0_rad
+    sp = np.zeros(1, SPO_PARAMS)[0]
+    sp["k1"], sp["k2"], sp["alpha3"], sp["eps0"], sp["J"], sp["B"] = k1, k2, a3, eps0, J, B
     n = int(round(T / dt))
     xhat = np.zeros(3)
     spo_reset(a3, xhat, 0.0, 0.0)
@@ -36,7 +39,7 @@ def run_open_loop(J, B, psi_fn, lam=13.0, eps0_deg=1.0, T=6.0, dt=1e-3, sub=10):
             s3 = f(ti + h / 2, x + h / 2 * s2)
             s4 = f(ti + h, x + h * s3)
             x = x + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
-        spo_update(k1, k2, a3, eps0, J, B, 0.0, 0.0, xhat, y, 0.0, dt)
+        spo_update(sp, xhat, y, 0.0, dt)
     return t_log, psi_log, est_log
 
 

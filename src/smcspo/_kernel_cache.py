@@ -4,8 +4,9 @@ the options of the hot kernels.
 Numba's ``cache=True`` revalidates a cached function against its *own* file only, so a
 kernel in ``sim/loop.py`` would keep running an old ``blocks/spo.py`` after an edit.
 Keying the cache folder by a hash of every kernel source file makes any edit start a
-fresh cache. Imported by :mod:`smcspo.blocks` before any kernel is defined; a
-``NUMBA_CACHE_DIR`` set by the user is respected.
+fresh cache. Imported by :mod:`smcspo.models`, :mod:`smcspo.control` and
+:mod:`smcspo.world` before any kernel is defined; a ``NUMBA_CACHE_DIR`` set by the user is
+respected.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 import numba
 
 _PACKAGE = Path(__file__).resolve().parent
-_KERNEL_DIRS = ("blocks", "sim")
+_KERNEL_DIRS = ("models", "control", "world", "sim")
 
 
 def source_hash() -> str:
@@ -40,8 +41,8 @@ configure()
 
 #: Numba options of the per-period kernels, which allocate nothing: no NRT reference
 #: counting. Numba increfs and decrefs (atomically) every array it passes to a function
-#: that is not inlined and every view it makes; in the 1 kHz loop that was about 40 % of
-#: the run time (perf: the hot instructions were NRT_incref/NRT_decref). A kernel so
+#: that is not inlined and every view it makes, which in a 1 kHz loop costs more than the
+#: arithmetic (docs/performance.md). A kernel so
 #: marked cannot allocate or return a new array (Numba refuses it at compile time); the
 #: arrays it is given belong to its caller for the whole call. Each kernel carries the
 #: option itself: Numba compiles an unmarked callee with its first caller's setting and
@@ -53,3 +54,23 @@ NO_REFCOUNT = {"_nrt": False}
 #: reassociation, reciprocal multiplication; no "nnan"/"ninf", so non-finite states still
 #: reach the divergence check.
 FAST = {"contract", "reassoc", "nsz", "arcp"}
+
+
+def entry_point(dispatcher, args: tuple):
+    """The compiled function of ``dispatcher`` for the types of ``args``, callable from
+    Python without the per-call type dispatch.
+
+    Numba's dispatcher infers the type of every argument at every call, which for the
+    record arrays of the stations costs several times a period's arithmetic. A caller
+    that calls a kernel again and again with arguments of the same types (the same
+    arrays, scalars of the same kind) calls the compiled function directly instead.
+    Compiles (or loads from the cache) on first use; falls back to the dispatcher if
+    Numba keeps no such entry.
+    """
+    from numba import typeof
+
+    sig = tuple(typeof(a, numba.core.typing.typeof.Purpose.argument) for a in args)
+    if sig not in dispatcher.overloads:
+        dispatcher.compile(sig)
+    cres = dispatcher.overloads.get(sig)
+    return getattr(cres, "entry_point", None) or dispatcher

@@ -2,7 +2,7 @@
 
 Frozen dataclasses hold the user-facing constants, each with its unit and its source;
 :func:`compile_hydraulic_params` turns them into the two flat record arrays that the
-kernels of :mod:`smcspo.blocks.hydraulics` read:
+kernels of :mod:`smcspo.world.hydraulics` read:
 
 * ``cyl``: ``CYL_PARAMS[2]``, one record per cylinder joint, ``[link2, end_effector]``
   (joint indices 1 and 2 of ``[base, link2, end_effector]``);
@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from smcspo.blocks.linkage import cylinder_length, joint_angle_at_length, moment_arm
+from smcspo.models.linkage import cylinder_length, joint_angle_at_length, moment_arm
 
 G = 9.81  # gravity [m/s^2]
 LPM = 1.0e-3 / 60.0  # one litre per minute [m^3/s]
@@ -74,10 +74,6 @@ CYL_PARAMS = np.dtype([
     # link (eq. 3-4): J th'' + ... + g_amp cos(th + g_phase)
     ("J_link", "f8"),             # link inertia about the joint [kg m^2]
     ("g_amp", "f8"), ("g_phase", "f8"),  # gravity torque amplitude [N m], phase [rad]
-    # controller interface (not the plant): 1 = valve command from the inverse of the
-    # steady bridge (blocks.hydraulics.bridge_command_volts), 0 = linear K_u; the supply
-    # and tank pressures that inverse assumes [Pa abs]
-    ("itf_bridge", "f8"), ("itf_ps", "f8"), ("itf_pt", "f8"),
 ])
 
 SUP_PARAMS = np.dtype([
@@ -311,8 +307,6 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
         r["a"], r["b"], r["phi0"], r["L0"] = g.a, g.b, g.phi0, g.L0
         r["J_link"] = l.J_link
         r["g_amp"], r["g_phase"] = l.gravity_amp_phase()
-        r["itf_bridge"] = 0.0
-        r["itf_ps"], r["itf_pt"] = rest_supply_pressure(p), p.supply.p_tank
     sup = np.zeros(1, dtype=SUP_PARAMS)
     s, b, q = sup[0], p.base, p.supply
     s["q_pump"], s["p_pump_max"], s["dp_pump_cut"] = q.q_pump, q.p_pump_max, q.dp_pump_cut
@@ -468,3 +462,52 @@ def base_torque_per_motor_torque(p: HydraulicSlaveParams) -> float:
     """Joint torque per N m of motor torque, ``eta n``: the base's ``u_s`` [N m at the
     joint] becomes the motor command ``u_s / (eta n)``."""
     return p.base.eta_gear * p.base.n_gear
+
+
+# ------------------------------------------------------------------ from a scenario
+
+
+def from_scenario(sc) -> HydraulicSlaveParams:
+    """The physical slave of a scenario's ``[hydraulic.*]`` sections, in SI units
+    (defaults when the scenario has none)."""
+    h = sc.hydraulic
+    if h is None:
+        return HydraulicSlaveParams()
+    v, c, g, lk, su, b = h.valve, h.cylinder, h.linkage, h.links, h.supply, h.base
+    bar, lpm = BAR, LPM
+    joints = []
+    for k, gravity in enumerate(("cos", "half_sin")):
+        joints.append(CylinderJointParams(
+            link=LinkParams(J_link=lk.inertia[k], M=lk.mass_kg[k], L=lk.length_m[k],
+                               gravity=gravity),
+            valve=ValveParams(
+                q_rated=v.rated_flow_lpm[k] * lpm, dp_rated=v.rated_drop_bar[k] * bar,
+                dp0=v.sqrt_width_bar[k] * bar, f_n=v.natural_frequency_hz[k],
+                zeta=v.damping_ratio[k], xv_bias=v.null_offset[k],
+                u_max=v.command_limit_V[k], c_leak=v.leakage_m3_per_s_Pa[k]),
+            cylinder=CylinderParams(
+                d_piston=c.piston_diameter_m[k], d_rod=c.rod_diameter_m[k],
+                stroke=c.stroke_m[k], V0=c.dead_volume_m3[k], beta=c.bulk_modulus_Pa[k],
+                beta_min_frac=c.bulk_modulus_min_fraction[k], p_cav=c.cavitation_bar[k] * bar,
+                p_air=c.air_release_bar[k] * bar,
+                k_cav=c.cavitation_conductance_m3_per_s_Pa[k], M_p=c.piston_mass_kg[k],
+                B_p=c.viscous_friction_Ns_per_m[k], F_c=c.coulomb_friction_N[k],
+                v_c=c.coulomb_width_m_per_s[k], k_stop=c.stop_stiffness_N_per_m[k],
+                c_stop=c.stop_damping_Ns_per_m[k],
+                c_bypass=c.bypass_conductance_m3_per_s_Pa[k]),
+            linkage=LinkageParams(a=g.a_m[k], b=g.b_m[k], phi0=math.radians(g.phi0_deg[k]),
+                                     L0=g.retracted_length_m[k])))
+    rpm = 2.0 * math.pi / 60.0
+    return HydraulicSlaveParams(
+        base=BaseParams(
+            n_gear=b.gear_ratio, eta_gear=b.gear_efficiency, J_rotor=b.rotor_inertia,
+            J_load=b.load_inertia, B_motor=b.motor_damping, B_out=b.output_damping,
+            T_c_out=b.coulomb_Nm, om_c=b.coulomb_width_rad_per_s,
+            T_motor_max=b.torque_limit_Nm, w_motor_knee=b.rated_speed_rpm * rpm,
+            w_motor_max=b.max_speed_rpm * rpm),
+        link2=joints[0], end_effector=joints[1],
+        supply=SupplyParams(
+            q_pump=su.pump_flow_lpm * lpm, p_pump_max=su.pump_max_bar * bar,
+            dp_pump_cut=su.pump_cutoff_bar * bar, p_relief=su.relief_bar * bar,
+            dp_override=su.relief_override_bar * bar, dp_relief=su.relief_width_bar * bar,
+            c_supply=su.compliance_m3_per_Pa, p_tank=su.tank_bar * bar))

@@ -35,13 +35,16 @@ from typing import Any, Mapping
 import numpy as np
 from numba import njit
 
-from smcspo.blocks.sensors import measure, saturate
-from smcspo.sim.params import (
-    JOINTS, N_JOINTS, N_X, SLAVE_HYDRAULIC, X_OM_S, X_TH_S,
-)
-from smcspo.sim.loop import actuator_command, period_scratch
-from smcspo.sim.world import integrate_hydraulic_world, integrate_world
-from smcspo.blocks.gravity import gravity_torque
+from smcspo.control.interface import actuator_command
+from smcspo.control.limits import saturate
+from smcspo.models.gravity import gravity_torque
+from smcspo.paper import JOINTS, N_JOINTS
+from smcspo.sim.loop import period_scratch
+from smcspo.sim.params import SLAVE_HYDRAULIC
+from smcspo.world.hydraulic import integrate_hydraulic_world
+from smcspo.world.identified import integrate_world
+from smcspo.world.params import N_INTEG, N_X, X_OM_S, X_TH_S
+from smcspo.world.sensors import measure
 
 #: Excitation: chirp band [Hz], velocity scale of the amplitude [rad/s], hold bandwidth
 #: [rad/s], length [s].
@@ -77,38 +80,42 @@ class JointFit:
 
 
 @njit(cache=True)
-def excite(P, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, tol, ylog, ulog):
+def excite(Pw, Ps, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, tol, ylog, ulog):
     """Run the closed-loop excitation in place; returns the periods completed.
 
-    ``u_j = tau_g(y_j) + kp_j (th0_j - y_j) + exc[k, j]`` saturated at ``u_s_max``, held
-    over the period; the master is left at rest (no hand motion, no input).
+    ``u_j = tau_g(y_j) + kp_j (th0_j - y_j) + exc[k, j]`` saturated at the slave's input
+    limit, held over the period, with the slave station's gravity model and actuator
+    interface (``Ps``, linear map: no rate estimate); the world ``Pw``, ``cyl``, ``sup``;
+    the master is left at rest (no hand motion, no input).
     """
     n = exc.shape[0]
-    stage, _, _, cmd, work = period_scratch(nsub, x.shape[0])  # zeros: the hand rests
+    stage, work = period_scratch(nsub, x.shape[0])  # zeros: the hand rests
+    integ = np.zeros(N_INTEG)
     u_m = np.zeros(N_JOINTS)
     u_s = np.zeros(N_JOINTS)
+    cmd = np.zeros(N_JOINTS)
     no_disturbances = np.zeros((0, 7))
     for k in range(n):
         for j in range(N_JOINTS):
-            p = P[j]
+            p = Pw[j]
+            ps = Ps[j]
             y = measure(x[X_TH_S + j], p.noise_std, p.resolution, noise[k, j])
-            u = gravity_torque(p.g_amp_s, p.g_phase_s, y) + kp[j] * (th0[j] - y) + exc[k, j]
-            u = saturate(u, p.u_s_max)
+            u = gravity_torque(ps.spo.g_amp, ps.spo.g_phase, y) + kp[j] * (th0[j] - y) + exc[k, j]
+            u = saturate(u, ps.u_max)
             u_s[j] = u
-            if cyl is not None:
-                cmd[j] = actuator_command(p, cyl, j, u, y)
+            cmd[j] = actuator_command(ps.interface, u, y)
             ylog[k, j] = y
             ulog[k, j] = u
         if cyl is None:
-            integrate_world(P, obstacles, stage, x, u_m, u_s, dt, nsub)
+            integrate_world(Pw, obstacles, stage, x, u_m, u_s, dt, nsub)
         else:
-            integrate_hydraulic_world(P, cyl, sup, obstacles, no_disturbances, stage, x,
+            integrate_hydraulic_world(Pw, cyl, sup, obstacles, no_disturbances, stage, x, integ,
                                       u_m, cmd, k * dt, dt, nsub, tol, work)
         for i in range(x.shape[0]):
             if not np.isfinite(x[i]):
                 return k + 1
         for j in range(N_JOINTS):
-            if abs(x[X_OM_S + j]) > P[j].om_max:
+            if abs(x[X_OM_S + j]) > Pw[j].om_max:
                 return k + 1
     return n
 
@@ -189,45 +196,46 @@ def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any]
     dict of joint name to :class:`JointFit`
     """
     from smcspo.errors import ScenarioError
+    from smcspo.control.compile import as_scenario
     from smcspo.sim.compile import compile_scenario
-    from smcspo.sim.engine import _as_scenario
 
-    sc = _as_scenario(scenario, overrides)
+    sc = as_scenario(scenario, overrides)
     joints = list(JOINTS) if joint is None else [joint]
     for name in joints:
         if name not in JOINTS:
             raise ScenarioError("<--joint>", "joint", f"unknown joint {name!r}; allowed: "
                                 + ", ".join(JOINTS))
     c = compile_scenario(sc)
-    P = c.P
+    w = c.world
+    spo = c.slave["spo"]
     lo = np.radians(np.asarray(sc.slave.min_deg))
     hi = np.radians(np.asarray(sc.slave.max_deg))
     th0 = np.where(hi - lo > math.pi, lo + math.radians(45.0), 0.5 * (lo + hi))
     n = int(round(duration_s / c.dt))
     t = np.arange(n) * c.dt
-    kp = P["B_s"] * HOLD_BANDWIDTH
+    kp = spo["B"] * HOLD_BANDWIDTH
     rng = np.random.default_rng(seed)
     out: dict[str, JointFit] = {}
     for name in joints:
         j = JOINTS.index(name)
         x = _start_state(c, th0)
-        amp = float(P["B_s"][j] * AMPLITUDE_RAD_S)
+        amp = float(spo["B"][j] * AMPLITUDE_RAD_S)
         exc = np.zeros((n, N_JOINTS))
         exc[:, j] = amp * chirp(t)
         noise = rng.standard_normal((n, N_JOINTS))
         ylog = np.zeros((n, N_JOINTS))
         ulog = np.zeros((n, N_JOINTS))
-        done = excite(P, c.cyl, c.sup, np.zeros((0, 5)), x, th0, kp, exc,
+        done = excite(w.P, c.slave, w.cyl, w.sup, np.zeros((0, 5)), x, th0, kp, exc,
                       noise, c.dt, c.nsub, c.tol, ylog, ulog)
         if done < n:
             raise ScenarioError(sc.source_file, "slave", f"identification of {name} diverged "
                                 f"at t = {done * c.dt:.3f} s")
         y = ylog[:, j]
-        ug = P["g_amp_s"][j] * np.cos(y + P["g_phase_s"][j])
+        ug = spo["g_amp"][j] * np.cos(y + spo["g_phase"][j])
         J, D, off, vaf = fit_eq48(t, y, ulog[:, j] - ug)
-        K_u = 1.0 / P["cmd_gain"][j] if sc.slave.model == "hydraulic" else None
+        K_u = 1.0 / c.slave["interface"]["cmd_gain"][j] if sc.slave.model == "hydraulic" else None
         out[name] = JointFit(J=J, D=D, offset=off, vaf=vaf, input_unit=input_unit(sc, name, K_u),
-                             J_model=float(P["J_s"][j]), D_model=float(P["B_s"][j]),
+                             J_model=float(spo["J"][j]), D_model=float(spo["B"][j]),
                              amplitude=amp,
                              range_deg=(float(np.degrees(y.min())), float(np.degrees(y.max()))))
     return out
@@ -235,14 +243,14 @@ def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any]
 
 def _start_state(c, th0: np.ndarray) -> np.ndarray:
     """The compiled start state with every slave joint (and the master) at ``th0``."""
-    from smcspo.blocks.hydraulics import hydraulic_slave_rest_state
+    from smcspo.world.hydraulics import hydraulic_slave_rest_state
 
-    x = c.x0.copy()
+    x = c.world.x0.copy()
     x[:N_X] = 0.0
     x[0:3] = th0
     x[X_TH_S:X_TH_S + N_JOINTS] = th0
     if c.slave_model == SLAVE_HYDRAULIC:
-        hydraulic_slave_rest_state(c.cyl, c.sup, x[X_TH_S:X_TH_S + N_JOINTS], x[N_X:])
+        hydraulic_slave_rest_state(c.world.cyl, c.world.sup, x[X_TH_S:X_TH_S + N_JOINTS], x[N_X:])
     return x
 
 

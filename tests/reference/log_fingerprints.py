@@ -51,7 +51,8 @@ def fingerprint(log: np.ndarray) -> dict[str, np.ndarray]:
     log = np.ascontiguousarray(log, dtype=np.float64)
     digest = hashlib.sha256(log.tobytes()).hexdigest()
     return {"sha256": np.array(digest), "shape": np.array(log.shape),
-            "peak": np.nanmax(np.abs(log), axis=0) if log.shape[0] else np.zeros(log.shape[1:]),
+            "peak": (np.abs(np.nan_to_num(log, nan=0.0)).max(axis=0) if log.shape[0]
+                     else np.zeros(log.shape[1:])),
             "rows": log[::ROW_STRIDE].copy()}
 
 

@@ -48,7 +48,8 @@ from smcspo.errors import DivergenceError, ScenarioError
 from smcspo.io import write_figure, write_json, write_table, write_text
 from smcspo.sim.engine import Stepper, simulate
 from smcspo.units import DEG
-from smcspo.sim.params import C_XD, JOINTS, LOG_SIGNALS, X_TH_M, X_TH_S
+from smcspo.sim.params import JOINTS, LOG_SIGNALS
+from smcspo.world.params import X_TH_M, X_TH_S
 
 
 #: Slave models the reproduction can run on: name -> scenario overrides applied to
@@ -240,8 +241,8 @@ def probe_loop(scenario) -> Probe:
     for k in range(n):
         rec[0, k] = st.x[X_TH_M:X_TH_M + 3]
         rec[1, k] = st.x[X_TH_S:X_TH_S + 3]
-        rec[2, k] = st.obs_m[:, 0]
-        rec[3, k] = st.ctrl[:, C_XD]
+        rec[2, k] = st.master_state["obs"][0, :, 0]
+        rec[3, k] = st.slave_state["x_d"][0]
         try:
             rec[4, k] = st.step()[i_tau_h]
         except DivergenceError:

@@ -1,9 +1,9 @@
-"""The engine: fixed-rate control, the world between samples (:mod:`smcspo.sim.world`),
-deterministic for a given seed.
+"""The engine: fixed-rate control, the world between samples, deterministic for a given
+seed.
 
 :func:`simulate` runs a whole scenario through :func:`smcspo.sim.loop.run`;
-:class:`Stepper` calls the very same :func:`smcspo.sim.loop.control_period` one period
-at a time, for a real-time loop or an interactive session.
+:class:`Stepper` calls the very same composition (:func:`smcspo.sim.loop.step_period`)
+one period at a time, for a real-time loop or an interactive session.
 """
 
 from __future__ import annotations
@@ -15,13 +15,16 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from smcspo.config import Scenario, load_scenario, validate_raw
+from smcspo._kernel_cache import entry_point
+from smcspo.config import Scenario
+from smcspo.control.compile import as_scenario
+from smcspo.control.slave import first_message
 from smcspo.sim.compile import Compiled, compile_scenario
-from smcspo.sim.loop import control_period, period_scratch, run
-from smcspo.sim.world import W_ACCEPTED, W_MISC, W_REJECTED
+from smcspo.sim.loop import period_buffers, period_scratch, run, step_period
 from smcspo.sim.params import (
     JOINTS, N_JOINTS, N_LOG, N_LOG_HYDRAULIC, SLAVE_HYDRAULIC, STATE_SIGNALS,
 )
+from smcspo.world.params import I_ACCEPTED, I_REJECTED
 
 
 def log_rows(c: Compiled) -> int:
@@ -48,13 +51,27 @@ class Divergence:
                 f"{self.joint} is non-finite or beyond its physical bounds")
 
 
-def _as_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None) -> Scenario:
-    if isinstance(scenario, Scenario):
-        if overrides:
-            return validate_raw(scenario.raw, file=scenario.source_file,
-                                base_dir=Path(scenario.source_file).parent, overrides=overrides)
-        return scenario
-    return load_scenario(scenario, overrides=overrides)
+class _RunState:
+    """The mutable arrays of one run, fresh copies of a :class:`Compiled`'s initial
+    state: world ``x`` and ``integ``, the stations' states, the channel (holding the
+    slave's first message) and the period's signals."""
+
+    def __init__(self, c: Compiled):
+        w = c.world
+        self.x = w.x0.copy()
+        self.integ = w.integ0.copy()
+        self.master = c.master0.copy()
+        self.slave = c.slave0.copy()
+        self.io, self.channel = period_buffers()
+        first_message(c.slave, self.slave, self.io["commands"], 0.0,
+                      self.channel["master_received"])
+
+    def arrays(self, c: Compiled) -> tuple:
+        """The kernel's arguments up to the channel, in :func:`smcspo.sim.loop.run`'s order."""
+        w = c.world
+        return (w.P, w.cyl, w.sup, w.knot_t, w.knot_q, w.knot_n, w.knot_kind, w.obstacles,
+                w.disturbances, c.master, c.slave, self.x, self.integ, self.master,
+                self.slave, self.channel)
 
 
 def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | None = None):
@@ -66,48 +83,59 @@ def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | 
     """
     from smcspo.sim.result import Result
 
-    sc = _as_scenario(scenario, overrides)
+    sc = as_scenario(scenario, overrides)
     c = compile_scenario(sc)
     log = np.empty((c.n_steps, log_rows(c), N_JOINTS))
-    x, obs_m, obs_s = c.x0.copy(), c.obs_m0.copy(), c.obs_s0.copy()
-    ctrl = c.ctrl0.copy()
+    s = _RunState(c)
     t0 = time.perf_counter()
-    done, status, accepted, rejected = run(
-        c.P, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n, c.knot_kind, c.obstacles,
-        c.disturbances, x, obs_m, obs_s, ctrl, c.dt, c.nsub, c.tol, c.n_steps, c.Z, log)
+    done, status = run(*s.arrays(c), c.dt, c.nsub, c.tol, c.n_steps, c.Z, log, s.io)
     wall = time.perf_counter() - t0
     divergence = Divergence.from_status(status, done * c.dt) if status else None
     return Result(scenario=sc, time=np.arange(done) * c.dt, log=log[:done],
                   wall_time_s=wall, divergence=divergence,
-                  plant_steps=(accepted, rejected) if c.tol > 0.0 else None)
+                  plant_steps=((int(s.integ[I_ACCEPTED]), int(s.integ[I_REJECTED]))
+                               if c.tol > 0.0 else None))
 
 
 class Stepper:
-    """One control period of both devices at a time, from Python.
+    """One control period of both stations and the world at a time, from Python.
 
     ``step()`` advances the loop by one period and returns the logged signals at the
     period's start (an ``(N_LOG, 3)`` view, :data:`smcspo.sim.params.LOG_SIGNALS`;
-    ``(N_LOG_HYDRAULIC, 3)`` on the hydraulic slave).
-    The arrays ``x`` (world), ``obs_m``, ``obs_s`` (observers) and ``ctrl`` (slave
-    controller) are public state.
+    ``(N_LOG_HYDRAULIC, 3)`` on the hydraulic slave). ``step(y)`` takes the period's
+    measurements from outside: ``y`` of shape (2, 3), the master's and the slave's
+    angles [rad], which the stations then see in place of the simulated sensors' (the
+    world is still simulated and advanced).
+
+    Public state, updated in place (replace values with ``a[...] = ...``, not the
+    arrays): ``x`` (world, :mod:`smcspo.world.params`), ``master_state`` and
+    ``slave_state`` (one-element ``MASTER_STATE``, ``SLAVE_STATE`` record arrays), the
+    channel ``channel`` and the period's signals ``signals`` (``PERIOD_SIGNALS``).
+    Past the scenario's duration the sensor noise draws start again from the first
+    period's; :attr:`t` keeps counting.
     """
 
     def __init__(self, scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | None = None):
-        self.scenario = _as_scenario(scenario, overrides)
+        self.scenario = as_scenario(scenario, overrides)
         self.compiled: Compiled = compile_scenario(self.scenario)
         c = self.compiled
-        self.x = c.x0.copy()
-        self.obs_m = c.obs_m0.copy()
-        self.obs_s = c.obs_s0.copy()
-        self.ctrl = c.ctrl0.copy()
+        s = _RunState(c)
+        self.x = s.x
+        self.master_state = s.master
+        self.slave_state = s.slave
+        self.channel = s.channel
+        self.signals = s.io
+        self._integ = s.integ
         self.k = 0
-        self._stage, self.y, self.u, self.cmd, self._work = period_scratch(c.nsub, self.x.shape[0])
+        self._stage, self._work = period_scratch(c.nsub, self.x.shape[0])
         self.row = np.empty((log_rows(c), N_JOINTS))
-        # the kernel's arguments, bound once: every array is updated in place
-        self._head = (c.P, c.cyl, c.sup, c.knot_t, c.knot_q, c.knot_n,
-                      c.knot_kind, c.obstacles, c.disturbances, self.x, self.obs_m,
-                      self.obs_s, self.ctrl)
-        self._tail = (self._stage, self.y, self.u, self.cmd, self._work, self.row)
+        self._measured = self.signals["y_m"][0], self.signals["y_s"][0]
+        # the kernel's arguments, bound once: every array is updated in place, so the
+        # compiled function is called directly (smcspo._kernel_cache.entry_point)
+        self._head = s.arrays(c)
+        self._tail = (self._stage, self._work, self.signals, self.row)
+        self._step = entry_point(step_period, (*self._head, 0.0, c.dt, c.nsub, c.tol, c.Z[0],
+                                               False, *self._tail))
 
     @property
     def plant_steps(self) -> tuple[int, int] | None:
@@ -115,19 +143,29 @@ class Stepper:
         fixed steps (``plant_integrator = "rk4"``, or the identified slave)."""
         if self.compiled.tol == 0.0:
             return None
-        return int(self._work[W_MISC, W_ACCEPTED]), int(self._work[W_MISC, W_REJECTED])
+        return int(self._integ[I_ACCEPTED]), int(self._integ[I_REJECTED])
 
     @property
     def t(self) -> float:
         """Time at the start of the next period [s]."""
         return self.k * self.compiled.dt
 
-    def step(self) -> np.ndarray:
+    def step(self, y=None) -> np.ndarray:
+        """One period; ``y`` (optional, shape (2, 3) [rad]): the master's and the slave's
+        measured angles to use instead of the simulated sensors'."""
         c = self.compiled
         k = self.k
         Z = c.Z
-        status = control_period(*self._head, k * c.dt, c.dt, c.nsub, c.tol, Z[k % Z.shape[0]],
-                                *self._tail)
+        measured = y is not None
+        if measured:
+            y = np.asarray(y, dtype=np.float64)
+            if y.shape != (2, N_JOINTS):
+                raise ValueError(f"y: expected shape (2, {N_JOINTS}) [rad] (master, slave), "
+                                 f"got {y.shape}")
+            self._measured[0][:] = y[0]
+            self._measured[1][:] = y[1]
+        status = self._step(*self._head, k * c.dt, c.dt, c.nsub, c.tol, Z[k % Z.shape[0]],
+                            measured, *self._tail)
         self.k = k + 1
         if status:
             from smcspo.errors import DivergenceError

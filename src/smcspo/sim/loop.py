@@ -1,15 +1,18 @@
 """One control period of the bilateral loop: the paper's Fig. 5, in data-flow order.
 
-    operator -> master SPO -> master controller (impedance, eq. 40-41)
-             -> channel (x_d, x_d', x_d'') -> slave controller (SMCSPO, eq. 26, 47)
-             -> actuators -> world (master, slave, environment; exact steps where
-                linear, RK4 substeps in contact, adaptive or RK4 steps on the
-                hydraulic slave)
-             -> observers (SPO, eq. 9-12) -> reaction-torque estimate (eq. 36-37)
-             -> channel -> master (next period)
+    sensors         the world's angles, measured (noise, quantisation)
+    master station  master SPO, impedance control (eq. 40-41) -> u_m, message
+    channel         master -> slave
+    slave station   reference, SMCSPO (eq. 26, 47) or PID, actuator interface,
+                    slave SPO, tau_e_hat (eq. 36-37) -> commands, message
+    channel         slave -> master (seen in the next period)
+    world           operator's hand, both plants, environment over the period, the
+                    commands held (exact steps where linear, RK4 substeps in contact,
+                    adaptive or RK4 steps on the hydraulic slave)
 
-:func:`control_period` is the single implementation used offline (:func:`run`), by
-sweeps and from Python one step at a time (:class:`smcspo.sim.engine.Stepper`).
+The stations are :mod:`smcspo.control`'s kernels, the world :mod:`smcspo.world`'s.
+:func:`control_period` is the single composition used offline (:func:`run`), by sweeps
+and from Python one step at a time (:class:`smcspo.sim.engine.Stepper`).
 """
 
 from __future__ import annotations
@@ -18,74 +21,66 @@ import numpy as np
 from numba import njit
 
 from smcspo._kernel_cache import NO_REFCOUNT
-
-from smcspo.blocks.environment import contact_torque
-from smcspo.blocks.estimate import operator_torque_hat, reaction_torque_hat
-from smcspo.blocks.master_controller import impedance_control
-from smcspo.blocks.operator import hand_torque
-from smcspo.blocks.pid import pid_control
-from smcspo.blocks.reference import reference_rates
-from smcspo.blocks.sensors import measure, saturate
-from smcspo.blocks.slave_controller import smcspo_control
-from smcspo.blocks.spo import psi_hat, spo_rhs, spo_update
-from smcspo.blocks.linkage import moment_arm
-from smcspo.blocks.hydraulics import (
-    N_Z, Z_CYL, Z_P1, Z_P2, Z_XV, bridge_command_volts, valve_volts,
-)
+from smcspo.control.master import master_step
+from smcspo.control.slave import slave_step
+from smcspo.control.state import flush_tiny
+from smcspo.sim.channel import deliver_to_master, deliver_to_slave
 from smcspo.sim.params import (
-    C_PID, C_XD, CTRL_PID, L_P1, L_P2, L_PERT_M, L_PERT_S, L_SPOOL, L_TAU_E, L_TAU_E_HAT,
-    L_TAU_H, L_TAU_H_HAT, L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_JOINTS, N_LOG,
-    N_X, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z,
+    L_P1, L_P2, L_PERT_M, L_PERT_S, L_SPOOL, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT,
+    L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_LOG, PERIOD_SIGNALS, CHANNEL,
+    SLOT_HYDRAULIC, SLOT_MASTER_OBSERVER, SLOT_SLAVE_OBSERVER,
 )
-from smcspo.sim.world import (
-    N_WORK, W_ACCEPTED, W_MISC, W_REJECTED, integrate_hydraulic_world, integrate_world,
-    world_inputs,
-)
+from smcspo.world.environment import contact_torque
+from smcspo.world.hydraulic import N_WORK, integrate_hydraulic_world
+from smcspo.world.hydraulics import N_Z, Z_CYL, Z_P1, Z_P2, Z_XV, valve_volts
+from smcspo.world.identified import integrate_world
+from smcspo.world.inputs import world_inputs
+from smcspo.world.operator import hand_torque
+from smcspo.world.params import N_JOINTS, N_X, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z
+from smcspo.world.sensors import sense_angles
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
-def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                   disturbances, x, obs_m, obs_s, ctrl, t, dt, nsub, tol, z, stage, y, u, cmd,
-                   work, log_row):
+def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                   disturbances, Pm, Ps, x, integ, sm, ss, ch, t, dt, nsub, tol, z,
+                   measured, stage, work, io, log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
 
-    Inlined (Numba level) into :func:`run_periods`, as are the world's per-period steps:
-    a call passes each of its 17 arrays as a struct of 7-11 words, and the call cost
-    about a sixth of the period (30 s run: 7.0 -> 5.9 ms, then 5.2 ms with the world's
-    steps inlined too; cold compile 5.7 -> 6.8 s). :class:`~smcspo.sim.engine.Stepper`
-    compiles it as its own entry point.
+    Inlined (Numba level) into :func:`run_periods`, as are the stations and the world's
+    steps (a call would pass each array as a struct of several words, a sizeable part
+    of a period; docs/performance.md). :class:`~smcspo.sim.engine.Stepper` compiles it
+    as its own entry point (:func:`step_period`).
 
     Parameters
     ----------
-    P : record array (3,) of ``JOINT_PARAMS``
-    cyl, sup : record arrays ``CYL_PARAMS[2]``, ``SUP_PARAMS[1]``, or None
-        The hydraulic slave's parameters (eq. 2-4, Appendix A); ``None`` selects the
-        identified model (eq. 48) and prunes the hydraulic branches at compile time.
+    Pw : (3,) ``WORLD_JOINT`` records; cyl, sup : ``CYL_PARAMS[2]``, ``SUP_PARAMS[1]`` or None
+        The world (:mod:`smcspo.world.params`, :mod:`smcspo.hydraulic_params`); ``None``
+        selects the identified slave (eq. 48) and prunes the hydraulic branches.
     knot_t, knot_q : (3, K) float arrays; knot_n, knot_kind : (3,) int arrays
-        The operator's intended motion (see :mod:`smcspo.blocks.operator`).
+        The operator's intended motion (:mod:`smcspo.world.operator`).
     obstacles : (N, 5) float array; disturbances : (M, 7) float array
-        See :mod:`smcspo.blocks.environment`.
-    x : (12,) or (12 + N_Z,) float array
+        :mod:`smcspo.world.environment`.
+    Pm, Ps : (3,) ``MASTER_PARAMS``, ``SLAVE_PARAMS`` records
+        The stations (:mod:`smcspo.control.params`).
+    x : (12,) or (12 + N_Z,) float array; integ : (3,) float array
         World state ``[th_m, om_m, th_s, om_s]`` (three joints each) [rad, rad/s], then
-        on the hydraulic slave its valve, chamber and supply states (``N_Z``).
-    obs_m, obs_s : (3, 3) float arrays
-        Master and slave SPO states, one row ``[xhat1, xhat2, xhat3]`` per joint.
-    ctrl : (3, 3) float array
-        Slave controller state per joint: the desired angle ``x_d`` (column ``C_XD``,
-        see :mod:`smcspo.blocks.reference`) and the PID baseline's ``[I, e_f]``
-        (columns ``C_PID:``).
+        on the hydraulic slave its valve, chamber and supply states; the adaptive
+        integrator's state (:data:`smcspo.world.params.I_H` ...).
+    sm, ss : ``MASTER_STATE``, ``SLAVE_STATE`` records; ch : ``CHANNEL`` record
+        The stations' states and the channel (:data:`smcspo.sim.params.CHANNEL`).
     t, dt : float
         Start of the period and its length [s]; ``nsub``: the world's RK4 substeps where
         it takes them; ``tol``: the hydraulic slave's adaptive-step tolerance, 0 for
-        ``nsub`` RK4 steps (:mod:`smcspo.sim.world`).
+        ``nsub`` RK4 steps.
     z : (6,) float array
         Standard normal draws for the sensor noise ``[master x3, slave x3]``.
-    stage, y, u, cmd, work : scratch of shapes (3, 3, 2 nsub + 1), (2, 3), (2, 3), (3,),
-        (N_WORK, len(x)), as :func:`period_scratch` makes them (``work`` carries the
-        adaptive step size from period to period). ``y`` returns the measured
-        angles, ``u`` the applied inputs ``[u_m, u_s]`` and ``cmd`` (hydraulic slave)
-        the actuator commands ``cmd_gain u_s + cmd_offset``:
-        base motor torque [N m, motor side], valve volts.
+    measured : bool
+        The stations take ``io.y_m``, ``io.y_s`` as given (measurements from outside)
+        instead of the simulated sensors'.
+    stage, work : scratch of shapes (3, 3, 2 nsub + 1), (N_WORK, len(x))
+        (:func:`period_scratch`); nothing in them outlives the period.
+    io : ``PERIOD_SIGNALS`` record
+        The period's measurements, commands and the stations' reports.
     log_row : (N_LOG, 3) or (N_LOG_HYDRAULIC, 3) float array
         Receives the logged signals at ``t`` (:data:`smcspo.sim.params.LOG_SIGNALS`,
         then, if it has the rows, ``HYDRAULIC_LOG_SIGNALS``).
@@ -94,150 +89,87 @@ def control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     -------
     int
         0, or ``1 + 3 * slot + joint`` for the first state found non-finite or out of
-        its physical bounds after the period (slot indexes ``STATE_SIGNALS``).
+        its physical bounds after the period (``slot`` indexes ``STATE_SIGNALS``).
     """
     world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, stage)
+    # sensors
+    if not measured:
+        sense_angles(Pw, x, z, io.y_m, io.y_s)
+    # master station, on its measurement and the slave's last message
+    master_step(Pm, sm, io.y_m, ch.master_received, t, dt, io.u_m, ch.master_sent, io.master)
+    # channel master -> slave
+    deliver_to_slave(ch)
+    # log at t: the world's true signals and what the stations saw and did
+    log_period(Pw, cyl, obstacles, stage, x, ch, io, log_row)
+    # slave station
+    slave_step(Ps, ss, io.y_s, ch.slave_received, t, dt, io.commands, ch.slave_sent, io.slave)
+    log_slave(io, log_row)
+    # channel slave -> master
+    deliver_to_master(ch)
+    # world: operator, plants and environment over the period, commands held
+    if cyl is None:
+        integrate_world(Pw, obstacles, stage, x, io.u_m, io.commands.actuator, dt, nsub)
+    else:
+        log_hydraulic(cyl, x, io, log_row)
+        integrate_hydraulic_world(Pw, cyl, sup, obstacles, disturbances, stage, x, integ,
+                                  io.u_m, io.commands.actuator, t, dt, nsub, tol, work)
+    flush_tiny(x)
+    return check_state(Pw, x, sm.obs, ss.obs)
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def log_period(Pw, cyl, obstacles, stage, x, ch, io, log_row):
+    """The log row's signals at the period's start that precede the slave's step: the
+    true angles and torques, the master's command and estimates, and the reaction-torque
+    estimate the master reflected."""
     for j in range(N_JOINTS):
-        p = P[j]
-        # sensors
-        y_m = measure(x[X_TH_M + j], p.noise_std, p.resolution, z[j])
-        y_s = measure(x[X_TH_S + j], p.noise_std, p.resolution, z[3 + j])
-        # estimates from the observers (eq. 12, 36-37); tau_e_hat crosses the channel
-        psi_m = psi_hat(p.alpha3_m, obs_m[j, 1], obs_m[j, 2])
-        psi_s = psi_hat(p.alpha3_s, obs_s[j, 1], obs_s[j, 2])
-        tau_h_hat = operator_torque_hat(p.J_m, psi_m)
-        tau_e_hat = reaction_torque_hat(p.J_s, psi_s)
-        # master controller: impedance (eq. 40-41)
-        th_m_hat = obs_m[j, 0]
-        om_m_hat = obs_m[j, 1]
-        u_m = impedance_control(p.J_m, p.B_m, p.J_d, p.B_d, p.K_d, p.k_f, p.th_ref,
-                                th_m_hat, om_m_hat, tau_h_hat, tau_e_hat)
-        # channel master -> slave: the master SPO's estimates and their rates (eq. 9-10)
-        xh1_m_dot, xh2_m_dot, _ = spo_rhs(p.k1_m, p.k2_m, p.alpha3_m, p.eps0_m, p.J_m, p.B_m,
-                                          0.0, 0.0, th_m_hat, om_m_hat, obs_m[j, 2], y_m, u_m)
-        # the slave's desired trajectory (x_d is a controller state, see blocks.reference)
-        x_d = ctrl[j, C_XD]
-        xd_dot, xd_ddot = reference_rates(p.c, th_m_hat, om_m_hat, xh1_m_dot, xh2_m_dot, x_d)
-        # slave controller: SMCSPO (eq. 26, 47), or the PID baseline on the same x_d
-        if p.ctrl_kind == CTRL_PID:
-            u_s = pid_control(p.kp, p.ki, p.kd, p.tau_f, p.i_lim, p.u_s_max,
-                              ctrl[j, C_PID:], x_d - y_s, dt)
-        else:
-            u_s = smcspo_control(p.k1_s, p.k2_s, p.alpha3_s, p.eps0_s, p.c, p.K, p.e,
-                                 p.J_s, p.B_s, p.g_amp_s, p.g_phase_s,
-                                 obs_s[j, 0], obs_s[j, 1], obs_s[j, 2], y_s,
-                                 x_d, xd_dot, xd_ddot)
-        ctrl[j, C_XD] = x_d + dt * xd_dot
-        # actuators
-        u[0, j] = saturate(u_m, p.u_m_max)
-        u[1, j] = saturate(u_s, p.u_s_max)
-        y[0, j] = y_m
-        y[1, j] = y_s
-        # log at t
+        p = Pw[j]
         th_s = x[X_TH_S + j]
         log_row[L_THETA_M, j] = x[X_TH_M + j]
         log_row[L_THETA_S, j] = th_s
         log_row[L_TAU_H, j] = hand_torque(p.K_h, p.B_h, stage[0, j, 0], stage[1, j, 0],
                                           x[X_TH_M + j], x[X_OM_M + j])
         log_row[L_TAU_E, j] = contact_torque(obstacles, j, th_s, x[X_OM_S + j]) + stage[2, j, 0]
-        log_row[L_TAU_H_HAT, j] = tau_h_hat
-        log_row[L_TAU_E_HAT, j] = tau_e_hat
-        log_row[L_PERT_M, j] = p.J_m * psi_m
-        log_row[L_PERT_S, j] = p.J_s * psi_s
-        log_row[L_U_M, j] = u[0, j]
-        log_row[L_U_S, j] = u[1, j]
-        # hydraulic slave: u_s (N m of eq. 48) to valve volts / motor torque
-        if cyl is not None:
-            cmd[j] = actuator_command(p, cyl, j, u[1, j], y_s, obs_s[j, 1], cmd[j])
-    if cyl is not None:
-        if log_row.shape[0] > N_LOG:
-            log_row[L_P1, 0] = np.nan
-            log_row[L_P2, 0] = np.nan
-            log_row[L_SPOOL, 0] = np.nan
-            log_row[L_VALVE_V, 0] = np.nan
-            for k in range(2):
-                o = X_Z + Z_CYL * k
-                log_row[L_P1, k + 1] = x[o + Z_P1]
-                log_row[L_P2, k + 1] = x[o + Z_P2]
-                log_row[L_SPOOL, k + 1] = x[o + Z_XV]
-                log_row[L_VALVE_V, k + 1] = valve_volts(cyl[k], cmd[k + 1])
+        log_row[L_TAU_H_HAT, j] = io.master.tau_h_hat[j]
+        log_row[L_TAU_E_HAT, j] = ch.master_received.tau_e_hat[j]
+        log_row[L_PERT_M, j] = io.master.perturbation[j]
+        log_row[L_U_M, j] = io.u_m[j]
 
-    # world: operator, plants and environment over the period (the identified model
-    # passes cyl = sup = None, so Numba never compiles the hydraulic world for it)
-    if cyl is None:
-        integrate_world(P, obstacles, stage, x, u[0], u[1], dt, nsub)
-    else:
-        integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, u[0], cmd, t,
-                                  dt, nsub, tol, work)
 
-    # observers see the held measurement and input of this period
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def log_slave(io, log_row):
+    """The slave station's part of the log row."""
     for j in range(N_JOINTS):
-        p = P[j]
-        spo_update(p.k1_m, p.k2_m, p.alpha3_m, p.eps0_m, p.J_m, p.B_m, 0.0, 0.0,
-                   obs_m[j], y[0, j], u[0, j], dt)
-        spo_update(p.k1_s, p.k2_s, p.alpha3_s, p.eps0_s, p.J_s, p.B_s, p.g_amp_s,
-                   p.g_phase_s, obs_s[j], y[1, j], u[1, j], dt)
-    flush_tiny(x, obs_m, obs_s, ctrl)
-    return check_state(P, x, obs_m, obs_s)
+        log_row[L_PERT_S, j] = io.slave.perturbation[j]
+        log_row[L_U_S, j] = io.commands.u_s[j]
 
 
-@njit(cache=True, inline="always")
-def actuator_command(p, cyl, j, u_s, y_s, om_s=np.nan, previous=np.nan):
-    """The hydraulic slave's actuator command for ``u_s`` [N m of eq. 48] at the measured
-    angle ``y_s`` [rad] and the slave SPO's rate estimate ``om_s`` [rad/s].
-
-    Base: motor torque ``cmd_gain u_s``. Cylinders with the bridge interface
-    (``cyl.itf_bridge``) and a rate given: the volts whose steady joint torque at
-    ``(y_s, om_s)`` is eq. 48's ``u_s - B_s om_s``
-    (:func:`smcspo.blocks.hydraulics.bridge_command_volts`, its iteration started from
-    the ``previous`` command); otherwise the linear map ``cmd_gain u_s (arm_ref /
-    r(y_s)) + cmd_offset`` (valve volts)."""
-    if j > 0 and om_s == om_s:
-        c = cyl[j - 1]
-        if c.itf_bridge > 0.0:
-            return bridge_command_volts(c, u_s - p.B_s * om_s, y_s, om_s, c.itf_ps, c.itf_pt,
-                                        previous)
-    g = p.cmd_gain
-    if p.arm_ref > 0.0:
-        c = cyl[j - 1]
-        g *= p.arm_ref / moment_arm(c.a, c.b, c.phi0, y_s)
-    return g * u_s + p.cmd_offset
-
-
-#: States smaller than this are set to 0 after each period [rad, rad/s, N*m...].
-TINY = 1e-100
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def log_hydraulic(cyl, x, io, log_row):
+    """The hydraulic slave's rows of the log, if ``log_row`` has them: chamber
+    pressures and spools at the period's start, and the valve commands after the
+    amplifier's saturation (NaN for the base)."""
+    if log_row.shape[0] > N_LOG:
+        log_row[L_P1, 0] = np.nan
+        log_row[L_P2, 0] = np.nan
+        log_row[L_SPOOL, 0] = np.nan
+        log_row[L_VALVE_V, 0] = np.nan
+        for k in range(2):
+            o = X_Z + Z_CYL * k
+            log_row[L_P1, k + 1] = x[o + Z_P1]
+            log_row[L_P2, k + 1] = x[o + Z_P2]
+            log_row[L_SPOOL, k + 1] = x[o + Z_XV]
+            log_row[L_VALVE_V, k + 1] = valve_volts(cyl[k], io.commands.actuator[k + 1])
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def flush_tiny(x, obs_m, obs_s, ctrl):
-    """Set magnitudes below :data:`TINY` to exactly 0.
-
-    A joint at rest decays towards 0 exponentially and its states would end in the
-    subnormal range (below 2.2e-308), where floating-point arithmetic is one to two
-    orders of magnitude slower; 1e-100 rad is physically nothing, and every product of
-    such a value with the loop's coefficients stays a normal number.
-    """
-    for i in range(x.shape[0]):
-        v = x[i]
-        x[i] = 0.0 if abs(v) < TINY else v
-    for j in range(obs_m.shape[0]):
-        for i in range(obs_m.shape[1]):
-            v = obs_m[j, i]
-            obs_m[j, i] = 0.0 if abs(v) < TINY else v
-            v = obs_s[j, i]
-            obs_s[j, i] = 0.0 if abs(v) < TINY else v
-        for i in range(ctrl.shape[1]):
-            v = ctrl[j, i]
-            ctrl[j, i] = 0.0 if abs(v) < TINY else v
-
-
-@njit(cache=True, **NO_REFCOUNT)
-def check_state(P, x, obs_m, obs_s):
-    """0 if every state is finite and within bounds, else ``1 + 3 * slot + joint``.
+def check_state(Pw, x, obs_m, obs_s):
+    """0 if every state is finite and within bounds, else ``1 + 3 * slot + joint``
+    (:data:`smcspo.sim.params.STATE_SIGNALS`).
 
     Each test is one comparison that a NaN fails (``not (lo <= v <= hi)``)."""
     for j in range(N_JOINTS):
-        p = P[j]
+        p = Pw[j]
         for slot in range(4):
             v = x[3 * slot + j]
             if slot % 2 == 0:
@@ -247,57 +179,70 @@ def check_state(P, x, obs_m, obs_s):
                 return 1 + 3 * slot + j
         for i in range(3):
             if not (abs(obs_m[j, i]) < np.inf):
-                return 1 + 3 * 4 + j
+                return 1 + 3 * SLOT_MASTER_OBSERVER + j
             if not (abs(obs_s[j, i]) < np.inf):
-                return 1 + 3 * 5 + j
+                return 1 + 3 * SLOT_SLAVE_OBSERVER + j
     for i in range(N_X, x.shape[0]):
         if not (abs(x[i]) < np.inf):
             k = i - N_X
-            return 1 + 3 * 6 + (k // Z_CYL + 1 if k < N_Z - 1 else 0)
+            return 1 + 3 * SLOT_HYDRAULIC + (k // Z_CYL + 1 if k < N_Z - 1 else 0)
     return 0
 
 
 @njit(cache=True)
 def period_scratch(nsub, n_x):
     """The scratch arrays of :func:`control_period` for ``nsub`` world substeps and a world
-    state of ``n_x`` entries: ``(stage, y, u, cmd, work)``; ``stage`` starts at zero (no
-    injected torque, see :func:`smcspo.sim.world.world_inputs`), and so do ``cmd`` (the
-    first bridge inversion starts from a closed valve) and ``work`` (no step size carried
-    yet, no steps counted)."""
-    return (np.zeros((3, N_JOINTS, 2 * nsub + 1)), np.empty((2, N_JOINTS)),
-            np.empty((2, N_JOINTS)), np.zeros(N_JOINTS), np.zeros((N_WORK, n_x)))
+    state of ``n_x`` entries: ``(stage, work)``. ``stage`` starts at zero: without
+    injected torques :func:`smcspo.world.inputs.world_inputs` leaves its torque rows so."""
+    return np.zeros((3, N_JOINTS, 2 * nsub + 1)), np.zeros((N_WORK, n_x))
+
+
+def period_buffers() -> tuple[np.ndarray, np.ndarray]:
+    """``(io, ch)``: the period's signals (``PERIOD_SIGNALS``) and the channel
+    (``CHANNEL``), one-element record arrays of zeros."""
+    return np.zeros(1, PERIOD_SIGNALS), np.zeros(1, CHANNEL)
 
 
 @njit(cache=True)
-def run(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-        disturbances, x, obs_m, obs_s, ctrl, dt, nsub, tol, n_steps, Z, log):
+def run(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances, Pm, Ps,
+        x, integ, sm, ss, ch, dt, nsub, tol, n_steps, Z, log, io):
     """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
 
-    ``Z`` holds the standard normal sensor draws, one row of six per period (a single
-    row is reused when the sensors are noise-free). ``log`` has ``N_LOG`` rows per
-    period, or ``N_LOG_HYDRAULIC`` to log the hydraulic signals too. Returns
-    ``(steps_done, status, accepted, rejected)``: on divergence ``steps_done`` counts the
-    periods logged, the last one included; the last two count the hydraulic slave's
-    adaptive steps (0 otherwise).
+    ``sm``, ``ss``, ``ch``, ``io``: one-element record arrays (the stations' states, the
+    channel, the period's signals). ``Z`` holds the standard normal sensor draws, one
+    row of six per period (a single row is reused when the sensors are noise-free).
+    ``log`` has ``N_LOG`` rows per period, or ``N_LOG_HYDRAULIC`` to log the hydraulic
+    signals too. Returns ``(steps_done, status)``: on divergence ``steps_done`` counts
+    the periods logged, the last one included.
     """
-    stage, y, u, cmd, work = period_scratch(nsub, x.shape[0])
-    done, status = run_periods(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                               disturbances, x, obs_m, obs_s, ctrl, dt, nsub, tol, n_steps,
-                               Z, log, stage, y, u, cmd, work)
-    return done, status, int(work[W_MISC, W_ACCEPTED]), int(work[W_MISC, W_REJECTED])
+    stage, work = period_scratch(nsub, x.shape[0])
+    return run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                       disturbances, Pm, Ps, x, integ, sm, ss, ch, dt, nsub, tol, n_steps,
+                       Z, log, stage, work, io)
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def run_periods(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                disturbances, x, obs_m, obs_s, ctrl, dt, nsub, tol, n_steps, Z, log,
-                stage, y, u, cmd, work):
+def run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
+                Pm, Ps, x, integ, sm, ss, ch, dt, nsub, tol, n_steps, Z, log, stage, work,
+                io):
     """The loop of :func:`run` on its scratch arrays (no reference counting: the row
     views ``Z[k]``, ``log[k]`` of every period are free)."""
     nz = Z.shape[0]
     for k in range(n_steps):
-        status = control_period(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind,
-                                obstacles, disturbances, x, obs_m, obs_s, ctrl, k * dt, dt,
-                                nsub, tol, Z[k % nz], stage, y, u, cmd, work, log[k])
+        status = control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                                disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0], k * dt,
+                                dt, nsub, tol, Z[k % nz], False, stage, work, io[0], log[k])
         if status != 0:
             return k + 1, status
     return n_steps, 0
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def step_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
+                Pm, Ps, x, integ, sm, ss, ch, t, dt, nsub, tol, z, measured, stage, work,
+                io, log_row):
+    """:func:`control_period` on one-element arrays of its records: the entry point of
+    :class:`smcspo.sim.engine.Stepper`."""
+    return control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                          disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0], t, dt, nsub,
+                          tol, z, measured, stage, work, io[0], log_row)

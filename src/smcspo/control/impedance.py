@@ -17,19 +17,22 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def impedance_accel(J_d, B_d, K_d, k_f, th_ref, th_hat, om_hat, tau_h_hat, tau_e_hat):
-    """Acceleration the target impedance prescribes (eq. 40 solved for ``th''``) [rad/s^2].
+def impedance_accel(imp, th_hat, om_hat, tau_h_hat, tau_e_hat):
+    """Acceleration the target impedance ``imp`` (``IMPEDANCE_PARAMS``) prescribes (eq. 40
+    solved for ``th''``) [rad/s^2].
 
-    Eq. 44-46 use it as the slave's ``x_d''``; the loop builds the slave's reference from
-    the master SPO's own rates instead (:mod:`smcspo.blocks.reference`), whose
+    Eq. 44-46 use it as the slave's ``x_d''``; the stations build the slave's reference
+    from the master SPO's own rates instead (:mod:`smcspo.control.reference`), whose
     ``xhat2_m' = impedance_accel - k2 sat(x1tilde_m)`` on the master's model.
     """
-    return (tau_h_hat - k_f * tau_e_hat - B_d * om_hat - K_d * (th_hat - th_ref)) / J_d
+    return (tau_h_hat - imp.k_f * tau_e_hat - imp.B_d * om_hat
+            - imp.K_d * (th_hat - imp.th_ref)) / imp.J_d
 
 
 @njit(cache=True, inline="always")
-def impedance_control(J_m, B_m, J_d, B_d, K_d, k_f, th_ref, th_hat, om_hat, tau_h_hat, tau_e_hat):
+def impedance_control(imp, J_m, B_m, th_hat, om_hat, tau_h_hat, tau_e_hat):
     """Master control torque ``u_m`` of eq. 41 [N*m]: ``J_m th_d'' + B_m th_hat' - tau_h_hat``
-    with ``th_d''`` the target impedance's acceleration."""
-    acc = impedance_accel(J_d, B_d, K_d, k_f, th_ref, th_hat, om_hat, tau_h_hat, tau_e_hat)
+    with ``th_d''`` the target impedance's acceleration and ``J_m``, ``B_m`` the master's
+    model (eq. 38)."""
+    acc = impedance_accel(imp, th_hat, om_hat, tau_h_hat, tau_e_hat)
     return J_m * acc + B_m * om_hat - tau_h_hat

@@ -19,15 +19,17 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def pid_control(kp, ki, kd, tau_f, i_lim, u_max, state, e, dt):
-    """PID torque [N*m] for error ``e``; advances ``state = [I, e_f]`` in place."""
+def pid_control(pid, u_max, state, e, dt):
+    """PID torque [N*m] of the gains ``pid`` (``PID_PARAMS``) for error ``e`` with the
+    actuator limit ``u_max``; advances ``state = [I, e_f]`` in place."""
+    kp, ki, kd, tau_f = pid.kp, pid.ki, pid.kd, pid.tau_f
     d = (e - state[1]) / tau_f
     i_term = ki * state[0]
     u = kp * e + i_term + kd * d
     saturated = (u > u_max and e > 0.0) or (u < -u_max and e < 0.0)
     if not saturated and ki > 0.0:
         i_new = state[0] + e * dt
-        lim = i_lim / ki
+        lim = pid.i_lim / ki
         if i_new > lim:
             i_new = lim
         elif i_new < -lim:

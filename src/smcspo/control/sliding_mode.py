@@ -2,7 +2,7 @@
 
 The desired trajectory ``(x_d, x_d', x_d'')`` follows the master; eq. 42-46 take the
 master's estimates and the impedance model's acceleration (eq. 40), here it is a
-reference state with exact rates built from the master SPO (:mod:`smcspo.blocks.reference`,
+reference state with exact rates built from the master SPO (:mod:`smcspo.control.reference`,
 which says why). With ``ehat = xhat1 - x_d`` and its
 derivative taken along the observer, ``ehat' = xhat2 - k1 sat(x1tilde) - x_d'``, the
 estimated sliding variable is ``shat = ehat' + c ehat`` (eq. 22, 42), and
@@ -33,8 +33,8 @@ from __future__ import annotations
 
 from numba import njit
 
-from smcspo.blocks.gravity import gravity_torque
-from smcspo.blocks.spo import psi_hat, sat
+from smcspo.control.spo import psi_hat, sat
+from smcspo.models.gravity import gravity_torque
 
 
 @njit(cache=True, inline="always")
@@ -44,9 +44,12 @@ def sliding_variable(k1, eps0, c, xh1, xh2, y, xd, xd_dot):
 
 
 @njit(cache=True, inline="always")
-def smcspo_control(k1, k2, alpha3, eps0, c, K, e, J, B, g_amp, g_phase,
-                   xh1, xh2, xh3, y, xd, xd_dot, xd_ddot):
-    """Slave control torque ``u`` (eq. 26 and 47 with eq. 8) [N*m]."""
+def smcspo_control(sp, smc, xh1, xh2, xh3, y, xd, xd_dot, xd_ddot):
+    """Slave control torque ``u`` (eq. 26 and 47 with eq. 8) [N*m] of the SPO ``sp``
+    (``SPO_PARAMS``: its gains and the nominal model ``J``, ``B``, gravity) and the
+    sliding mode ``smc`` (``SMC_PARAMS``)."""
+    k1, k2, alpha3, eps0 = sp.k1, sp.k2, sp.alpha3, sp.eps0
+    c = smc.c
     x1t = xh1 - y
     s_obs = sat(x1t, eps0)
     shat = sliding_variable(k1, eps0, c, xh1, xh2, y, xd, xd_dot)
@@ -54,5 +57,5 @@ def smcspo_control(k1, k2, alpha3, eps0, c, K, e, J, B, g_amp, g_phase,
     if abs(x1t) <= eps0:
         obs_term -= (k1 * k1 / eps0) * s_obs
     psi = psi_hat(alpha3, xh2, xh3)
-    ubar = (-K * sat(shat, e) + obs_term + xd_ddot - c * (xh2 - xd_dot) - psi) / alpha3
-    return J * alpha3 * ubar + B * xh2 + gravity_torque(g_amp, g_phase, xh1)
+    ubar = (-smc.K * sat(shat, smc.e) + obs_term + xd_ddot - c * (xh2 - xd_dot) - psi) / alpha3
+    return sp.J * alpha3 * ubar + sp.B * xh2 + gravity_torque(sp.g_amp, sp.g_phase, xh1)

@@ -1,10 +1,11 @@
-"""Sensors and actuators: position measurement with noise and quantisation, and
-actuator saturation."""
+"""Sensors: position measurement with noise and quantisation."""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from smcspo.world.params import N_JOINTS, X_TH_M, X_TH_S
 
 
 @njit(cache=True, inline="always")
@@ -17,22 +18,23 @@ def measure(theta, noise_std, resolution, z):
     return y
 
 
+@njit(cache=True, inline="always")
+def sense_angles(P, x, z, y_m, y_s):
+    """The angles both devices' sensors report at the period's start [rad]: ``y_m`` of
+    the master, ``y_s`` of the slave (``WORLD_JOINT`` records ``P``, world state ``x``,
+    draws ``z = [master x3, slave x3]``)."""
+    for j in range(N_JOINTS):
+        p = P[j]
+        y_m[j] = measure(x[X_TH_M + j], p.noise_std, p.resolution, z[j])
+        y_s[j] = measure(x[X_TH_S + j], p.noise_std, p.resolution, z[N_JOINTS + j])
+
+
 @njit(cache=True)
 def standard_normal_draws(rng, out):
     """Fill ``out`` (C order) with ``rng``'s standard normal draws, the same numbers, bit
     for bit, as ``rng.standard_normal(out.shape)`` (Numba's port of NumPy's ziggurat on
-    the same bit generator): a 30 s run's (30 000, 6) draws in 0.65 ms instead of 1.9 ms,
-    which was a fifth of a sweep run."""
+    the same bit generator), about three times faster than NumPy's call for one run's
+    draws (docs/performance.md)."""
     flat = out.reshape(-1)
     for i in range(flat.shape[0]):
         flat[i] = rng.standard_normal()
-
-
-@njit(cache=True, inline="always")
-def saturate(u, limit):
-    """Actuator saturation ``|u| <= limit``."""
-    if u > limit:
-        return limit
-    if u < -limit:
-        return -limit
-    return u

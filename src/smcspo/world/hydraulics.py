@@ -6,7 +6,7 @@ Joints ``[base, link2, end_effector]``, all obeying
 
 with ``tau_e`` the external torque (positive opposes positive motion). ``base``: an AC
 servo motor through a gear. ``link2`` and ``end_effector``: a servo valve, a
-differential cylinder and a triangle linkage (:mod:`smcspo.blocks.linkage`) each:
+differential cylinder and a triangle linkage (:mod:`smcspo.models.linkage`) each:
 
     valve command u [V] -> spool xv (2nd order) -> orifice flows (A1-A2)
     -> chamber pressures p1, p2 (A7, per chamber; with a laminar cross-port bypass
@@ -42,36 +42,19 @@ from numba import njit
 
 from smcspo._kernel_cache import NO_REFCOUNT
 
-from smcspo.blocks.gravity import gravity_torque
-from smcspo.blocks.linkage import cylinder_length, moment_arm
+from smcspo.models.gravity import gravity_torque
+from smcspo.models.linkage import moment_arm
+from smcspo.models.smooth import smooth_sign
 
 Z_XV, Z_VV, Z_P1, Z_P2 = 0, 1, 2, 3
 Z_CYL = 4  # states per cylinder
 Z_PS = 8
 N_Z = 9
 
-#: Arguments beyond which ``exp(-x)`` and ``1 - tanh(x)`` are below half a unit in the
-#: last place of 1 (2^-53 = 1.1e-16; e^-40 = 4e-18, 2 e^-40 = 8e-18): the kernels skip
-#: those evaluations there, with bit-identical results.
+#: Argument beyond which ``exp(-x)`` is below half a unit in the last place of 1
+#: (2^-53 = 1.1e-16; e^-40 = 4e-18): the kernels skip that evaluation there, with
+#: bit-identical results.
 EXP_NEGLIGIBLE = 40.0
-TANH_ONE = 20.0
-
-
-@njit(cache=True, inline="always")
-def smooth_sign(x):
-    """``tanh(x)``, returning +/-1 without evaluating it where it is 1 to the last bit.
-
-    Evaluated as ``(1 - e)/(1 + e)`` with ``e = exp(-2|x|)``: one ``exp`` instead of
-    libm's ``tanh`` (``expm1`` inside, a fifth of a hydraulic run's time); the same
-    function to 2e-16 absolute (the cancellation in ``1 - e`` near 0 costs relative, not
-    absolute, precision, and the smooth Coulomb friction multiplies it by a force)."""
-    if x > TANH_ONE:
-        return 1.0
-    if x < -TANH_ONE:
-        return -1.0
-    e = np.exp(-2.0 * abs(x))
-    t = (1.0 - e) / (1.0 + e)
-    return t if x >= 0.0 else -t
 
 
 @njit(cache=True, inline="always")
@@ -256,7 +239,7 @@ def base_friction(s, om):
 def piston_kinematics(c, th, om):
     """``(x, x', r, r')``: piston position [m] and speed [m/s], moment arm [m] and its
     slope [m/rad] at joint angle ``th`` [rad] and rate ``om`` [rad/s]."""
-    # one cosine, sine and square root for L, r and r' (blocks.linkage's formulas)
+    # one cosine, sine and square root for L, r and r' (smcspo.models.linkage's formulas)
     ab = c.a * c.b
     phi = th + c.phi0
     cs = np.cos(phi)
@@ -314,141 +297,6 @@ def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
     dz[Z_PS] = (qp - qr - q_out) / s.c_supply
 
 
-# ------------------------------------------- steady bridge: u_s <-> joint torque
-#
-# The valve-cylinder bridge with the chamber pressures in steady flow (A7 with p' = 0,
-# the assumption of A12-A13) but keeping the orifice law's square root, the leakage of
-# all four lands and the moment arm at the actual angle. For xv >= 0 (P->A, B->T), with
-# K = q_rated / sqrt(dp_rated), P = ps - pt, d1 = ps - p1 and d2 = p2 - pt (the drops
-# across the two metering lands), sigma = sign(d) sqrt|d|:
-#
-#     qa = K xv sigma1 + c (ps - p1) - c (p1 - pt) = A1 x'  ->  2 c d1 + K xv sigma1 = c P + A1 x'
-#     qb = K xv sigma2 + c (p2 - pt) - c (ps - p2) = A2 x'  ->  2 c d2 + K xv sigma2 = c P + A2 x'
-#
-# mirrored for xv < 0 (d1 = p1 - pt, d2 = ps - p2, x' -> -x'). Each is a quadratic in
-# sigma with one root of the sign of its right side, so the steady force
-# F = A1 p1 - A2 p2 is explicit in (xv, x'). A negative right side is a load that drives
-# the flow backwards through a land (an overrunning load); there the steady map can put a
-# chamber below the tank (the real chamber cavitates) and F is no longer monotonic in xv,
-# which :func:`spool_for_force` handles. The cross-port bypass (c_bypass, 0 by default)
-# is not in this map.
-
-
-@njit(cache=True, inline="always")
-def _land_root(cl, X, Q):
-    """Root ``sigma`` of ``2 cl sigma |sigma| + X sigma = Q``, of the sign of ``Q``: the
-    signed square root of the drop across a metering land of conductance ``X`` in
-    parallel with the bridge leakage, for a demanded net flow ``Q`` [Pa^(1/2)]."""
-    m = abs(Q)
-    w = 2.0 * m / (X + np.sqrt(X * X + 8.0 * cl * m))
-    return w if Q >= 0.0 else -w
-
-
-@njit(cache=True, **NO_REFCOUNT)
-def steady_bridge_force(c, xv, xd, ps, pt):
-    """Piston force of the valve-cylinder bridge in steady flow (A1-A2, A7 with
-    ``p' = 0``) at normalised spool ``xv`` and piston speed ``xd`` [m/s], supply and
-    tank pressures ``ps``, ``pt`` [Pa abs] (module comment above).
-
-    Returns ``(F, dF/dxv, p1, p2)``: ``A1 p1 - A2 p2`` [N], its slope per unit of spool
-    [N], the chamber pressures [Pa abs]. Without friction and end stops.
-    """
-    x = min(1.0, max(-1.0, xv))
-    cl = c.c_leak
-    Kf = c.k_orifice
-    X = Kf * abs(x)
-    cP = cl * (ps - pt)
-    if x >= 0.0:
-        s1 = _land_root(cl, X, cP + c.A1 * xd)
-        s2 = _land_root(cl, X, cP + c.A2 * xd)
-        p1 = ps - s1 * abs(s1)
-        p2 = pt + s2 * abs(s2)
-    else:
-        s1 = _land_root(cl, X, cP - c.A1 * xd)
-        s2 = _land_root(cl, X, cP - c.A2 * xd)
-        p1 = pt + s1 * abs(s1)
-        p2 = ps - s2 * abs(s2)
-    # implicit derivative of each root: (4 cl |sigma| + X) dsigma = -K sigma d|xv|
-    dF = 2.0 * Kf * (c.A1 * s1 * abs(s1) / (4.0 * cl * abs(s1) + X + 1e-300)
-                     + c.A2 * s2 * abs(s2) / (4.0 * cl * abs(s2) + X + 1e-300))
-    return c.A1 * p1 - c.A2 * p2, dF, p1, p2
-
-
-@njit(cache=True, **NO_REFCOUNT)
-def _spool_in(c, F, xd, ps, pt, lo, hi, guess):
-    """Root of ``steady_bridge_force(xv) = F`` in ``[lo, hi]``, given that the force
-    at ``lo`` is below ``F`` and at ``hi`` above it: Newton's method from ``guess`` (the
-    bracket's middle when it is outside, or NaN), kept inside the shrinking bracket
-    (bisection when a step leaves it)."""
-    x = guess if lo < guess < hi else 0.5 * (lo + hi)
-    tol = 1e-12 * c.A1 * ps
-    for _ in range(80):
-        f, df, _, _ = steady_bridge_force(c, x, xd, ps, pt)
-        f -= F
-        if abs(f) <= tol:
-            break
-        if f > 0.0:
-            hi = x
-        else:
-            lo = x
-        xn = x - f / df if df > 0.0 else 0.5 * (lo + hi)
-        if not (lo < xn < hi):
-            xn = 0.5 * (lo + hi)
-        if xn == x:
-            break
-        x = xn
-    return x
-
-
-@njit(cache=True, **NO_REFCOUNT)
-def spool_for_force(c, F, xd, ps, pt, guess=np.nan):
-    """Inverse of :func:`steady_bridge_force`: the normalised spool ``xv`` in [-1, 1]
-    whose steady force at piston speed ``xd`` is ``F`` [N]; ``guess`` starts the Newton
-    iteration (the previous period's spool, in the loop).
-
-    The half of the travel is chosen by the force at the closed spool, ``F(0)``. Where
-    the wanted force is out of reach the spool goes to the end of its travel, or stays
-    closed when opening that way would lower the force (an overrunning load, which a
-    closed valve brakes hardest)."""
-    F0, dF0, _, _ = steady_bridge_force(c, 0.0, xd, ps, pt)
-    if F >= F0:
-        if dF0 <= 0.0 and steady_bridge_force(c, 1e-6, xd, ps, pt)[0] <= F0:
-            return 0.0
-        F1 = steady_bridge_force(c, 1.0, xd, ps, pt)[0]
-        if F >= F1:
-            return 1.0 if F1 > F0 else 0.0
-        return _spool_in(c, F, xd, ps, pt, 0.0, 1.0, guess)
-    if steady_bridge_force(c, -1e-6, xd, ps, pt)[0] >= F0:
-        return 0.0
-    Fm = steady_bridge_force(c, -1.0, xd, ps, pt)[0]
-    if F <= Fm:
-        return -1.0 if Fm < F0 else 0.0
-    return _spool_in(c, F, xd, ps, pt, -1.0, 0.0, guess)
-
-
-@njit(cache=True, **NO_REFCOUNT)
-def steady_joint_torque(c, xv, th, om, ps, pt):
-    """Joint torque [N m] the cylinder joint delivers in steady flow at spool ``xv``,
-    angle ``th`` and rate ``om``: ``r (F_bridge - B_p x' - F_c tanh(x'/v_c))`` with
-    ``x' = r om`` (:func:`steady_bridge_force`, A8 without the piston's inertia)."""
-    r = moment_arm(c.a, c.b, c.phi0, th)
-    xd = r * om
-    F = steady_bridge_force(c, xv, xd, ps, pt)[0]
-    return r * (F - c.B_p * xd - c.F_c * smooth_sign(xd / c.v_c))
-
-
-@njit(cache=True, **NO_REFCOUNT)
-def bridge_command_volts(c, T, th, om, ps, pt, guess_volts=np.nan):
-    """Valve command [V] whose steady joint torque at angle ``th`` and rate ``om`` is
-    ``T`` [N m] (inverse of :func:`steady_joint_torque`; the valve's own null offset
-    ``xv_bias`` is taken as unknown, i.e. 0). ``guess_volts``, e.g. the previous
-    period's command, starts the inversion's Newton iteration."""
-    r = moment_arm(c.a, c.b, c.phi0, th)
-    xd = r * om
-    F = T / r + c.B_p * xd + c.F_c * smooth_sign(xd / c.v_c)
-    return c.u_max * spool_for_force(c, F, xd, ps, pt, guess_volts / c.u_max)
-
-
 @njit(cache=True, **NO_REFCOUNT)
 def hydraulic_slave_rest_state(cyl, sup, th, z):
     """Fill ``z`` with a state at rest at angles ``th``: spools centred, supply at the
@@ -469,41 +317,3 @@ def hydraulic_slave_rest_state(cyl, sup, th, z):
         z[o + Z_P1] = pm + d
         z[o + Z_P2] = pm - d
     z[Z_PS] = ps
-
-
-@njit(cache=True)
-def chamber_pressures(z):
-    """``[[p1, p2] (link2), [p1, p2] (end_effector)]`` [Pa abs], shape (2, 2)."""
-    out = np.empty((2, 2))
-    for k in range(2):
-        out[k, 0] = z[Z_CYL * k + Z_P1]
-        out[k, 1] = z[Z_CYL * k + Z_P2]
-    return out
-
-
-@njit(cache=True)
-def spool_positions(z):
-    """Normalised spool positions ``[link2, end_effector]`` [-], shape (2,)."""
-    out = np.empty(2)
-    for k in range(2):
-        out[k] = z[Z_CYL * k + Z_XV]
-    return out
-
-
-@njit(cache=True)
-def valve_command_volts(cyl, cmd):
-    """Saturated valve commands ``[link2, end_effector]`` [V], shape (2,)."""
-    out = np.empty(2)
-    for k in range(2):
-        out[k] = valve_volts(cyl[k], cmd[k + 1])
-    return out
-
-
-@njit(cache=True)
-def piston_positions(cyl, th):
-    """Piston positions ``[link2, end_effector]`` from the joint angles [m], shape (2,)."""
-    out = np.empty(2)
-    for k in range(2):
-        c = cyl[k]
-        out[k] = cylinder_length(c.a, c.b, c.phi0, th[k + 1]) - c.L0
-    return out

@@ -5,9 +5,9 @@ law (eq. 26) cancels ``x_d''`` and ``c x_d'`` exactly, so any gap between ``x_d'
 true derivative of ``x_d`` drives ``shat`` like a disturbance. With ``x_d = xhat1_m`` and
 ``x_d' = xhat2_m`` that gap is ``c k1 sat(x1tilde_m)`` (``xhat1_m' = xhat2_m - k1 sat``,
 eq. 9): on the base, where Table 3's robust gain is only ``K = 8 deg/s^2``, it exceeds
-``K`` and the slave lagged the master by tens of degrees (measured before this module:
-17.8 deg on an exact model of the base, 0.47 deg with ``K = 80``; with it, 0.42 deg
-for either ``K``, ``tests/test_engine.py``).
+``K`` and the slave lags the master by tens of degrees (on an exact model of the base:
+17.8 deg, and 0.47 deg with ``K = 80``; with the reference state below, 0.42 deg for
+either ``K``, ``tests/test_engine.py``).
 
 So ``x_d`` is a state of the slave controller, integrated from its own rate
 

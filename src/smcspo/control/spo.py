@@ -25,7 +25,8 @@ enters because ``f`` is evaluated at ``xhat``); with ``beta = 0`` this is the lo
 form of eq. 18 (the printed eq. 18 has ``k1`` where its denominator needs ``k2``).
 See :mod:`smcspo.gains` for the poles.
 
-All quantities in radians: ``k1`` [rad/s], ``k2`` [rad/s^2], ``eps0`` [rad].
+Parameters: a ``SPO_PARAMS`` record (:mod:`smcspo.control.params`), in radians: ``k1``
+[rad/s], ``k2`` [rad/s^2], ``eps0`` [rad].
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from numba import njit
 
 from smcspo._kernel_cache import NO_REFCOUNT
 
-from smcspo.blocks.gravity import gravity_torque
+from smcspo.models.gravity import gravity_torque
 
 
 @njit(cache=True, inline="always")
@@ -55,32 +56,33 @@ def psi_hat(alpha3, xhat2, xhat3):
 
 
 @njit(cache=True, inline="always")
-def nominal_accel(J, B, g_amp, g_phase, x1, x2, u):
-    """``f(x) + b u`` of the nominal joint model (left side of eq. 8) [rad/s^2]."""
-    return (u - B * x2 - gravity_torque(g_amp, g_phase, x1)) / J
+def nominal_accel(sp, x1, x2, u):
+    """``f(x) + b u`` of the observer's nominal joint model (left side of eq. 8) [rad/s^2]."""
+    return (u - sp.B * x2 - gravity_torque(sp.g_amp, sp.g_phase, x1)) / sp.J
 
 
 @njit(cache=True, inline="always")
-def spo_rhs(k1, k2, alpha3, eps0, J, B, g_amp, g_phase, xh1, xh2, xh3, y, u):
-    """Right-hand side of the SPO, eq. 9-11, for measured position ``y`` and input ``u``.
+def spo_rhs(sp, xh1, xh2, xh3, y, u):
+    """Right-hand side of the SPO ``sp`` (a ``SPO_PARAMS`` record), eq. 9-11, for the
+    measured position ``y`` and input ``u``.
 
     Returns the three derivatives ``(xhat1', xhat2', xhat3')``.
     """
-    s = sat(xh1 - y, eps0)
-    ubar = nominal_accel(J, B, g_amp, g_phase, xh1, xh2, u) / alpha3  # eq. 8
+    alpha3 = sp.alpha3
+    s = sat(xh1 - y, sp.eps0)
+    ubar = nominal_accel(sp, xh1, xh2, u) / alpha3  # eq. 8
     psi = alpha3 * (alpha3 * xh2 - xh3)
-    d1 = xh2 - k1 * s
-    d2 = alpha3 * ubar - k2 * s + psi
+    d1 = xh2 - sp.k1 * s
+    d2 = alpha3 * ubar - sp.k2 * s + psi
     d3 = alpha3 * alpha3 * (alpha3 * xh2 - xh3 + ubar)
     return d1, d2, d3
 
 
-@njit(cache=True, **NO_REFCOUNT)
-def spo_update(k1, k2, alpha3, eps0, J, B, g_amp, g_phase, xhat, y, u, dt):
+@njit(cache=True, inline="always")
+def spo_update(sp, xhat, y, u, dt):
     """Advance one observer ``xhat = [xhat1, xhat2, xhat3]`` (in place) over one control
     period ``dt``: forward Euler on the sample ``y`` taken at the period's start."""
-    d1, d2, d3 = spo_rhs(k1, k2, alpha3, eps0, J, B, g_amp, g_phase,
-                         xhat[0], xhat[1], xhat[2], y, u)
+    d1, d2, d3 = spo_rhs(sp, xhat[0], xhat[1], xhat[2], y, u)
     xhat[0] += dt * d1
     xhat[1] += dt * d2
     xhat[2] += dt * d3

@@ -1,0 +1,169 @@
+"""A validated scenario compiled into the stations' parameter records.
+
+This is the edge where units change: degrees from the file become radians, and the
+paper's degree-unit gains (``k1`` [deg/s], ``k2`` [deg/s^2], ``eps0`` [deg], ``K``
+[deg/s^2], ``e`` [deg/s]) become radian-unit gains (the ratios ``k1/eps0`` etc. are
+unit-free and unchanged). Only configuration and the machine's datasheet parameters are
+read here: what the controllers believe, never the simulated plant's state.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from smcspo import hydraulic_params as hp
+from smcspo.config import Scenario, load_scenario, validate_raw
+from smcspo.control.params import (
+    CTRL_PID, CTRL_SMCSPO, ITF_BRIDGE, ITF_LINEAR, ITF_TORQUE, MASTER_PARAMS, MASTER_STATE,
+    SLAVE_PARAMS, SLAVE_STATE, readonly,
+)
+from smcspo.control.pid import pid_gains_from_bandwidth
+from smcspo.control.spo import spo_reset
+from smcspo.models.linkage import moment_arm
+from smcspo.paper import CYLINDER_JOINTS, JOINTS, N_JOINTS
+from smcspo.units import DEG
+
+
+def as_scenario(scenario: Scenario | str | Path,
+                overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """A :class:`Scenario` from a scenario, a file path or a built-in name, with
+    ``overrides`` applied (a validated scenario is validated again from its raw dict)."""
+    if isinstance(scenario, Scenario):
+        if overrides:
+            return validate_raw(scenario.raw, file=scenario.source_file,
+                                base_dir=Path(scenario.source_file).parent, overrides=overrides)
+        return scenario
+    return load_scenario(scenario, overrides=overrides)
+
+
+def start_angles(sc: Scenario) -> np.ndarray:
+    """The angles both devices start at [rad]: each joint's first intended angle (the
+    first waypoint of its move or the first row of the replay), else 0."""
+    q = np.zeros(N_JOINTS)
+    for mv in sc.operator.moves:
+        q[JOINTS.index(mv.joint)] = mv.angles_deg[0] * DEG
+    rp = sc.operator.replay
+    if rp is not None:
+        for name, angles in rp.theta_m_deg.items():
+            q[JOINTS.index(name)] = angles[0] * DEG
+    return q
+
+
+def master_state(P: np.ndarray, start) -> np.ndarray:
+    """The master station's state at rest on the angles ``start`` [rad]: its observers
+    there with zero perturbation, no message sent; a one-element ``MASTER_STATE`` array."""
+    S = np.zeros(1, MASTER_STATE)
+    for j, q in enumerate(np.broadcast_to(np.asarray(start, float), (N_JOINTS,))):
+        spo_reset(P[j]["spo"]["alpha3"], S["obs"][0, j], float(q), 0.0)
+    return S
+
+
+def slave_state(P: np.ndarray, start) -> np.ndarray:
+    """The slave station's state at rest on the angles ``start`` [rad]: its observers
+    there with zero perturbation, the desired angles there, the PID states and the last
+    commands 0, no message sent; a one-element ``SLAVE_STATE`` array."""
+    S = np.zeros(1, SLAVE_STATE)
+    for j, q in enumerate(np.broadcast_to(np.asarray(start, float), (N_JOINTS,))):
+        spo_reset(P[j]["spo"]["alpha3"], S["obs"][0, j], float(q), 0.0)
+        S["x_d"][0, j] = float(q)
+    return S
+
+
+def _spo(rec: np.ndarray, observer, J, B) -> None:
+    g = observer.gains()
+    rec["k1"] = np.multiply(g.k1, DEG)
+    rec["k2"] = np.multiply(g.k2, DEG)
+    rec["alpha3"] = g.alpha3
+    rec["eps0"] = np.multiply(g.eps0_deg, DEG)
+    rec["J"] = J
+    rec["B"] = B
+
+
+def master_params(sc: Scenario) -> np.ndarray:
+    """The master station's ``MASTER_PARAMS`` per joint (read-only): its SPO on the
+    master's model (eq. 38, Table 2), the impedance (eq. 40), the motor's limit."""
+    P = np.zeros(N_JOINTS, MASTER_PARAMS)
+    _spo(P["spo"], sc.observer.master, sc.master.inertia, sc.master.damping)
+    imp = P["impedance"]
+    imp["J_d"] = sc.impedance.inertia
+    imp["B_d"] = sc.impedance.damping
+    imp["K_d"] = sc.impedance.stiffness
+    imp["k_f"] = sc.impedance.force_scale
+    imp["th_ref"] = np.multiply(sc.impedance.reference_deg, DEG)
+    P["u_max"] = sc.master.torque_limit_Nm
+    return readonly(P)
+
+
+def slave_params(sc: Scenario) -> np.ndarray:
+    """The slave station's ``SLAVE_PARAMS`` per joint (read-only): its SPO on the
+    slave's model (eq. 48, Table 2; with the links' gravity on the hydraulic slave), the
+    controller, the input limit and the actuator interface."""
+    P = np.zeros(N_JOINTS, SLAVE_PARAMS)
+    _spo(P["spo"], sc.observer.slave, sc.slave.inertia, sc.slave.damping)
+    ctl = sc.controller
+    P["controller"] = CTRL_PID if ctl.kind == "pid" else CTRL_SMCSPO
+    pid = P["pid"]
+    if ctl.pid is not None:
+        if ctl.pid.bandwidth is not None:
+            gains = [pid_gains_from_bandwidth(J, B, lam) for J, B, lam in
+                     zip(sc.slave.inertia, sc.slave.damping, ctl.pid.bandwidth)]
+            pid["kp"], pid["ki"], pid["kd"] = (np.array(g) for g in zip(*gains))
+        else:
+            pid["kp"], pid["ki"], pid["kd"] = ctl.pid.kp, ctl.pid.ki, ctl.pid.kd
+        pid["tau_f"] = ctl.pid.derivative_filter_s
+        pid["i_lim"] = ctl.pid.integral_limit_Nm
+    else:
+        pid["tau_f"] = 1.0
+    smc = P["smc"]
+    smc["c"] = ctl.c
+    smc["K"] = np.multiply(ctl.K, DEG)
+    smc["e"] = np.multiply(ctl.boundary, DEG)
+    P["u_max"] = sc.slave.torque_limit_Nm
+    P["interface"]["D_s"] = sc.slave.damping
+    if sc.slave.model == "hydraulic":
+        _hydraulic_interface(sc, P)
+    else:
+        P["interface"]["kind"] = ITF_TORQUE
+    return readonly(P)
+
+
+def interface_machine(sc: Scenario) -> hp.HydraulicSlaveParams:
+    """The machine as the slave station's interface and nominal model believe it: the
+    plant's ``[hydraulic.*]`` parameters (:func:`smcspo.hydraulic_params.from_scenario`)."""
+    return hp.from_scenario(sc)
+
+
+def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
+    """The hydraulic slave's interface records and the links' gravity in the SPO's
+    nominal model (eq. 3-4, 34-37), from what the controller believes of the machine."""
+    itf_cfg = sc.hydraulic.interface
+    m = interface_machine(sc)
+    itf = P["interface"]
+    itf[0]["kind"] = ITF_LINEAR
+    itf[0]["cmd_gain"] = 1.0 / hp.base_torque_per_motor_torque(m)
+    ps = hp.rest_supply_pressure(m)
+    for k, name in enumerate(CYLINDER_JOINTS):
+        j = JOINTS.index(name)
+        jp = getattr(m, name)
+        v, c, g = jp.valve, jp.cylinder, jp.linkage
+        rec = itf[j]
+        rec["kind"] = ITF_BRIDGE if itf_cfg.command == "bridge" else ITF_LINEAR
+        K_u = (itf_cfg.valve_gain_Nm_per_V[k] if itf_cfg.valve_gain_Nm_per_V is not None
+               else hp.valve_torque_gain(m, name))
+        rec["cmd_gain"] = 1.0 / K_u
+        rec["cmd_offset"] = hp.null_adjust_volts(m, name) if itf_cfg.null_adjust else 0.0
+        if itf_cfg.arm_compensation:
+            rec["arm_ref"] = moment_arm(g.a, g.b, g.phi0, hp.mid_stroke_angle(jp))
+        rec["k_orifice"] = v.q_rated / math.sqrt(v.dp_rated)
+        rec["c_leak"] = v.c_leak
+        rec["u_max"] = v.u_max
+        rec["A1"], rec["A2"] = c.A1, c.A2
+        rec["B_p"], rec["F_c"], rec["v_c"] = c.B_p, c.F_c, c.v_c
+        rec["a"], rec["b"], rec["phi0"] = g.a, g.b, g.phi0
+        rec["ps"], rec["pt"] = ps, m.supply.p_tank
+        if itf_cfg.gravity_compensation:
+            P[j]["spo"]["g_amp"], P[j]["spo"]["g_phase"] = jp.link.gravity_amp_phase()

@@ -1,0 +1,185 @@
+"""The slave station's actuator interface: ``u_s`` (N m of eq. 48) to the actuators'
+commands, with the interface's *own* model of the valve, cylinder and linkage.
+
+A real controller does not know the plant; what it believes about the valve (orifice
+coefficient, leakage, areas, friction, linkage, supply pressure) is a record of its own,
+:data:`smcspo.control.params.INTERFACE_PARAMS`. By default a scenario compiles it from
+the same numbers as the plant (``[hydraulic.*]``); ``[hydraulic.interface.model]``
+makes them differ.
+
+Three kinds (``kind``):
+
+- ``ITF_TORQUE``: the actuator takes ``u_s`` itself (the identified slave, eq. 48);
+- ``ITF_LINEAR``: ``cmd_gain u_s (arm_ref / r(y_s)) + cmd_offset`` (the base's motor
+  torque ``u_s / (eta n)``; or valve volts ``u_s / K_u + null_V``, the arm factor only
+  with ``arm_ref > 0``);
+- ``ITF_BRIDGE``: the volts whose steady joint torque at the measured angle and the
+  slave SPO's rate is eq. 48's ``u_s - D_s th'`` (:func:`bridge_command_volts`).
+
+References: paper Appendix A (A1-A2, A7, A12-A13); docs/hydraulic-model.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from smcspo._kernel_cache import NO_REFCOUNT
+from smcspo.control.params import ITF_BRIDGE, ITF_TORQUE
+from smcspo.models.linkage import moment_arm
+from smcspo.models.smooth import smooth_sign
+
+
+@njit(cache=True, inline="always")
+def actuator_command(itf, u_s, y_s, om_s=np.nan, previous=np.nan):
+    """The actuator command of one joint for ``u_s`` [N m of eq. 48] at the measured
+    angle ``y_s`` [rad] and the slave SPO's rate estimate ``om_s`` [rad/s] (module
+    docstring). The bridge needs a rate: without one (NaN) it takes the linear map.
+    ``previous`` (the last command) starts the bridge inversion's Newton iteration."""
+    if itf.kind == ITF_TORQUE:
+        return u_s
+    if itf.kind == ITF_BRIDGE and om_s == om_s:
+        return bridge_command_volts(itf, u_s - itf.D_s * om_s, y_s, om_s, itf.ps, itf.pt,
+                                    previous)
+    g = itf.cmd_gain
+    if itf.arm_ref > 0.0:
+        g *= itf.arm_ref / moment_arm(itf.a, itf.b, itf.phi0, y_s)
+    return g * u_s + itf.cmd_offset
+
+
+# ------------------------------------------- steady bridge: u_s <-> joint torque
+#
+# ``c`` below is a record with the fields of INTERFACE_PARAMS' valve model (the plant's
+# CYL_PARAMS has them too, which the tests use to check the map against the plant).
+#
+# The valve-cylinder bridge with the chamber pressures in steady flow (A7 with p' = 0,
+# the assumption of A12-A13) but keeping the orifice law's square root, the leakage of
+# all four lands and the moment arm at the actual angle. For xv >= 0 (P->A, B->T), with
+# K = q_rated / sqrt(dp_rated), P = ps - pt, d1 = ps - p1 and d2 = p2 - pt (the drops
+# across the two metering lands), sigma = sign(d) sqrt|d|:
+#
+#     qa = K xv sigma1 + c (ps - p1) - c (p1 - pt) = A1 x'  ->  2 c d1 + K xv sigma1 = c P + A1 x'
+#     qb = K xv sigma2 + c (p2 - pt) - c (ps - p2) = A2 x'  ->  2 c d2 + K xv sigma2 = c P + A2 x'
+#
+# mirrored for xv < 0 (d1 = p1 - pt, d2 = ps - p2, x' -> -x'). Each is a quadratic in
+# sigma with one root of the sign of its right side, so the steady force
+# F = A1 p1 - A2 p2 is explicit in (xv, x'). A negative right side is a load that drives
+# the flow backwards through a land (an overrunning load); there the steady map can put a
+# chamber below the tank (the real chamber cavitates) and F is no longer monotonic in xv,
+# which :func:`spool_for_force` handles. The cross-port bypass (c_bypass, 0 by default)
+# is not in this map.
+
+
+@njit(cache=True, inline="always")
+def _land_root(cl, X, Q):
+    """Root ``sigma`` of ``2 cl sigma |sigma| + X sigma = Q``, of the sign of ``Q``: the
+    signed square root of the drop across a metering land of conductance ``X`` in
+    parallel with the bridge leakage, for a demanded net flow ``Q`` [Pa^(1/2)]."""
+    m = abs(Q)
+    w = 2.0 * m / (X + np.sqrt(X * X + 8.0 * cl * m))
+    return w if Q >= 0.0 else -w
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def steady_bridge_force(c, xv, xd, ps, pt):
+    """Piston force of the valve-cylinder bridge in steady flow (A1-A2, A7 with
+    ``p' = 0``) at normalised spool ``xv`` and piston speed ``xd`` [m/s], supply and
+    tank pressures ``ps``, ``pt`` [Pa abs] (module comment above).
+
+    Returns ``(F, dF/dxv, p1, p2)``: ``A1 p1 - A2 p2`` [N], its slope per unit of spool
+    [N], the chamber pressures [Pa abs]. Without friction and end stops.
+    """
+    x = min(1.0, max(-1.0, xv))
+    cl = c.c_leak
+    Kf = c.k_orifice
+    X = Kf * abs(x)
+    cP = cl * (ps - pt)
+    if x >= 0.0:
+        s1 = _land_root(cl, X, cP + c.A1 * xd)
+        s2 = _land_root(cl, X, cP + c.A2 * xd)
+        p1 = ps - s1 * abs(s1)
+        p2 = pt + s2 * abs(s2)
+    else:
+        s1 = _land_root(cl, X, cP - c.A1 * xd)
+        s2 = _land_root(cl, X, cP - c.A2 * xd)
+        p1 = pt + s1 * abs(s1)
+        p2 = ps - s2 * abs(s2)
+    # implicit derivative of each root: (4 cl |sigma| + X) dsigma = -K sigma d|xv|
+    dF = 2.0 * Kf * (c.A1 * s1 * abs(s1) / (4.0 * cl * abs(s1) + X + 1e-300)
+                     + c.A2 * s2 * abs(s2) / (4.0 * cl * abs(s2) + X + 1e-300))
+    return c.A1 * p1 - c.A2 * p2, dF, p1, p2
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def _spool_in(c, F, xd, ps, pt, lo, hi, guess):
+    """Root of ``steady_bridge_force(xv) = F`` in ``[lo, hi]``, given that the force
+    at ``lo`` is below ``F`` and at ``hi`` above it: Newton's method from ``guess`` (the
+    bracket's middle when it is outside, or NaN), kept inside the shrinking bracket
+    (bisection when a step leaves it)."""
+    x = guess if lo < guess < hi else 0.5 * (lo + hi)
+    tol = 1e-12 * c.A1 * ps
+    for _ in range(80):
+        f, df, _, _ = steady_bridge_force(c, x, xd, ps, pt)
+        f -= F
+        if abs(f) <= tol:
+            break
+        if f > 0.0:
+            hi = x
+        else:
+            lo = x
+        xn = x - f / df if df > 0.0 else 0.5 * (lo + hi)
+        if not (lo < xn < hi):
+            xn = 0.5 * (lo + hi)
+        if xn == x:
+            break
+        x = xn
+    return x
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def spool_for_force(c, F, xd, ps, pt, guess=np.nan):
+    """Inverse of :func:`steady_bridge_force`: the normalised spool ``xv`` in [-1, 1]
+    whose steady force at piston speed ``xd`` is ``F`` [N]; ``guess`` starts the Newton
+    iteration (the previous period's spool, in the loop).
+
+    The half of the travel is chosen by the force at the closed spool, ``F(0)``. Where
+    the wanted force is out of reach the spool goes to the end of its travel, or stays
+    closed when opening that way would lower the force (an overrunning load, which a
+    closed valve brakes hardest)."""
+    F0, dF0, _, _ = steady_bridge_force(c, 0.0, xd, ps, pt)
+    if F >= F0:
+        if dF0 <= 0.0 and steady_bridge_force(c, 1e-6, xd, ps, pt)[0] <= F0:
+            return 0.0
+        F1 = steady_bridge_force(c, 1.0, xd, ps, pt)[0]
+        if F >= F1:
+            return 1.0 if F1 > F0 else 0.0
+        return _spool_in(c, F, xd, ps, pt, 0.0, 1.0, guess)
+    if steady_bridge_force(c, -1e-6, xd, ps, pt)[0] >= F0:
+        return 0.0
+    Fm = steady_bridge_force(c, -1.0, xd, ps, pt)[0]
+    if F <= Fm:
+        return -1.0 if Fm < F0 else 0.0
+    return _spool_in(c, F, xd, ps, pt, -1.0, 0.0, guess)
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def steady_joint_torque(c, xv, th, om, ps, pt):
+    """Joint torque [N m] the cylinder joint delivers in steady flow at spool ``xv``,
+    angle ``th`` and rate ``om``: ``r (F_bridge - B_p x' - F_c tanh(x'/v_c))`` with
+    ``x' = r om`` (:func:`steady_bridge_force`, A8 without the piston's inertia)."""
+    r = moment_arm(c.a, c.b, c.phi0, th)
+    xd = r * om
+    F = steady_bridge_force(c, xv, xd, ps, pt)[0]
+    return r * (F - c.B_p * xd - c.F_c * smooth_sign(xd / c.v_c))
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def bridge_command_volts(c, T, th, om, ps, pt, guess_volts=np.nan):
+    """Valve command [V] whose steady joint torque at angle ``th`` and rate ``om`` is
+    ``T`` [N m] (inverse of :func:`steady_joint_torque`; the valve's own null offset
+    ``xv_bias`` is taken as unknown, i.e. 0). ``guess_volts``, e.g. the previous
+    period's command, starts the inversion's Newton iteration."""
+    r = moment_arm(c.a, c.b, c.phi0, th)
+    xd = r * om
+    F = T / r + c.B_p * xd + c.F_c * smooth_sign(xd / c.v_c)
+    return c.u_max * spool_for_force(c, F, xd, ps, pt, guess_volts / c.u_max)

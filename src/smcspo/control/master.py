@@ -1,0 +1,149 @@
+"""The master station: what runs on the master's real-time computer.
+
+Once a period, on the master device's measured angles ``y_m`` and the last message from
+the slave (:data:`~smcspo.control.params.SLAVE_MESSAGE`, holding ``tau_e_hat``):
+
+    master SPO estimates (eq. 12)       tau_h_hat = J_m psihat_m
+    impedance control (eq. 40-41)       u_m, saturated at the motor's limit
+    message to the slave                xhat1_m, xhat2_m and their rates (eq. 9-10)
+    master SPO update (eq. 9-11)        on y_m and the applied u_m, forward Euler
+
+The force the operator feels is the impedance's reflection of ``k_f tau_e_hat``
+(eq. 40). :func:`master_step` is the kernel (parameters, state, inputs -> outputs);
+:class:`MasterStation` is the same kernel behind a Python object, for a real-time loop
+or a device driver.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from smcspo._kernel_cache import NO_REFCOUNT, entry_point
+from smcspo.control.estimate import operator_torque_hat
+from smcspo.control.impedance import impedance_control
+from smcspo.control.limits import saturate
+from smcspo.control.params import (
+    MASTER_MESSAGE, MASTER_STATE, MASTER_TELEMETRY, SLAVE_MESSAGE,
+)
+from smcspo.control.spo import psi_hat, spo_rhs, spo_update
+from smcspo.control.state import flush_tiny_rows
+from smcspo.paper import N_JOINTS
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def master_step(P, S, y_m, msg_in, t, dt, u_m, msg_out, tel):
+    """One period ``[t, t + dt)`` of the master station, in place.
+
+    Parameters
+    ----------
+    P : (3,) ``MASTER_PARAMS`` records (read-only)
+    S : ``MASTER_STATE`` record: the SPO states ``S.obs[j] = [xhat1, xhat2, xhat3]``
+        [rad, rad/s, ...], updated; ``S.seq`` counts the messages sent.
+    y_m : (3,) float array
+        The master device's measured angles at ``t`` [rad].
+    msg_in : ``SLAVE_MESSAGE`` record
+        The last message from the slave (its ``tau_e_hat`` [N m] is reflected).
+    t, dt : float
+        Start of the period and its length [s].
+    u_m : (3,) float array
+        Receives the motor command [N m], after the torque limit.
+    msg_out : ``MASTER_MESSAGE`` record
+        Receives the message to the slave, stamped ``t`` and ``S.seq``.
+    tel : ``MASTER_TELEMETRY`` record
+        Receives ``tau_h_hat`` and ``J_m psihat_m`` at ``t`` [N m].
+    """
+    for j in range(N_JOINTS):
+        p = P[j]
+        sp = p.spo
+        obs = S.obs[j]
+        th_hat = obs[0]
+        om_hat = obs[1]
+        psi = psi_hat(sp.alpha3, om_hat, obs[2])
+        tau_h_hat = operator_torque_hat(sp.J, psi)
+        u = impedance_control(p.impedance, sp.J, sp.B, th_hat, om_hat, tau_h_hat,
+                              msg_in.tau_e_hat[j])
+        # the estimates and their rates go to the slave (its reference, eq. 42-46)
+        xh1_dot, xh2_dot, _ = spo_rhs(sp, th_hat, om_hat, obs[2], y_m[j], u)
+        msg_out.xhat1_m[j] = th_hat
+        msg_out.xhat2_m[j] = om_hat
+        msg_out.xhat1_m_dot[j] = xh1_dot
+        msg_out.xhat2_m_dot[j] = xh2_dot
+        u_applied = saturate(u, p.u_max)
+        u_m[j] = u_applied
+        tel.tau_h_hat[j] = tau_h_hat
+        tel.perturbation[j] = sp.J * psi
+        # the observer sees the period's sample and the applied command
+        spo_update(sp, obs, y_m[j], u_applied, dt)
+    flush_tiny_rows(S.obs)
+    S.seq += 1
+    msg_out.seq = S.seq
+    msg_out.t_sent = t
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def master_period(P, state, y_m, msg_in, t, dt, u_m, msg_out, tel):
+    """:func:`master_step` on one-element arrays of its records (the entry point from
+    Python)."""
+    master_step(P, state[0], y_m, msg_in[0], t, dt, u_m, msg_out[0], tel[0])
+
+
+class MasterStation:
+    """The master station of a scenario, one control period per :meth:`step`.
+
+    ``MasterStation(scenario).step(y_m, message_from_slave, t)`` returns ``(u_m,
+    message_to_slave)``: the motor command [N m] of each joint and the
+    ``MASTER_MESSAGE`` record array (shape (1,)) for the slave. Both are the station's
+    own buffers, rewritten by the next step (copy them to keep them). The station starts
+    with its observers at rest on the scenario's start angles (:meth:`reset` starts them
+    elsewhere).
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A validated scenario, a scenario file or a built-in name.
+    overrides : mapping, optional
+        Dotted-key overrides, as :func:`smcspo.load_scenario` takes them.
+    """
+
+    def __init__(self, scenario: Any, *, overrides=None):
+        from smcspo.control.compile import as_scenario, master_params, start_angles
+
+        self.scenario = as_scenario(scenario, overrides)
+        self.params = master_params(self.scenario)
+        self.dt = self.scenario.dt_s
+        self.state = np.zeros(1, MASTER_STATE)
+        self.u_m = np.zeros(N_JOINTS)
+        self.message = np.zeros(1, MASTER_MESSAGE)
+        self.telemetry = np.zeros(1, MASTER_TELEMETRY)
+        self._y = np.zeros(N_JOINTS)
+        # the station's buffers are bound once: the compiled kernel is called directly
+        self._kernel = entry_point(master_period, (
+            self.params, self.state, self._y, np.zeros(1, SLAVE_MESSAGE), 0.0, self.dt,
+            self.u_m, self.message, self.telemetry))
+        self.reset(start_angles(self.scenario))
+
+    def reset(self, angles) -> None:
+        """Start the observers at rest on ``angles`` [rad] (one per joint) with zero
+        perturbation, and the message count at 0."""
+        from smcspo.control.compile import master_state
+
+        self.state[:] = master_state(self.params, angles)
+
+    def step(self, y_m, message_from_slave: np.ndarray, t: float):
+        """One period at time ``t`` [s] on the measured angles ``y_m`` [rad] and the last
+        ``SLAVE_MESSAGE`` (a record array of shape (1,), as :meth:`SlaveStation.step`
+        returns it). Returns ``(u_m, message_to_slave)``."""
+        y = np.asarray(y_m, dtype=np.float64)
+        if y.shape != (N_JOINTS,):
+            raise ValueError(f"y_m: expected {N_JOINTS} angles [rad], got shape {y.shape}")
+        self._y[:] = y
+        msg = message_from_slave
+        if not (isinstance(msg, np.ndarray) and msg.dtype == SLAVE_MESSAGE and msg.shape == (1,)):
+            raise TypeError("message_from_slave: expected a SLAVE_MESSAGE record array of "
+                            "shape (1,), as SlaveStation.step returns it")
+        self._kernel(self.params, self.state, self._y, msg, float(t), self.dt, self.u_m,
+                      self.message, self.telemetry)
+        return self.u_m, self.message

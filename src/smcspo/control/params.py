@@ -1,0 +1,138 @@
+"""The stations' numbers: parameter records per block, explicit state, messages.
+
+Everything is in the internal unit system (rad, rad/s, s, N m, V). A station's
+parameters are a read-only array of three records, one per joint ``[base, link2,
+end_effector]``, each nesting the records of its blocks; its state is one record that
+holds everything the station remembers from one period to the next. Kernels take
+``(params, state, inputs) -> outputs`` and keep nothing else (MuJoCo's ``Model`` and
+``Data``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smcspo.paper import N_JOINTS
+
+#: Sliding perturbation observer (eq. 9-13) with the nominal joint model it cancels
+#: (eq. 8): ``J x'' + B x' + g_amp cos(x + g_phase) = u``. ``k1`` [rad/s], ``k2``
+#: [rad/s^2], ``alpha3`` [s^-1/2] (``alpha3^2`` is a rate, eq. 11), ``eps0`` [rad]; ``J`` [kg m^2], ``B``
+#: [N m s/rad], ``g_amp`` [N m], ``g_phase`` [rad].
+SPO_PARAMS = np.dtype([
+    ("k1", "f8"), ("k2", "f8"), ("alpha3", "f8"), ("eps0", "f8"),
+    ("J", "f8"), ("B", "f8"), ("g_amp", "f8"), ("g_phase", "f8"),
+])
+
+#: Master target impedance (eq. 40): ``J_d`` [kg m^2], ``B_d`` [N m s/rad], ``K_d``
+#: [N m/rad], force scale ``k_f`` [-], rest angle of the stiffness ``th_ref`` [rad].
+IMPEDANCE_PARAMS = np.dtype([
+    ("J_d", "f8"), ("B_d", "f8"), ("K_d", "f8"), ("k_f", "f8"), ("th_ref", "f8"),
+])
+
+#: Sliding mode control (eq. 19-27): slope ``c`` [1/s] (also the bandwidth of the
+#: reference state, :mod:`smcspo.control.reference`), robust gain ``K`` [rad/s^2],
+#: boundary layer ``e`` [rad/s].
+SMC_PARAMS = np.dtype([("c", "f8"), ("K", "f8"), ("e", "f8")])
+
+#: The PID baseline (:mod:`smcspo.control.pid`): ``kp`` [N m/rad], ``ki`` [N m/(rad s)],
+#: ``kd`` [N m s/rad], derivative filter ``tau_f`` [s], integral clamp ``i_lim`` [N m].
+PID_PARAMS = np.dtype([
+    ("kp", "f8"), ("ki", "f8"), ("kd", "f8"), ("tau_f", "f8"), ("i_lim", "f8"),
+])
+
+#: How the slave station turns ``u_s`` (N m of eq. 48) into the actuator's command
+#: (:mod:`smcspo.control.interface`).
+ITF_TORQUE = 0.0  # the actuator takes u_s itself (the identified slave)
+ITF_LINEAR = 1.0  # cmd_gain u_s (arm_ref / r(y_s)) + cmd_offset: motor N m or valve V
+ITF_BRIDGE = 2.0  # the inverse of the interface's own steady valve-cylinder bridge
+
+#: The actuator interface of one joint, with the interface's *own* model of the valve,
+#: cylinder and linkage (what the controller believes; by default the plant's values):
+#: ``cmd_gain`` [V/N m or N m/N m], ``cmd_offset`` [V], ``arm_ref`` [m] (0: no arm
+#: scaling), ``D_s`` [N m s/rad] (eq. 48's damping, which the bridge's steady torque
+#: leaves to the rate); the bridge's land coefficient ``k_orifice`` [m^3/(s Pa^0.5)],
+#: leakage ``c_leak`` [m^3/(s Pa)], command range ``u_max`` [V], areas ``A1``, ``A2``
+#: [m^2], seal friction ``B_p`` [N s/m], ``F_c`` [N], ``v_c`` [m/s], linkage ``a``,
+#: ``b`` [m], ``phi0`` [rad], and the supply and tank pressures it assumes ``ps``,
+#: ``pt`` [Pa abs].
+INTERFACE_PARAMS = np.dtype([
+    ("kind", "f8"), ("cmd_gain", "f8"), ("cmd_offset", "f8"), ("arm_ref", "f8"),
+    ("D_s", "f8"),
+    ("k_orifice", "f8"), ("c_leak", "f8"), ("u_max", "f8"), ("A1", "f8"), ("A2", "f8"),
+    ("B_p", "f8"), ("F_c", "f8"), ("v_c", "f8"), ("a", "f8"), ("b", "f8"), ("phi0", "f8"),
+    ("ps", "f8"), ("pt", "f8"),
+])
+
+#: Slave controller kinds (``SLAVE_PARAMS.controller``).
+CTRL_SMCSPO = 0.0
+CTRL_PID = 1.0
+
+#: One joint of the master station: its SPO, the impedance, the motor's torque limit
+#: ``u_max`` [N m].
+MASTER_PARAMS = np.dtype([
+    ("spo", SPO_PARAMS), ("impedance", IMPEDANCE_PARAMS), ("u_max", "f8"),
+])
+
+#: One joint of the slave station: its SPO, the controller (``CTRL_SMCSPO`` or
+#: ``CTRL_PID``) and its gains, the input limit ``u_max`` [N m] and the actuator
+#: interface.
+SLAVE_PARAMS = np.dtype([
+    ("spo", SPO_PARAMS), ("controller", "f8"), ("smc", SMC_PARAMS), ("pid", PID_PARAMS),
+    ("u_max", "f8"), ("interface", INTERFACE_PARAMS),
+])
+
+#: The master station's state: its SPO per joint ``[xhat1, xhat2, xhat3]`` and the
+#: sequence number of the last message it sent.
+MASTER_STATE = np.dtype([("obs", "f8", (N_JOINTS, 3)), ("seq", "i8")])
+
+#: The slave station's state: its SPO per joint, the desired angle ``x_d`` [rad]
+#: (:mod:`smcspo.control.reference`), the PID's ``[integral, filtered error]``, the last
+#: actuator command (the bridge inversion starts its iteration there) and the sequence
+#: number of the last message it sent.
+SLAVE_STATE = np.dtype([
+    ("obs", "f8", (N_JOINTS, 3)), ("x_d", "f8", (N_JOINTS,)), ("pid", "f8", (N_JOINTS, 2)),
+    ("command", "f8", (N_JOINTS,)), ("seq", "i8"),
+])
+
+#: Master -> slave, once a period: the master SPO's position and rate estimates
+#: ``xhat1_m`` [rad], ``xhat2_m`` [rad/s] and their rates (eq. 9-10) [rad/s, rad/s^2],
+#: from which the slave builds its desired trajectory.
+MASTER_MESSAGE = np.dtype([
+    ("t_sent", "f8"), ("seq", "i8"),
+    ("xhat1_m", "f8", (N_JOINTS,)), ("xhat2_m", "f8", (N_JOINTS,)),
+    ("xhat1_m_dot", "f8", (N_JOINTS,)), ("xhat2_m_dot", "f8", (N_JOINTS,)),
+])
+
+#: Slave -> master, once a period: the reaction-torque estimate ``tau_e_hat`` [N m]
+#: (eq. 36-37), the slave SPO's state estimate ``xhat1_s`` [rad], ``xhat2_s`` [rad/s],
+#: and a status word (``STATUS_*`` bits).
+SLAVE_MESSAGE = np.dtype([
+    ("t_sent", "f8"), ("seq", "i8"), ("status", "i8"),
+    ("tau_e_hat", "f8", (N_JOINTS,)), ("xhat1_s", "f8", (N_JOINTS,)),
+    ("xhat2_s", "f8", (N_JOINTS,)),
+])
+
+#: Status bits of a slave message.
+STATUS_OK = 0
+STATUS_OBSERVER_NOT_FINITE = 1
+STATUS_COMMAND_NOT_FINITE = 2
+
+#: What the slave station commands each period: ``u_s`` [N m of eq. 48], after the
+#: input limit, and the actuator command the interface made of it (base: motor torque
+#: [N m, motor side] on the hydraulic slave; cylinders: valve volts; the identified
+#: slave: ``u_s`` itself).
+SLAVE_COMMANDS = np.dtype([("u_s", "f8", (N_JOINTS,)), ("actuator", "f8", (N_JOINTS,))])
+
+#: What a station reports about its period besides its outputs (for logs and displays):
+#: the master's ``tau_h_hat = J_m psihat_m`` [N m]; each SPO's ``J psihat`` at the
+#: period's start, the perturbation as the paper plots it [N m].
+MASTER_TELEMETRY = np.dtype([
+    ("tau_h_hat", "f8", (N_JOINTS,)), ("perturbation", "f8", (N_JOINTS,)),
+])
+SLAVE_TELEMETRY = np.dtype([("perturbation", "f8", (N_JOINTS,))])
+
+
+def readonly(a: np.ndarray) -> np.ndarray:
+    """``a`` marked read-only: parameter records are constants of a run."""
+    a.flags.writeable = False
+    return a

@@ -1,0 +1,186 @@
+"""The slave station: what runs on the slave's real-time computer.
+
+Once a period, on the slave device's measured angles ``y_s`` and the master's message
+of this period (:data:`~smcspo.control.params.MASTER_MESSAGE`):
+
+    desired trajectory (eq. 42-46)     x_d with exact rates (:mod:`.reference`)
+    slave controller                   SMCSPO (eq. 26, 47) or the PID baseline
+    actuator interface                 u_s (N m of eq. 48) -> motor torque, valve volts
+    slave SPO update (eq. 9-11)        on y_s and the applied u_s, forward Euler
+    message to the master              tau_e_hat = -J_s psihat_s (eq. 36-37), xhat_s
+
+The message is made from the updated observer, so the master's next period reflects
+the estimate of this period's sample. :func:`slave_step` is the kernel (parameters,
+state, inputs -> outputs); :class:`SlaveStation` is the same kernel behind a Python
+object.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from smcspo._kernel_cache import NO_REFCOUNT, entry_point
+from smcspo.control.estimate import reaction_torque_hat
+from smcspo.control.interface import actuator_command
+from smcspo.control.limits import saturate
+from smcspo.control.params import (
+    CTRL_PID, MASTER_MESSAGE, SLAVE_COMMANDS, SLAVE_MESSAGE, SLAVE_STATE, SLAVE_TELEMETRY,
+    STATUS_COMMAND_NOT_FINITE, STATUS_OBSERVER_NOT_FINITE, STATUS_OK,
+)
+from smcspo.control.pid import pid_control
+from smcspo.control.reference import reference_rates
+from smcspo.control.sliding_mode import smcspo_control
+from smcspo.control.spo import psi_hat, spo_update
+from smcspo.control.state import flush_tiny, flush_tiny_rows
+from smcspo.paper import N_JOINTS
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def slave_step(P, S, y_s, msg_in, t, dt, cmd, msg_out, tel):
+    """One period ``[t, t + dt)`` of the slave station, in place.
+
+    Parameters
+    ----------
+    P : (3,) ``SLAVE_PARAMS`` records (read-only)
+    S : ``SLAVE_STATE`` record, updated: SPO states, desired angles, PID states, the last
+        actuator commands, the message count.
+    y_s : (3,) float array
+        The slave device's measured angles at ``t`` [rad].
+    msg_in : ``MASTER_MESSAGE`` record
+        The master's message the slave follows.
+    t, dt : float
+        Start of the period and its length [s].
+    cmd : ``SLAVE_COMMANDS`` record
+        Receives ``u_s`` [N m] after the input limit and the actuator commands.
+    msg_out : ``SLAVE_MESSAGE`` record
+        Receives the message to the master (:func:`slave_message`).
+    tel : ``SLAVE_TELEMETRY`` record
+        Receives ``J_s psihat_s`` at ``t`` [N m].
+    """
+    for j in range(N_JOINTS):
+        p = P[j]
+        sp = p.spo
+        obs = S.obs[j]
+        tel.perturbation[j] = sp.J * psi_hat(sp.alpha3, obs[1], obs[2])
+        # the desired trajectory (x_d is a controller state, see control.reference)
+        x_d = S.x_d[j]
+        xd_dot, xd_ddot = reference_rates(p.smc.c, msg_in.xhat1_m[j], msg_in.xhat2_m[j],
+                                          msg_in.xhat1_m_dot[j], msg_in.xhat2_m_dot[j], x_d)
+        y = y_s[j]
+        if p.controller == CTRL_PID:
+            u = pid_control(p.pid, p.u_max, S.pid[j], x_d - y, dt)
+        else:
+            u = smcspo_control(sp, p.smc, obs[0], obs[1], obs[2], y, x_d, xd_dot, xd_ddot)
+        S.x_d[j] = x_d + dt * xd_dot
+        u_applied = saturate(u, p.u_max)
+        cmd.u_s[j] = u_applied
+        # the actuator interface, on the SPO's rate at the period's start
+        a = actuator_command(p.interface, u_applied, y, obs[1], S.command[j])
+        cmd.actuator[j] = a
+        S.command[j] = a
+        spo_update(sp, obs, y, u_applied, dt)
+    flush_tiny_rows(S.obs)
+    flush_tiny(S.x_d)
+    flush_tiny_rows(S.pid)
+    slave_message(P, S, cmd, t, msg_out)
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def slave_message(P, S, cmd, t, msg_out):
+    """The message to the master from the slave's state: ``tau_e_hat`` (eq. 36-37) and
+    the SPO's estimates, the status bits, stamped ``t`` and the next sequence number."""
+    status = STATUS_OK
+    for j in range(N_JOINTS):
+        sp = P[j].spo
+        obs = S.obs[j]
+        msg_out.tau_e_hat[j] = reaction_torque_hat(sp.J, psi_hat(sp.alpha3, obs[1], obs[2]))
+        msg_out.xhat1_s[j] = obs[0]
+        msg_out.xhat2_s[j] = obs[1]
+        for i in range(3):
+            if not (abs(obs[i]) < np.inf):
+                status |= STATUS_OBSERVER_NOT_FINITE
+        if not (abs(cmd.actuator[j]) < np.inf):
+            status |= STATUS_COMMAND_NOT_FINITE
+    S.seq += 1
+    msg_out.seq = S.seq
+    msg_out.status = status
+    msg_out.t_sent = t
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def slave_period(P, state, y_s, msg_in, t, dt, cmd, msg_out, tel):
+    """:func:`slave_step` on one-element arrays of its records (the entry point from
+    Python)."""
+    slave_step(P, state[0], y_s, msg_in[0], t, dt, cmd[0], msg_out[0], tel[0])
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def first_message(P, state, cmd, t, msg_out):
+    """:func:`slave_message` of the initial state: what the master reflects in its first
+    period, before the slave has run one."""
+    slave_message(P, state[0], cmd[0], t, msg_out[0])
+
+
+class SlaveStation:
+    """The slave station of a scenario, one control period per :meth:`step`.
+
+    ``SlaveStation(scenario).step(y_s, message_from_master, t)`` returns ``(commands,
+    message_to_master)``: a ``SLAVE_COMMANDS`` record array of shape (1,) (``u_s`` [N m]
+    and the actuator commands: the identified slave's torque; on the hydraulic slave the
+    base motor torque [N m] and the cylinders' valve volts) and the ``SLAVE_MESSAGE``
+    for the master. Both are the station's own buffers, rewritten by the next step.
+    :attr:`message` holds the message before the first step (from the initial state).
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A validated scenario, a scenario file or a built-in name.
+    overrides : mapping, optional
+        Dotted-key overrides, as :func:`smcspo.load_scenario` takes them.
+    """
+
+    def __init__(self, scenario: Any, *, overrides=None):
+        from smcspo.control.compile import as_scenario, slave_params, start_angles
+
+        self.scenario = as_scenario(scenario, overrides)
+        self.params = slave_params(self.scenario)
+        self.dt = self.scenario.dt_s
+        self.state = np.zeros(1, SLAVE_STATE)
+        self.commands = np.zeros(1, SLAVE_COMMANDS)
+        self.message = np.zeros(1, SLAVE_MESSAGE)
+        self.telemetry = np.zeros(1, SLAVE_TELEMETRY)
+        self._y = np.zeros(N_JOINTS)
+        # the station's buffers are bound once: the compiled kernel is called directly
+        self._kernel = entry_point(slave_period, (
+            self.params, self.state, self._y, np.zeros(1, MASTER_MESSAGE), 0.0, self.dt,
+            self.commands, self.message, self.telemetry))
+        self.reset(start_angles(self.scenario))
+
+    def reset(self, angles) -> None:
+        """Start at rest on ``angles`` [rad]: observers there with zero perturbation,
+        the desired angles there, PID states and commands at 0, the message count at 0;
+        :attr:`message` is then the initial state's."""
+        from smcspo.control.compile import slave_state
+
+        self.state[:] = slave_state(self.params, angles)
+        self.commands[:] = 0
+        first_message(self.params, self.state, self.commands, 0.0, self.message)
+
+    def step(self, y_s, message_from_master: np.ndarray, t: float):
+        """One period at time ``t`` [s] on the measured angles ``y_s`` [rad] and the
+        master's ``MASTER_MESSAGE`` (a record array of shape (1,), as
+        :meth:`MasterStation.step` returns it). Returns ``(commands, message_to_master)``."""
+        y = np.asarray(y_s, dtype=np.float64)
+        if y.shape != (N_JOINTS,):
+            raise ValueError(f"y_s: expected {N_JOINTS} angles [rad], got shape {y.shape}")
+        self._y[:] = y
+        msg = message_from_master
+        if not (isinstance(msg, np.ndarray) and msg.dtype == MASTER_MESSAGE and msg.shape == (1,)):
+            raise TypeError("message_from_master: expected a MASTER_MESSAGE record array of "
+                            "shape (1,), as MasterStation.step returns it")
+        self._kernel(self.params, self.state, self._y, msg, float(t), self.dt, self.commands,
+                     self.message, self.telemetry)
+        return self.commands, self.message

@@ -1,0 +1,152 @@
+"""A validated scenario compiled into the world's arrays: the plants as built, the
+operator's intention, the environment, the sensors' noise draws and the initial state.
+
+Degrees from the file become radians here. The world's numbers are the truth the
+controllers estimate: the identified plants are the controllers' models times the
+scenario's ``[mismatch]``, the hydraulic slave is ``[hydraulic.*]``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from smcspo import hydraulic_params as hp
+from smcspo.world.environment import ABOVE, BELOW, SINE, STEP
+from smcspo.world.hydraulics import N_Z, hydraulic_slave_rest_state
+from smcspo.world.integrators.exact import exact_step_matrices
+from smcspo.world.operator import LINEAR, MIN_JERK
+from smcspo.world.params import N_INTEG, N_X, WORLD_JOINT, X_TH_M, X_TH_S, X_Z
+from smcspo.world.sensors import standard_normal_draws
+from smcspo.paper import JOINTS, N_JOINTS
+from smcspo.units import DEG
+
+#: Rate bound beyond which a joint is taken to have diverged [rad/s] (about 2900 deg/s).
+OMEGA_MAX = 50.0
+#: Angle margin beyond the joint range before a state is taken as diverged [rad].
+ANGLE_MARGIN = math.pi / 2
+
+
+class World(NamedTuple):
+    """The world of a run, as plain arrays (internal units)."""
+
+    #: (3,) ``WORLD_JOINT`` records (read-only)
+    P: np.ndarray
+    #: the hydraulic slave's ``CYL_PARAMS[2]`` and ``SUP_PARAMS[1]``; None on the
+    #: identified slave (the kernels then prune the hydraulic branches when compiled)
+    cyl: np.ndarray | None
+    sup: np.ndarray | None
+    #: the operator's intended motion (:mod:`smcspo.world.operator`)
+    knot_t: np.ndarray
+    knot_q: np.ndarray
+    knot_n: np.ndarray
+    knot_kind: np.ndarray
+    #: (N, 5) obstacles and (M, 7) injected torques (:mod:`smcspo.world.environment`)
+    obstacles: np.ndarray
+    disturbances: np.ndarray
+    #: initial state ``x`` (:data:`smcspo.world.params.X_TH_M` ...) and the adaptive
+    #: integrator's ``integ``
+    x0: np.ndarray
+    integ0: np.ndarray
+    #: standard normal draws of the sensors, one row ``[master x3, slave x3]`` per
+    #: period (one row of zeros for noise-free sensors)
+    Z: np.ndarray
+
+
+def world_params(sc) -> np.ndarray:
+    """The per-joint ``WORLD_JOINT`` records of a scenario (read-only)."""
+    P = np.zeros(N_JOINTS, WORLD_JOINT)
+    mm = sc.mismatch
+    P["J_m"] = np.multiply(sc.master.inertia, mm.master_inertia)
+    P["B_m"] = np.multiply(sc.master.damping, mm.master_damping)
+    P["J_s"] = np.multiply(sc.slave.inertia, mm.slave_inertia)
+    P["B_s"] = np.multiply(sc.slave.damping, mm.slave_damping)
+    P["K_h"] = sc.operator.stiffness
+    P["B_h"] = sc.operator.damping
+    P["noise_std"] = np.multiply(sc.sensors.noise_std_deg, DEG)
+    P["resolution"] = np.multiply(sc.sensors.resolution_deg, DEG)
+    P["th_lo"] = np.multiply(sc.slave.min_deg, DEG) - ANGLE_MARGIN
+    P["th_hi"] = np.multiply(sc.slave.max_deg, DEG) + ANGLE_MARGIN
+    P["om_max"] = OMEGA_MAX
+    F, H = exact_step_matrices(np.concatenate([P["J_m"], P["J_s"]]),
+                               np.concatenate([P["B_m"] + P["B_h"], P["B_s"]]),
+                               np.concatenate([P["K_h"], np.zeros(N_JOINTS)]), sc.dt_s)
+    P["F_m"], P["F_s"] = F[:N_JOINTS], F[N_JOINTS:]
+    P["H_m"], P["H_s"] = H[:N_JOINTS], H[N_JOINTS:]
+    P.flags.writeable = False
+    return P
+
+
+def operator_knots(sc):
+    """Knot tables of the operator's intended motion (moves and CSV replay)."""
+    rows: list[tuple[np.ndarray, np.ndarray, int]] = [
+        (np.zeros(1), np.zeros(1), MIN_JERK) for _ in JOINTS]
+    for mv in sc.operator.moves:
+        j = JOINTS.index(mv.joint)
+        rows[j] = (np.asarray(mv.times_s, float), np.multiply(mv.angles_deg, DEG), MIN_JERK)
+    rp = sc.operator.replay
+    if rp is not None:
+        for name, angles in rp.theta_m_deg.items():
+            j = JOINTS.index(name)
+            rows[j] = (np.asarray(rp.t, float), np.multiply(angles, DEG), LINEAR)
+    width = max(len(r[0]) for r in rows)
+    knot_t = np.zeros((N_JOINTS, width))
+    knot_q = np.zeros((N_JOINTS, width))
+    knot_n = np.zeros(N_JOINTS, np.int64)
+    knot_kind = np.zeros(N_JOINTS, np.int64)
+    for j, (t, q, kind) in enumerate(rows):
+        knot_t[j, : len(t)] = t
+        knot_q[j, : len(q)] = q
+        knot_n[j] = len(t)
+        knot_kind[j] = kind
+    return knot_t, knot_q, knot_n, knot_kind
+
+
+def environment_tables(sc):
+    """Obstacle and disturbance tables (see :mod:`smcspo.world.environment`)."""
+    obstacles = np.array(
+        [(JOINTS.index(o.joint), o.position_deg * DEG, ABOVE if o.side == "above" else BELOW,
+          o.stiffness, o.damping) for o in sc.environment.obstacles], float).reshape(-1, 5)
+    disturbances = np.array(
+        [(JOINTS.index(d.joint), SINE if d.kind == "sine" else STEP, d.amplitude_Nm,
+          d.frequency_hz or 0.0, d.start_s, math.inf if d.end_s is None else d.end_s,
+          (d.phase_deg or 0.0) * DEG) for d in sc.disturbances], float).reshape(-1, 7)
+    return obstacles, disturbances
+
+
+def hydraulic_records(sc) -> tuple[np.ndarray, np.ndarray]:
+    """``(cyl, sup)`` of a scenario's hydraulic slave: plain structured arrays of the
+    module's own dtypes (a ``np.recarray``, or a fresh dtype object per run, misses
+    Numba's fast argument dispatch)."""
+    cyl, sup = hp.compile_hydraulic_params(hp.from_scenario(sc))
+    return (cyl.view(np.ndarray).view(hp.CYL_PARAMS), sup.view(np.ndarray).view(hp.SUP_PARAMS))
+
+
+def compile_world(sc, start: np.ndarray) -> World:
+    """The world of a scenario, at rest at the angles ``start`` [rad] (both devices).
+
+    The hydraulic slave starts with its spools centred and its chambers holding the
+    links' gravity (:func:`smcspo.world.hydraulics.hydraulic_slave_rest_state`). Sensor
+    noise draws come from ``numpy.random.default_rng(seed)``.
+    """
+    P = world_params(sc)
+    knot_t, knot_q, knot_n, knot_kind = operator_knots(sc)
+    obstacles, disturbances = environment_tables(sc)
+    hydraulic = sc.slave.model == "hydraulic"
+    x0 = np.zeros(N_X + (N_Z if hydraulic else 0))
+    x0[X_TH_M:X_TH_M + N_JOINTS] = start
+    x0[X_TH_S:X_TH_S + N_JOINTS] = start
+    cyl = sup = None
+    if hydraulic:
+        cyl, sup = hydraulic_records(sc)
+        hydraulic_slave_rest_state(cyl, sup, x0[X_TH_S:X_TH_S + N_JOINTS], x0[X_Z:])
+    n_steps = int(round(sc.duration_s * sc.control_rate_hz))
+    if np.any(P["noise_std"] > 0.0):
+        Z = np.empty((n_steps, 2 * N_JOINTS))
+        standard_normal_draws(np.random.default_rng(sc.seed), Z)
+    else:
+        Z = np.zeros((1, 2 * N_JOINTS))
+    return World(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
+                 x0, np.zeros(N_INTEG), Z)

@@ -1,0 +1,43 @@
+"""Every built-in scenario gives the log the code before the stations redesign gave.
+
+``tests/reference/log_fingerprints.npz`` was written by that code
+(``tests/reference/log_fingerprints.py``): per case the SHA-256 of the log's bytes, each
+column's peak and every 50th row. A log is expected bit-identical; where it is not, every
+stored row must agree within ``REL_TOL`` of its column's peak.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "reference"))
+import log_fingerprints as lf  # noqa: E402
+
+STORE = Path(__file__).parent / "reference" / "log_fingerprints.npz"
+#: Largest difference of a stored row from the reference, relative to its column's peak.
+REL_TOL = 1e-7
+
+
+@pytest.fixture(scope="module")
+def store():
+    with np.load(STORE) as f:
+        return {k: f[k] for k in f.files}
+
+
+@pytest.mark.parametrize("label", list(lf.cases()))
+def test_log_is_the_reference(store, label):
+    name, overrides = lf.cases()[label]
+    ref = {k.split("|", 1)[1]: v for k, v in store.items() if k.startswith(label + "|")}
+    assert ref, f"no stored fingerprint for {label!r}"
+    fp = lf.fingerprint(lf.run_case(name, overrides))
+    assert tuple(fp["shape"]) == tuple(ref["shape"])
+    if str(fp["sha256"]) == str(ref["sha256"]):
+        return
+    peak = np.where(ref["peak"] > 0, ref["peak"], 1.0)
+    dev = np.nanmax(np.abs(fp["rows"] - ref["rows"]) / peak)
+    assert np.array_equal(np.isnan(fp["rows"]), np.isnan(ref["rows"]))
+    assert dev <= REL_TOL, f"{label}: not bit-identical, largest deviation {dev:.2e} of the peak"

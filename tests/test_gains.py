@@ -9,15 +9,17 @@ import numpy as np
 import pytest
 
 from smcspo import cli
+from smcspo.config import load_scenario
 from smcspo.errors import ScenarioError
 from smcspo.gains import (
-    TABLE3,
     check_gains,
     check_table3,
     closed_loop_matrix,
     design_gains,
+    lambda_from_tau_hw,
     observer_error_polynomial,
 )
+from smcspo.paper import JOINTS
 
 #: Tolerance of the analytic-vs-numerical Jacobian agreement (relative to max |A|).
 JACOBIAN_RTOL = 1e-6
@@ -68,6 +70,15 @@ def test_design_from_tau_hw_eq33():
     assert gs.k1 == pytest.approx(39.0, rel=1e-12)
     gs2 = design_gains(tau_hw_s=0.01, eps0_deg=1.0)
     assert gs2.lambda_d == pytest.approx(1.0 / 0.15)
+
+
+def test_eq33_is_one_function_used_by_design_and_scenarios():
+    assert lambda_from_tau_hw(0.005) == 1.0 / (15.0 * 0.005)
+    assert design_gains(tau_hw_s=0.005, eps0_deg=1.0).lambda_d == lambda_from_tau_hw(0.005)
+    sc = load_scenario("paper/end-effector",
+                       overrides={"observer.master": {"tau_hw_s": 0.005, "eps0_deg": 1.0}})
+    assert sc.observer.master.mode == "tau_hw"
+    assert sc.observer.master.lambda_d == (lambda_from_tau_hw(0.005),) * 3
 
 
 @pytest.mark.parametrize(
@@ -263,7 +274,7 @@ def test_cli_check_with_plant_and_table3(capsys):
     assert d["stable"] is False and d["closed_loop_stable"] is True
     assert cli.main(["gains", "--table3", "--json"]) == 0
     t = json.loads(capsys.readouterr().out)
-    assert set(t) == set(TABLE3["K"])
+    assert list(t) == list(JOINTS)
     assert cli.main(["gains", "--table3"]) == 0
     assert "link2" in capsys.readouterr().out
 

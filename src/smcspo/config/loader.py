@@ -6,47 +6,40 @@ The pipeline, in order:
 2. refuse unknown keys, naming the key and the keys allowed there;
 3. merge the file over its preset (:func:`merge_preset`);
 4. apply dotted-key overrides (:func:`apply_overrides`);
-5. load and check ``operator.replay_csv`` (:func:`load_replay_csv`);
+5. load and check ``operator.replay_csv`` (:func:`smcspo.config.replay.load_replay_csv`);
 6. validate with the pydantic schema, turning every refusal into
-   :class:`smcspo.errors.ScenarioError` (file, dotted key, what is allowed).
+   :class:`smcspo.errors.ScenarioError` (file, dotted key, what is allowed;
+   :mod:`smcspo.config.messages`).
 """
 
 from __future__ import annotations
 
 import copy
-import difflib
 import tomllib
-import types
-import typing
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import pandas as pd
 from pydantic import BaseModel, ValidationError
 
-from smcspo.config.presets import PRESETS, preset as _preset
-from smcspo.config.schema import (
-    JOINTS,
-    OBSERVER_DESIGN_KEYS,
-    ObserverConfig,
-    OBSERVER_FORMS,
-    Replay,
-    Scenario,
-    _per_joint,
-    _Section,
+from smcspo.config.control import OBSERVER_DESIGN_KEYS, OBSERVER_FORMS, ObserverConfig
+from smcspo.config.keys import (
     allowed_keys,
+    check_keys,
+    format_key,
+    is_per_joint,
+    nested_model,
+    unknown_key_message,
 )
+from smcspo.config.messages import OVERRIDE_FILE, from_override, from_validation_error
+from smcspo.config.presets import PRESETS, preset as _preset
+from smcspo.config.replay import load_replay_csv
+from smcspo.config.scenario import Scenario
 from smcspo.errors import ScenarioError
-
-OVERRIDE_FILE = "<override>"
+from smcspo.paper import JOINTS
 
 BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 """Folder of the built-in scenarios (``src/smcspo/scenarios``)."""
-
-REPLAY_TIME_COLUMN = "t"
-REPLAY_ANGLE_PREFIX = "theta_m_deg."
 
 # ------------------------------------------------------------------------- public
 
@@ -145,9 +138,9 @@ def validate_raw(user: Mapping[str, Any], file: str = "<dict>",
     try:
         return Scenario.model_validate(data, context={"file": file})
     except ValidationError as exc:
-        raise _from_validation_error(exc, file, override_keys, data) from None
+        raise from_validation_error(exc, file, override_keys, data) from None
     except ScenarioError as exc:
-        if _from_override(exc.key, override_keys):
+        if from_override(exc.key, override_keys):
             raise ScenarioError(OVERRIDE_FILE, exc.key, exc.message) from None
         raise
 
@@ -219,7 +212,7 @@ def _set_path(node: Any, path: list[str | int], value: Any,
         raise ScenarioError(OVERRIDE_FILE, here, "expected a key name here, not an index")
     allowed = allowed_keys(model)  # type: ignore[arg-type]
     if seg not in allowed:
-        raise ScenarioError(OVERRIDE_FILE, here, _unknown_key_message(seg, allowed))
+        raise ScenarioError(OVERRIDE_FILE, here, unknown_key_message(seg, allowed))
     if not isinstance(node, dict):
         raise ScenarioError(OVERRIDE_FILE, here, f"{format_key(path[:start])} is not a table")
     if model is ObserverConfig and seg in OBSERVER_DESIGN_KEYS:
@@ -232,9 +225,9 @@ def _set_path(node: Any, path: list[str | int], value: Any,
         node[seg] = value
         return
     field = model.model_fields[seg]
-    sub, is_seq = _nested_model(field.annotation)
+    sub, is_seq = nested_model(field.annotation)
     if sub is None:
-        if len(rest) == 1 and isinstance(rest[0], int) and _is_per_joint(field):
+        if len(rest) == 1 and isinstance(rest[0], int) and is_per_joint(field):
             j = rest[0]
             if not 0 <= j < len(JOINTS):
                 raise ScenarioError(OVERRIDE_FILE, format_key(path),
@@ -266,251 +259,3 @@ def _set_path(node: Any, path: list[str | int], value: Any,
         items[idx] = value
         return
     _set_path(items[idx], path, value, sub, start + 2)
-
-
-# ----------------------------------------------------------------- replay CSV
-
-
-def load_replay_csv(csv_path: Any, base_dir: str | Path | None, file: str) -> Replay:
-    """Read and check a recorded master trajectory (``operator.replay_csv``).
-
-    The CSV has a column ``t`` (s, finite, >= 0, strictly increasing) and one or
-    more columns ``theta_m_deg.<joint>`` (deg, finite).
-    """
-    key = "operator.replay_csv"
-    if not isinstance(csv_path, str) or not csv_path:
-        raise ScenarioError(file, key, f"must be a path (string), got {csv_path!r}")
-    path = Path(csv_path)
-    if not path.is_absolute():
-        path = Path(base_dir if base_dir is not None else Path.cwd()) / path
-    if not path.is_file():
-        raise ScenarioError(file, key, f"CSV file not found: {path} (paths are relative to "
-                                       "the scenario file's folder)")
-    try:
-        df = pd.read_csv(path)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError,
-            OSError, ValueError) as exc:
-        raise ScenarioError(file, key, f"{path}: cannot read the CSV: {exc}") from None
-
-    allowed = [REPLAY_TIME_COLUMN] + [REPLAY_ANGLE_PREFIX + j for j in JOINTS]
-    cols = [str(c) for c in df.columns]
-    for c in cols:
-        if c not in allowed:
-            raise ScenarioError(file, key, f"{path}: unknown column {c!r}; allowed columns: "
-                                           + ", ".join(allowed))
-    if REPLAY_TIME_COLUMN not in cols:
-        raise ScenarioError(file, key, f"{path}: missing the time column 't' (s)")
-    joints = [c for c in cols if c != REPLAY_TIME_COLUMN]
-    if not joints:
-        raise ScenarioError(file, key, f"{path}: no angle column; give one or more of "
-                                       + ", ".join(allowed[1:]))
-    if len(df) == 0:
-        raise ScenarioError(file, key, f"{path}: no data rows")
-
-    arrays: dict[str, np.ndarray] = {}
-    for c in cols:
-        num = pd.to_numeric(df[c], errors="coerce").to_numpy(dtype=float)
-        bad = np.flatnonzero(~np.isfinite(num))
-        if bad.size:
-            r = int(bad[0])
-            raise ScenarioError(file, key, f"{path}: column {c!r}, row {r + 1}: "
-                                           f"{df[c].iloc[r]!r} is not a finite number")
-        arrays[c] = num
-    t = arrays[REPLAY_TIME_COLUMN]
-    if t[0] < 0:
-        raise ScenarioError(file, key, f"{path}: column 't', row 1: times must be >= 0")
-    steps = np.flatnonzero(np.diff(t) <= 0)
-    if steps.size:
-        r = int(steps[0]) + 1
-        raise ScenarioError(file, key, f"{path}: column 't', row {r + 1}: times must be "
-                                       f"strictly increasing ({t[r]:g} follows {t[r - 1]:g})")
-    return Replay(
-        file=str(path),
-        t=tuple(float(x) for x in t),
-        theta_m_deg={c.removeprefix(REPLAY_ANGLE_PREFIX): tuple(float(x) for x in arrays[c])
-                     for c in joints},
-    )
-
-
-# ----------------------------------------------------------------------- errors
-
-
-def format_key(path: typing.Sequence[str | int]) -> str:
-    """``["operator", "moves", 0, "angles_deg"]`` -> ``"operator.moves[0].angles_deg"``."""
-    out = ""
-    for seg in path:
-        if isinstance(seg, int):
-            out += f"[{seg}]"
-        else:
-            out += ("." if out else "") + str(seg)
-    return out
-
-
-def check_keys(model: type[BaseModel], data: Any, file: str,
-               path: tuple[str | int, ...] = ()) -> None:
-    """Refuse keys the schema does not have, naming the keys allowed there."""
-    if not isinstance(data, Mapping):
-        return
-    allowed = allowed_keys(model)  # type: ignore[arg-type]
-    for key, value in data.items():
-        if key not in allowed:
-            raise ScenarioError(file, format_key(path + (key,)),
-                                _unknown_key_message(str(key), allowed))
-        sub, is_seq = _nested_model(model.model_fields[key].annotation)
-        if sub is None:
-            continue
-        if is_seq:
-            if isinstance(value, list):
-                for i, item in enumerate(value):
-                    check_keys(sub, item, file, path + (key, i))
-        else:
-            check_keys(sub, value, file, path + (key,))
-
-
-def _unknown_key_message(key: str, allowed: list[str]) -> str:
-    close = difflib.get_close_matches(key, allowed, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return f"unknown key{hint}; allowed keys here: {', '.join(allowed)}"
-
-
-def _nested_model(annotation: Any) -> tuple[type[BaseModel] | None, bool]:
-    """(model, is_sequence) for a field holding a section or a list of sections."""
-    ann = _unwrap(annotation)
-    origin = typing.get_origin(ann)
-    if origin is tuple:
-        args = typing.get_args(ann)
-        if len(args) == 2 and args[1] is Ellipsis:
-            inner = _unwrap(args[0])
-            if isinstance(inner, type) and issubclass(inner, _Section):
-                return inner, True
-        return None, False
-    if isinstance(ann, type) and issubclass(ann, _Section):
-        return ann, False
-    return None, False
-
-
-def _unwrap(ann: Any) -> Any:
-    while True:
-        origin = typing.get_origin(ann)
-        if origin is typing.Annotated:
-            ann = typing.get_args(ann)[0]
-        elif origin in (typing.Union, types.UnionType):
-            args = [a for a in typing.get_args(ann) if a is not type(None)]
-            if len(args) != 1:
-                return ann
-            ann = args[0]
-        else:
-            return ann
-
-
-def _is_per_joint(field: Any) -> bool:
-    """Whether a pydantic field takes one number or a list of 3 (per joint)."""
-    if any(getattr(m, "func", None) is _per_joint for m in field.metadata):
-        return True
-    ann = field.annotation
-    while True:
-        origin = typing.get_origin(ann)
-        if origin is typing.Annotated:
-            if any(getattr(m, "func", None) is _per_joint for m in typing.get_args(ann)[1:]):
-                return True
-            ann = typing.get_args(ann)[0]
-        elif origin in (typing.Union, types.UnionType):
-            args = [a for a in typing.get_args(ann) if a is not type(None)]
-            if len(args) != 1:
-                return False
-            ann = args[0]
-        else:
-            return False
-
-
-def _from_override(key: str, override_keys: list[str]) -> bool:
-    return any(key == k or key.startswith(k + ".") or key.startswith(k + "[")
-               for k in override_keys)
-
-
-_MESSAGES = {
-    "greater_than": "must be > {gt}",
-    "greater_than_equal": "must be >= {ge}",
-    "less_than": "must be < {lt}",
-    "less_than_equal": "must be <= {le}",
-    "finite_number": "must be a finite number (nan and inf are not allowed)",
-    "missing": "required key is missing",
-    "too_short": "must have at least {min_length} entr{ies}",
-    "string_too_short": "must not be empty",
-    "literal_error": "allowed: {expected}",
-    "tuple_type": "must be a list",
-    "model_type": "must be a table",
-    "model_attributes_type": "must be a table",
-    "dict_type": "must be a table",
-}
-
-
-def _from_validation_error(exc: ValidationError, file: str, override_keys: list[str],
-                           data: Mapping[str, Any]) -> ScenarioError:
-    """The first pydantic error as a ScenarioError (file, dotted key, allowed values).
-
-    ``data`` is the dict that was validated: an error inside a per-joint value
-    the file wrote as one number is reported at that key, without an index.
-    """
-    errors = exc.errors(include_url=False)
-    err = errors[0]
-    loc = list(err["loc"])
-    broadcast = (len(loc) >= 2 and isinstance(loc[-1], int) and _field_is_per_joint(loc[:-1])
-                 and not isinstance(_lookup(data, loc[:-1]), (list, tuple)))
-    if broadcast:
-        loc = loc[:-1]
-        errors = [e for e in errors if list(e["loc"][: len(loc)]) != loc] + [err]
-    key = format_key(loc)
-    ctx = dict(err.get("ctx") or {})
-    etype = err["type"]
-    if etype == "too_short" and isinstance(err.get("input"), str):
-        etype = "string_too_short"
-    if etype == "literal_error":
-        # Pydantic writes "'a', 'b' or 'c'"; say it as a list.
-        ctx["expected"] = ctx.get("expected", "").replace(" or ", ", ")
-    if etype == "too_short":
-        ctx["ies"] = "y" if ctx.get("min_length") == 1 else "ies"
-    template = _MESSAGES.get(etype)
-    if template is not None:
-        try:
-            message = template.format(**ctx)
-        except (KeyError, IndexError):
-            message = err["msg"]
-    else:
-        message = err["msg"]
-    if etype not in ("missing",) and "input" in err and not isinstance(err["input"], (dict, list)):
-        value = err["input"]
-        if etype not in ("number_type", "int_type", "string_type", "per_joint_type",
-                         "per_cylinder_type", "list_type"):
-            message += f", got {value!r}"
-    if loc and isinstance(loc[-1], int) and len(loc) >= 2 and isinstance(loc[-2], str):
-        j = loc[-1]
-        if 0 <= j < len(JOINTS) and _field_is_per_joint(loc[:-1]):
-            message = f"joint {JOINTS[j]}: {message}"
-    if len(errors) > 1:
-        message += f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})"
-    if _from_override(key, override_keys):
-        file = OVERRIDE_FILE
-    return ScenarioError(file, key, message)
-
-
-def _lookup(data: Any, loc: list[Any]) -> Any:
-    for seg in loc:
-        try:
-            data = data[seg]
-        except (KeyError, IndexError, TypeError):
-            return None
-    return data
-
-
-def _field_is_per_joint(loc: list[Any]) -> bool:
-    model: Any = Scenario
-    field = None
-    for seg in loc:
-        if isinstance(seg, int):
-            continue
-        if model is None or seg not in getattr(model, "model_fields", {}):
-            return False
-        field = model.model_fields[seg]
-        model, _ = _nested_model(field.annotation)
-    return field is not None and model is None and _is_per_joint(field)

@@ -1,0 +1,183 @@
+"""Sections of the controllers: the master's impedance (eq. 40-41), the SPO of each device
+(eq. 9-13, 31-33) and the slave's controller, SMCSPO (eq. 19-27) or the baseline PID.
+
+Gains the paper states in degrees (``k1``, ``k2``, ``K``, ``boundary``, ``eps0_deg``) are
+written in degrees; they are converted when the scenario is compiled.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, ClassVar, Literal, NamedTuple, Optional
+
+from pydantic import model_validator
+
+from smcspo.config.fields import Joint3, NonNegJoint3, PosJoint3, Section
+
+ObserverMode = Literal["lambda_d", "tau_hw", "explicit"]
+
+#: Design keys of each observer form (eq. 31-33); ``eps0_deg`` belongs to all.
+OBSERVER_FORMS: dict[str, tuple[str, ...]] = {
+    "lambda_d": ("lambda_d",),
+    "tau_hw": ("tau_hw_s",),
+    "explicit": ("k1", "k2", "alpha3"),
+}
+OBSERVER_DESIGN_KEYS: tuple[str, ...] = tuple(k for ks in OBSERVER_FORMS.values() for k in ks)
+
+
+class ImpedanceConfig(Section):
+    """Master target impedance (eq. 40-41): J_d th'' + B_d th' + K_d (th - ref) = ..."""
+
+    inertia: PosJoint3
+    """J_d, kg m^2."""
+    damping: NonNegJoint3
+    """B_d, N m s/rad."""
+    stiffness: NonNegJoint3
+    """K_d, N m/rad."""
+    force_scale: NonNegJoint3
+    """k_f, reflected force scale (1 in the paper)."""
+    reference_deg: Joint3 = (0.0, 0.0, 0.0)
+
+
+class ObserverGains(NamedTuple):
+    """SPO gains of one device, per joint (eq. 9-13); angles in degrees."""
+
+    k1: tuple[float, float, float]
+    """deg/s."""
+    k2: tuple[float, float, float]
+    """deg/s^2."""
+    alpha3: tuple[float, float, float]
+    """1/s (square root of a bandwidth)."""
+    eps0_deg: tuple[float, float, float]
+
+
+def design_observer_gains(lambda_d: float, eps0: float) -> tuple[float, float, float]:
+    """Pole placement of eq. 31-32 (:func:`smcspo.gains.design_gains`): ``(k1, k2, alpha3)``
+    with ``k1`` [deg/s] and ``k2`` [deg/s^2] in the unit of ``eps0`` [deg]."""
+    from smcspo.gains import design_gains
+
+    g = design_gains(lambda_d=lambda_d, eps0_deg=eps0)
+    return g.k1, g.k2, g.alpha3
+
+
+class ObserverConfig(Section):
+    """SPO of one device, in one of three forms (eq. 31-33).
+
+    In a file, exactly one of: ``lambda_d``; ``tau_hw_s`` (``lambda_d =
+    1/(15 tau_hw_s)``, eq. 33); or explicit ``k1``, ``k2``, ``alpha3``. After
+    validation ``mode`` says which form was given and ``k1``, ``k2``,
+    ``alpha3`` always hold the gains in use (computed by eq. 32 for the first
+    two forms); ``lambda_d`` holds the design bandwidth (``None`` for explicit
+    gains) and ``tau_hw_s`` the given time constant (or ``None``).
+    """
+
+    internal_keys: ClassVar[frozenset[str]] = frozenset({"mode"})
+
+    mode: Optional[ObserverMode] = None
+    lambda_d: Optional[PosJoint3] = None
+    """Design bandwidth, 1/s."""
+    tau_hw_s: Optional[PosJoint3] = None
+    """Hardware time constant, s."""
+    k1: Optional[PosJoint3] = None
+    """deg/s."""
+    k2: Optional[PosJoint3] = None
+    """deg/s^2."""
+    alpha3: Optional[PosJoint3] = None
+    eps0_deg: PosJoint3
+    """SPO boundary layer, deg (> 0)."""
+
+    def gains(self) -> ObserverGains:
+        """The gains in use, whatever form the file gave."""
+        return ObserverGains(self.k1, self.k2, self.alpha3, self.eps0_deg)  # type: ignore[arg-type]
+
+
+class ObserversConfig(Section):
+    slave: ObserverConfig
+    master: ObserverConfig
+
+
+def resolve_observer(ob: ObserverConfig, key: str, fail: Callable[[str, str], Any]) -> None:
+    """Check that the observer section ``ob`` (at dotted ``key``) gives exactly one form, and
+    fill its gains in use (eq. 32-33); ``fail(key, message)`` raises the refusal.
+
+    The section is frozen, so the derived fields are written once, here, during the
+    validation of the scenario that holds it. A section that already has a ``mode`` was
+    resolved before (a copy of a validated scenario) and is left as it is.
+    """
+    if ob.mode is not None:
+        return
+    given = [k for k in OBSERVER_DESIGN_KEYS if getattr(ob, k) is not None]
+    forms = [m for m, ks in OBSERVER_FORMS.items() if any(k in given for k in ks)]
+    allowed = ("give exactly one of: lambda_d (with eps0_deg); tau_hw_s (with eps0_deg); "
+               "k1, k2 and alpha3 (with eps0_deg)")
+    if not forms:
+        fail(key, f"no observer gains given; {allowed}")
+    if len(forms) > 1:
+        fail(key, f"mixes observer forms ({', '.join(given)}); {allowed}")
+    mode = forms[0]
+    if mode == "explicit":
+        missing = [k for k in OBSERVER_FORMS["explicit"] if getattr(ob, k) is None]
+        if missing:
+            fail(f"{key}.{missing[0]}",
+                 f"explicit gains need k1, k2 and alpha3; missing: {', '.join(missing)}")
+        lam = None
+    else:
+        if mode == "tau_hw":
+            from smcspo.gains import lambda_from_tau_hw  # eq. 33, defined once
+            lam = tuple(lambda_from_tau_hw(tau) for tau in ob.tau_hw_s)
+        else:
+            lam = ob.lambda_d
+        designed = [design_observer_gains(l, e) for l, e in zip(lam, ob.eps0_deg)]
+        ob.__dict__["k1"] = tuple(g[0] for g in designed)
+        ob.__dict__["k2"] = tuple(g[1] for g in designed)
+        ob.__dict__["alpha3"] = tuple(g[2] for g in designed)
+    ob.__dict__["lambda_d"] = lam
+    ob.__dict__["mode"] = mode
+
+
+class PidConfig(Section):
+    """Baseline PID slave controller (the paper's Fig. 10 comparison).
+
+    Either ``bandwidth`` (1/s: gains placing the three closed-loop poles of the model
+    plant ``J s^2 + B s`` at ``-bandwidth``, ``kp = 3 l^2 J``, ``ki = l^3 J``,
+    ``kd = max(0, 3 l J - B)``) or explicit ``kp`` [N m/rad], ``ki`` [N m/(rad s)],
+    ``kd`` [N m s/rad]. The derivative acts on the filtered error (first order,
+    ``derivative_filter_s``); the integral term is clamped to ``integral_limit_Nm`` and
+    frozen while the actuator saturates (anti-windup).
+    """
+
+    bandwidth: Optional[PosJoint3] = None
+    kp: Optional[NonNegJoint3] = None
+    ki: Optional[NonNegJoint3] = None
+    kd: Optional[NonNegJoint3] = None
+    derivative_filter_s: PosJoint3 = (0.005, 0.005, 0.005)
+    integral_limit_Nm: PosJoint3 = (2.0e4, 2.0e4, 2.0e4)
+
+    @model_validator(mode="after")
+    def _one_form(self) -> "PidConfig":
+        explicit = [k for k in ("kp", "ki", "kd") if getattr(self, k) is not None]
+        if self.bandwidth is not None and explicit:
+            raise ValueError("give either bandwidth or explicit kp, ki, kd, not both")
+        if self.bandwidth is None and len(explicit) != 3:
+            raise ValueError("give bandwidth, or all of kp, ki, kd")
+        return self
+
+
+class ControllerConfig(Section):
+    """Slave controller: sliding mode with SPO (eq. 19-27; ``kind = "smcspo"``, the
+    default) or the baseline PID (``kind = "pid"`` with a ``[controller.pid]`` section)."""
+
+    kind: Literal["smcspo", "pid"] = "smcspo"
+    pid: Optional[PidConfig] = None
+
+    c: PosJoint3
+    """Sliding surface slope, 1/s."""
+    K: PosJoint3
+    """Robust gain, deg/s^2."""
+    boundary: PosJoint3
+    """Controller boundary layer e, deg/s (> 0)."""
+
+    @model_validator(mode="after")
+    def _pid_needs_section(self) -> "ControllerConfig":
+        if self.kind == "pid" and self.pid is None:
+            raise ValueError('kind = "pid" needs a [controller.pid] section (bandwidth, or kp, ki, kd)')
+        return self

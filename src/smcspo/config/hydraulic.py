@@ -1,0 +1,176 @@
+"""Sections of the hydraulic slave (``slave.model = "hydraulic"``, eq. 2-4 and Appendix A):
+valves, cylinders, linkages, links, supply, base drive, and the interface between the
+controllers' ``u_s`` and the valve volts and motor torque.
+
+Defaults come from the physics module (:mod:`smcspo.hydraulic_params`), where each value's
+source and reasoning is written; here they are converted to the file's units (bar, l/min,
+degrees, rpm). Per-cylinder fields take one number (both cylinders) or
+``[link2, end_effector]``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal, Optional
+
+from pydantic import Field
+
+from smcspo import hydraulic_params as _hp
+from smcspo.config.fields import Bool, Cyl2, NonNeg, NonNegCyl2, Num, Pos, PosCyl2, Section
+
+_V = _hp.ValveParams()
+_C = _hp.CylinderParams()
+_G = _hp.LinkageParams()
+_S = _hp.SupplyParams()
+_B = _hp.BaseParams()
+_L2 = _hp.HydraulicSlaveParams().link2
+_EE = _hp.HydraulicSlaveParams().end_effector
+_BAR = _hp.BAR
+_LPM = _hp.LPM
+
+
+class ValveConfig(Section):
+    """Servo valves, Moog D633-313A class, one per cylinder (A1-A2)."""
+
+    rated_flow_lpm: PosCyl2 = (_V.q_rated / _LPM,) * 2
+    """Flow per land pair at full opening and ``rated_drop_bar`` per land, l/min."""
+    rated_drop_bar: PosCyl2 = (_V.dp_rated / _BAR,) * 2
+    """Pressure drop per metering land at which ``rated_flow_lpm`` is rated, bar."""
+    sqrt_width_bar: PosCyl2 = (_V.dp0 / _BAR,) * 2
+    """Width of the square-root regularisation near zero drop, bar."""
+    leakage_m3_per_s_Pa: PosCyl2 = (_L2.valve.c_leak, _EE.valve.c_leak)
+    """Laminar leakage conductance per land, m^3/(s Pa); sets the identified damping."""
+    natural_frequency_hz: PosCyl2 = (_V.f_n,) * 2
+    """Spool natural frequency, Hz."""
+    damping_ratio: PosCyl2 = (_V.zeta,) * 2
+    """Spool damping ratio."""
+    null_offset: Cyl2 = (_V.xv_bias,) * 2
+    """Spool null offset, fraction of full opening (-1 to 1)."""
+    command_limit_V: PosCyl2 = (_V.u_max,) * 2
+    """Valve command saturation, V (full opening at this command)."""
+
+
+class CylinderConfig(Section):
+    """Differential cylinders (Table 1) and their chambers (A7-A8)."""
+
+    piston_diameter_m: PosCyl2 = (_C.d_piston,) * 2
+    rod_diameter_m: PosCyl2 = (_C.d_rod,) * 2
+    stroke_m: PosCyl2 = (_C.stroke,) * 2
+    dead_volume_m3: PosCyl2 = (_C.V0,) * 2
+    """Hose and port volume per chamber, m^3."""
+    bulk_modulus_Pa: PosCyl2 = (_C.beta,) * 2
+    bulk_modulus_min_fraction: PosCyl2 = (_C.beta_min_frac,) * 2
+    """Bulk modulus at the cavitation floor, fraction of bulk_modulus_Pa."""
+    cavitation_bar: PosCyl2 = (_C.p_cav / _BAR,) * 2
+    """Cavitation floor, bar absolute."""
+    air_release_bar: PosCyl2 = (_C.p_air / _BAR,) * 2
+    """Pressure band above the floor over which the bulk modulus recovers, bar."""
+    cavitation_conductance_m3_per_s_Pa: PosCyl2 = (_C.k_cav,) * 2
+    piston_mass_kg: NonNegCyl2 = (_C.M_p,) * 2
+    viscous_friction_Ns_per_m: NonNegCyl2 = (_C.B_p,) * 2
+    coulomb_friction_N: NonNegCyl2 = (_C.F_c,) * 2
+    coulomb_width_m_per_s: PosCyl2 = (_C.v_c,) * 2
+    stop_stiffness_N_per_m: PosCyl2 = (_C.k_stop,) * 2
+    stop_damping_Ns_per_m: NonNegCyl2 = (_C.c_stop,) * 2
+    bypass_conductance_m3_per_s_Pa: NonNegCyl2 = (_C.c_bypass,) * 2
+    """Laminar cross-port leakage A -> B through the piston, m^3/(s Pa) (0: none)."""
+
+
+class LinkageConfig(Section):
+    """Triangle mounts ``L(th) = sqrt(a^2 + b^2 - 2 a b cos(th + phi0))`` (not in the
+    paper; see docs/hydraulic-model.md)."""
+
+    a_m: PosCyl2 = (_G.a,) * 2
+    b_m: PosCyl2 = (_G.b,) * 2
+    phi0_deg: Cyl2 = (math.degrees(_G.phi0),) * 2
+    retracted_length_m: PosCyl2 = (_G.L0,) * 2
+    """Pin-to-pin length with the piston fully retracted, m."""
+
+
+class LinksConfig(Section):
+    """The links the cylinders move (eq. 3-4): inertia about the joint without the
+    piston, and the mass and length that set gravity (``M L g cos th`` for link2, eq. 3;
+    ``0.5 M L g sin th`` for the end effector, eq. 4)."""
+
+    inertia: PosCyl2 = (_L2.link.J_link, _EE.link.J_link)
+    """kg m^2."""
+    mass_kg: NonNegCyl2 = (_L2.link.M, _EE.link.M)
+    length_m: NonNegCyl2 = (_L2.link.L, _EE.link.L)
+
+
+class SupplyConfig(Section):
+    """Pump, relief valve and tank (Table 1; pressures bar absolute)."""
+
+    pump_flow_lpm: Pos = _S.q_pump / _LPM
+    pump_max_bar: Pos = _S.p_pump_max / _BAR
+    pump_cutoff_bar: Pos = _S.dp_pump_cut / _BAR
+    """Band above pump_max_bar over which the pump flow falls to 0, bar."""
+    relief_bar: Pos = _S.p_relief / _BAR
+    """Relief cracking pressure, bar (Table 1 prints 20; 200 taken, see the docs)."""
+    relief_override_bar: Pos = _S.dp_override / _BAR
+    """Rise above cracking at which the relief passes the whole pump flow, bar."""
+    relief_width_bar: Pos = _S.dp_relief / _BAR
+    compliance_m3_per_Pa: Pos = _S.c_supply
+    tank_bar: Pos = _S.p_tank / _BAR
+
+
+class BaseDriveConfig(Section):
+    """Base: AC servo motor and gear (1 kW class; not in the paper)."""
+
+    gear_ratio: Pos = _B.n_gear
+    gear_efficiency: Annotated[Num, Field(gt=0, le=1)] = _B.eta_gear
+    rotor_inertia: NonNeg = _B.J_rotor
+    """kg m^2, motor side."""
+    load_inertia: Pos = _B.J_load
+    """kg m^2, joint side."""
+    motor_damping: NonNeg = _B.B_motor
+    """N m s/rad, motor side."""
+    output_damping: NonNeg = _B.B_out
+    """N m s/rad, joint side (stands for the drive's speed loop)."""
+    coulomb_Nm: NonNeg = _B.T_c_out
+    coulomb_width_rad_per_s: Pos = _B.om_c
+    torque_limit_Nm: Pos = _B.T_motor_max
+    """Motor peak torque, N m, motor side."""
+    rated_speed_rpm: Pos = _B.w_motor_knee * 60.0 / (2.0 * math.pi)
+    max_speed_rpm: Pos = _B.w_motor_max * 60.0 / (2.0 * math.pi)
+
+
+class InterfaceConfig(Section):
+    """Between the controllers and the physical slave.
+
+    ``u_s`` (the controllers' output, N m of eq. 48) becomes the valve command
+    ``valve_V = u_s / K_u * r_mid / r(y_s) + null_V`` (the arm factor only with
+    ``arm_compensation``) and the base motor torque ``u_s / (eta n)``.
+    ``K_u`` [N m/V] is computed from the linearised valve at mid-stroke unless
+    ``valve_gain_Nm_per_V`` gives it; ``null_V`` is the amplifier's null adjustment that
+    holds the unloaded piston (``null_adjust = false``: 0 V).
+    ``gravity_compensation``: the controllers' model includes the link gravity
+    (``tau_g`` of eq. 3-4 from ``[hydraulic.links]``), so that the reaction-torque
+    estimate excludes it (eq. 34-37); ``false`` leaves gravity to the perturbation.
+    """
+
+    gravity_compensation: Bool = True
+    null_adjust: Bool = True
+    arm_compensation: Bool = False
+    """Scale the valve command by ``r(mid-stroke) / r(y_s)`` (the linkage's moment arm at
+    the measured angle), so that ``u_s`` is the same torque over the whole stroke."""
+    valve_gain_Nm_per_V: Optional[PosCyl2] = None
+    command: Literal["linear", "bridge"] = "bridge"
+    """How ``u_s`` becomes valve volts: ``"bridge"`` (default), the inverse of the
+    valve-cylinder bridge in steady flow at the measured angle and the slave SPO's rate
+    estimate, so that the joint delivers eq. 48's ``u_s - D_s th'`` in N m wherever the
+    linkage and the chamber pressures put it; or ``"linear"``, ``u_s / K_u + null_V``
+    (exact only at mid-stroke with the valve centred: the reaction-torque estimate is then
+    off by the arm ratio and the orifice's pressure factor, docs/hydraulic-model.md)."""
+
+
+class HydraulicConfig(Section):
+    """The physical slave (``slave.model = "hydraulic"``); every sub-section defaults."""
+
+    valve: ValveConfig = ValveConfig()
+    cylinder: CylinderConfig = CylinderConfig()
+    linkage: LinkageConfig = LinkageConfig()
+    links: LinksConfig = LinksConfig()
+    supply: SupplyConfig = SupplyConfig()
+    base: BaseDriveConfig = BaseDriveConfig()
+    interface: InterfaceConfig = InterfaceConfig()

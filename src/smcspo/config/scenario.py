@@ -1,0 +1,200 @@
+"""The scenario: one simulation's configuration, and the checks that span its sections.
+
+Checks that involve more than one field (joint ranges, observer forms, waypoints,
+duplicates, the cylinders against the joint range) are made once, in :class:`Scenario`,
+so that each refusal can name its full dotted key. They raise
+:class:`smcspo.errors.ScenarioError` directly; the file name comes from the validation
+context (``{"file": ...}``) given by the loader.
+
+Units: angles in degrees where the key ends in ``_deg`` (and the observer and controller
+gains ``k1``, ``k2``, ``K``, ``boundary``, ``eps0_deg``, which the paper states in
+degrees); everything else SI, with radians inside stiffness and damping. Conversion to the
+internal unit system happens when the scenario is compiled into numeric parameters, not
+here.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, ClassVar, Literal, Optional
+
+from pydantic import Field, ValidationInfo, model_validator
+
+from smcspo.config.control import ControllerConfig, ImpedanceConfig, ObserversConfig, resolve_observer
+from smcspo.config.fields import Int, Num, Section, Str
+from smcspo.config.hydraulic import HydraulicConfig
+from smcspo.config.world import (
+    Disturbance,
+    EnvironmentConfig,
+    MasterConfig,
+    MismatchConfig,
+    OperatorConfig,
+    SensorsConfig,
+    SlaveConfig,
+)
+from smcspo.errors import ScenarioError
+from smcspo.paper import CYLINDER_JOINTS, JOINTS
+
+
+class Scenario(Section):
+    """A validated scenario: one simulation's configuration, immutable.
+
+    ``raw`` is the merged raw dict (preset + file + overrides) that was
+    validated, ready to be written beside the results; ``source_file`` the file
+    it came from.
+    """
+
+    internal_keys: ClassVar[frozenset[str]] = frozenset({"source_file", "raw"})
+
+    name: Annotated[Str, Field(min_length=1)]
+    description: Str = ""
+    preset: Str = "paper"
+    duration_s: Annotated[Num, Field(gt=0, le=1e5)]
+    control_rate_hz: Annotated[Num, Field(gt=0, le=1e6)] = 1000.0
+    plant_substeps: Annotated[Int, Field(ge=1, le=1000)] = 10
+    plant_integrator: Literal["adaptive", "rk4"] = "adaptive"
+    """Hydraulic slave: ``adaptive`` (error-controlled Dormand-Prince 5(4) steps to
+    ``plant_tolerance``) or ``rk4`` (``plant_substeps`` fixed steps, constant cost per
+    period). The identified slave always steps exactly, by RK4 substeps in contact."""
+    plant_tolerance: Annotated[Num, Field(ge=1e-12, le=1e-2)] = 1e-7
+    """Local error per adaptive step, relative to each state's scale plus its size."""
+    seed: Annotated[Int, Field(ge=0)] = 0
+
+    master: MasterConfig
+    slave: SlaveConfig
+    mismatch: MismatchConfig = MismatchConfig()
+    impedance: ImpedanceConfig
+    observer: ObserversConfig
+    controller: ControllerConfig
+    sensors: SensorsConfig = SensorsConfig()
+    operator: OperatorConfig
+    environment: EnvironmentConfig = EnvironmentConfig()
+    disturbances: tuple[Disturbance, ...] = ()
+    hydraulic: Optional[HydraulicConfig] = None
+    """Physical slave parameters; filled with defaults when ``slave.model = "hydraulic"``."""
+
+    source_file: str = "<unknown>"
+    raw: dict[str, Any] = Field(default_factory=dict, repr=False)
+
+    def to_dict(self, *, include_raw: bool = False) -> dict[str, Any]:
+        """The validated scenario as plain JSON-able data (tuples become lists)."""
+        exclude = set() if include_raw else {"raw"}
+        if self.hydraulic is None:
+            exclude.add("hydraulic")
+        return self.model_dump(mode="json", exclude=exclude or None)
+
+    @property
+    def dt_s(self) -> float:
+        """Control period, s."""
+        return 1.0 / self.control_rate_hz
+
+    @model_validator(mode="after")
+    def _check(self, info: ValidationInfo) -> "Scenario":
+        file = (info.context or {}).get("file", self.source_file)
+
+        def fail(key: str, message: str) -> None:
+            raise ScenarioError(file, key, message)
+
+        lo, hi = self.slave.min_deg, self.slave.max_deg
+        for j, name in enumerate(JOINTS):
+            if not lo[j] < hi[j]:
+                fail(f"slave.max_deg[{j}]",
+                     f"joint {name}: max_deg ({hi[j]:g}) must be > min_deg ({lo[j]:g})")
+
+        def in_range(key: str, j: int, angle: float) -> None:
+            if not lo[j] <= angle <= hi[j]:
+                fail(key, f"{angle:g} deg is outside the {JOINTS[j]} joint range "
+                          f"[{lo[j]:g}, {hi[j]:g}] deg (slave.min_deg, slave.max_deg)")
+
+        for side in ("slave", "master"):
+            resolve_observer(getattr(self.observer, side), f"observer.{side}", fail)
+
+        seen: dict[str, int] = {}
+        for i, mv in enumerate(self.operator.moves):
+            key = f"operator.moves[{i}]"
+            j = JOINTS.index(mv.joint)
+            if mv.joint in seen:
+                fail(f"{key}.joint", f"joint {mv.joint!r} already has a move "
+                                     f"(operator.moves[{seen[mv.joint]}]); at most one move per joint")
+            seen[mv.joint] = i
+            if len(mv.angles_deg) != len(mv.times_s):
+                fail(f"{key}.angles_deg", f"must have as many entries as times_s "
+                                          f"({len(mv.times_s)}), got {len(mv.angles_deg)}")
+            for k, t in enumerate(mv.times_s):
+                if t < 0:
+                    fail(f"{key}.times_s[{k}]", f"must be >= 0, got {t:g}")
+                if k and not t > mv.times_s[k - 1]:
+                    fail(f"{key}.times_s[{k}]", f"times must be strictly increasing; "
+                                                f"{t:g} follows {mv.times_s[k - 1]:g}")
+            for k, a in enumerate(mv.angles_deg):
+                in_range(f"{key}.angles_deg[{k}]", j, a)
+
+        rp = self.operator.replay
+        if self.operator.replay_csv is not None and rp is None:
+            fail("operator.replay_csv", "the CSV was not loaded (use load_scenario/loads_scenario)")
+        if rp is not None:
+            for name, series in rp.theta_m_deg.items():
+                j = JOINTS.index(name)
+                if name in seen:
+                    fail("operator.replay_csv",
+                         f"joint {name!r} is both in operator.moves[{seen[name]}] and in "
+                         f"{rp.file}; give each joint one source")
+                for k, a in enumerate(series):
+                    if not lo[j] <= a <= hi[j]:
+                        fail("operator.replay_csv",
+                             f"{rp.file}: column theta_m_deg.{name}, row {k + 1}: {a:g} deg is "
+                             f"outside the joint range [{lo[j]:g}, {hi[j]:g}] deg")
+
+        for i, ob in enumerate(self.environment.obstacles):
+            in_range(f"environment.obstacles[{i}].position_deg", JOINTS.index(ob.joint),
+                     ob.position_deg)
+
+        for i, d in enumerate(self.disturbances):
+            key = f"disturbances[{i}]"
+            if d.kind == "sine" and d.frequency_hz is None:
+                fail(f"{key}.frequency_hz", "required for kind = 'sine' (must be > 0, Hz)")
+            if d.kind == "step":
+                for extra in ("frequency_hz", "phase_deg"):
+                    if extra in d.model_fields_set:
+                        fail(f"{key}.{extra}", "only allowed for kind = 'sine'; "
+                                               "remove it for kind = 'step'")
+            if d.end_s is not None and not d.end_s > d.start_s:
+                fail(f"{key}.end_s", f"must be > start_s ({d.start_s:g}), got {d.end_s:g}")
+        self._check_hydraulic(fail)
+        return self
+
+    def _check_hydraulic(self, fail: Any) -> None:
+        """The ``[hydraulic]`` sections belong to ``slave.model = "hydraulic"``: default
+        them there, refuse them elsewhere, and check the cylinders fit the joint range."""
+        if self.slave.model != "hydraulic":
+            if self.hydraulic is not None:
+                fail("hydraulic", 'the [hydraulic] sections need slave.model = "hydraulic" '
+                                  f"(slave.model is {self.slave.model!r})")
+            return
+        if self.hydraulic is None:
+            self.__dict__["hydraulic"] = HydraulicConfig()
+        h = self.hydraulic
+        assert h is not None
+        for key in ("slave_inertia", "slave_damping"):
+            if getattr(self.mismatch, key) != (1.0, 1.0, 1.0):
+                fail(f"mismatch.{key}", 'must be 1 with slave.model = "hydraulic": the '
+                                        "physical model is the true plant (set its "
+                                        "[hydraulic.*] parameters instead)")
+        c, g = h.cylinder, h.linkage
+        for k, name in enumerate(CYLINDER_JOINTS):
+            if not c.rod_diameter_m[k] < c.piston_diameter_m[k]:
+                fail(f"hydraulic.cylinder.rod_diameter_m[{k}]",
+                     f"joint {name}: must be < piston_diameter_m ({c.piston_diameter_m[k]:g} m)")
+            j = JOINTS.index(name)
+            a, b, phi0, L0 = g.a_m[k], g.b_m[k], math.radians(g.phi0_deg[k]), g.retracted_length_m[k]
+            for end, th_deg in (("min_deg", self.slave.min_deg[j]), ("max_deg", self.slave.max_deg[j])):
+                th = math.radians(th_deg)
+                if not 0.0 < th + phi0 < math.pi:
+                    fail(f"hydraulic.linkage.phi0_deg[{k}]",
+                         f"joint {name}: at slave.{end} = {th_deg:g} deg the moment arm "
+                         "vanishes or reverses (need 0 < th + phi0 < 180 deg)")
+                x = math.sqrt(a * a + b * b - 2 * a * b * math.cos(th + phi0)) - L0
+                if not 0.0 <= x <= c.stroke_m[k]:
+                    fail(f"hydraulic.linkage.retracted_length_m[{k}]",
+                         f"joint {name}: at slave.{end} = {th_deg:g} deg the piston is at "
+                         f"{1e3 * x:.1f} mm, outside the stroke [0, {1e3 * c.stroke_m[k]:g}] mm")

@@ -1,0 +1,134 @@
+"""Sections of the simulated world: the two devices (eq. 38-39, 48, Table 2), how far the
+true plants differ from the controllers' model, the joint sensors, the operator's hand,
+the obstacles and the injected disturbances.
+
+The hydraulic slave's own sections are in :mod:`smcspo.config.hydraulic`.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar, Literal, Optional
+
+from smcspo.config.fields import (
+    JointName,
+    Joint3,
+    NonNeg,
+    NonNegJoint3,
+    Num,
+    NumList,
+    Pos,
+    PosJoint3,
+    Section,
+    Str,
+)
+
+SlaveModelName = Literal["identified", "hydraulic"]
+"""Slave plant models a scenario may ask for: ``"identified"`` (eq. 48, the default, fast)
+or ``"hydraulic"`` (eq. 2-4 and Appendix A, with the ``[hydraulic.*]`` sections)."""
+
+
+class MasterConfig(Section):
+    """Master device, identified model (eq. 38, Table 2)."""
+
+    inertia: PosJoint3
+    """J_m, kg m^2."""
+    damping: NonNegJoint3
+    """B_m, N m s/rad."""
+    torque_limit_Nm: PosJoint3
+    """Saturation of the master motor torque u_m, N m."""
+
+
+class SlaveConfig(Section):
+    """Slave device (eq. 39, 48, Table 2) and its joint range."""
+
+    model: SlaveModelName = "identified"
+    inertia: PosJoint3
+    """J_s, kg m^2 (model value used by the controller and observer)."""
+    damping: NonNegJoint3
+    """B_s, N m s/rad."""
+    torque_limit_Nm: PosJoint3
+    """Saturation of the slave input u_s, N m."""
+    min_deg: Joint3
+    max_deg: Joint3
+
+
+class MismatchConfig(Section):
+    """Ratios true/model of the plant parameters (1 = the model is exact)."""
+
+    slave_inertia: PosJoint3 = (1.0, 1.0, 1.0)
+    slave_damping: PosJoint3 = (1.0, 1.0, 1.0)
+    master_inertia: PosJoint3 = (1.0, 1.0, 1.0)
+    master_damping: PosJoint3 = (1.0, 1.0, 1.0)
+
+
+class SensorsConfig(Section):
+    """Joint angle sensors of both devices."""
+
+    noise_std_deg: NonNegJoint3 = (0.0, 0.0, 0.0)
+    resolution_deg: NonNegJoint3 = (0.0, 0.0, 0.0)
+    """Quantisation step; 0 means no quantisation."""
+
+
+class Move(Section):
+    """Waypoints of the operator's hand on one joint (piecewise between them)."""
+
+    joint: JointName
+    times_s: NumList
+    angles_deg: NumList
+
+
+class Replay(Section):
+    """Recorded master trajectory the operator replays (from ``replay_csv``).
+
+    ``theta_m_deg`` maps joint names to angle samples at the times ``t``.
+    """
+
+    file: str
+    t: tuple[float, ...]
+    theta_m_deg: dict[str, tuple[float, ...]]
+
+
+class OperatorConfig(Section):
+    """The operator's hand: a spring-damper pulling the master to its target."""
+
+    internal_keys: ClassVar[frozenset[str]] = frozenset({"replay"})
+
+    stiffness: NonNegJoint3
+    """N m/rad."""
+    damping: NonNegJoint3
+    """N m s/rad."""
+    replay_csv: Optional[Str] = None
+    """Path relative to the scenario file's folder."""
+    moves: tuple[Move, ...] = ()
+    replay: Optional[Replay] = None
+
+
+class Obstacle(Section):
+    """A one-sided spring-damper wall on one slave joint."""
+
+    joint: JointName
+    position_deg: Num
+    side: Literal["above", "below"]
+    """``above``: contact when the slave angle exceeds position_deg; ``below``: under it."""
+    stiffness: Pos
+    """N m/rad."""
+    damping: NonNeg = 0.0
+    """N m s/rad."""
+
+
+class EnvironmentConfig(Section):
+    obstacles: tuple[Obstacle, ...] = ()
+
+
+class Disturbance(Section):
+    """External torque injected on a slave joint, between start_s and end_s."""
+
+    joint: JointName
+    kind: Literal["step", "sine"]
+    amplitude_Nm: Num
+    frequency_hz: Optional[Pos] = None
+    """Required for sine, refused for step."""
+    start_s: NonNeg = 0.0
+    end_s: Optional[Num] = None
+    phase_deg: Num = 0.0
+    """Sine only."""

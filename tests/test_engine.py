@@ -9,8 +9,7 @@ import smcspo
 from smcspo.sim.compile import compile_scenario
 from smcspo.sim.params import N_LOG, X_OM_M, X_TH_M
 from smcspo.sim.world import exact_step_matrices, integrate_world, world_inputs
-
-DEG = math.pi / 180
+from smcspo.units import DEG
 
 EE_MOVE = """
 name = "ee"

@@ -13,8 +13,7 @@ from smcspo.blocks.hydraulics import hydraulic_slave_rest_state
 from smcspo.experiments.hydraulic import hydraulic_overrides
 from smcspo.identify import excite
 from smcspo.sim.compile import compile_scenario
-
-DEG = math.pi / 180.0
+from smcspo.units import DEG
 
 HOLD = """
 name = "hold"

@@ -24,6 +24,8 @@ N_JOINTS = len(JOINTS)
 CYLINDER_JOINTS: tuple[str, str] = ("link2", "end_effector")
 #: The order of the rows of Tables 2-4 as printed.
 PAPER_ROW_ORDER: tuple[str, str, str] = ("end_effector", "link2", "base")
+#: Joint ranges (Section 4) [deg]: base 0-360, 2nd link and end effector 0-90.
+JOINT_RANGES_DEG: tuple[tuple[float, float], ...] = ((0.0, 360.0), (0.0, 90.0), (0.0, 90.0))
 
 Joint3 = tuple[float, float, float]
 
@@ -98,6 +100,11 @@ class DesignParameters:
     boundary: float
     K: Joint3
     alpha3: Joint3
+
+    @property
+    def lambda_d(self) -> float:
+        """The design bandwidth of ``k1`` and ``k2``, ``k2/k1`` (eq. 32) [1/s]: 13."""
+        return self.k2 / self.k1
 
 
 TABLE3 = DesignParameters(

@@ -5,8 +5,9 @@ units; a file's sections override it key by key (see
 :func:`smcspo.config.loader.merge_preset`). This module is the one place the
 default values live.
 
-Arrays are ``[base, link2, end_effector]``. The paper's Tables 2 and 3 list
-rows in the order end effector, 2nd link, base, so they appear reversed here.
+Arrays are ``[base, link2, end_effector]``. The paper's values (Table 2, Table 3,
+the joint ranges) are read from :mod:`smcspo.paper`; what the paper does not give
+is chosen here, with its reason.
 
 References
 ----------
@@ -20,6 +21,8 @@ from __future__ import annotations
 import copy
 from typing import Any
 
+from smcspo.paper import JOINT_RANGES_DEG, TABLE2, TABLE3
+
 PAPER: dict[str, Any] = {
     "duration_s": 30.0,
     "control_rate_hz": 1000.0,
@@ -29,19 +32,19 @@ PAPER: dict[str, Any] = {
     "seed": 0,
     "master": {
         # Table 2, master: J_m (kg m^2), B_m (N m s/rad).
-        "inertia": [0.74, 1.5, 1.35135],
-        "damping": [3.99, 3.99, 3.99],
+        "inertia": list(TABLE2.J_m),
+        "damping": list(TABLE2.B_m),
         "torque_limit_Nm": 200.0,
     },
     "slave": {
         "model": "identified",
         # Table 2, slave: J_s (kg m^2), B_s (N m s/rad).
-        "inertia": [355.91, 59.52, 303.26],
-        "damping": [2214.0, 5241.66, 17355.5],
+        "inertia": list(TABLE2.J_s),
+        "damping": list(TABLE2.B_s),
         "torque_limit_Nm": 50000.0,
-        # Section 4 joint ranges: base 0-360 deg, 2nd link and end effector 0-90 deg.
-        "min_deg": [0.0, 0.0, 0.0],
-        "max_deg": [360.0, 90.0, 90.0],
+        # Section 4 joint ranges.
+        "min_deg": [lo for lo, _ in JOINT_RANGES_DEG],
+        "max_deg": [hi for _, hi in JOINT_RANGES_DEG],
     },
     "mismatch": {
         "slave_inertia": 1.0,
@@ -59,17 +62,18 @@ PAPER: dict[str, Any] = {
         "reference_deg": 0.0,
     },
     "observer": {
-        # Table 3: k1 = 39, k2 = 507 (lambda_d = 13), eps0 = 1 deg,
-        # alpha3 = 4.08 (end effector), 10 (2nd link), 2.58 (base).
-        "slave": {"k1": 39.0, "k2": 507.0, "alpha3": [2.58, 10.0, 4.08], "eps0_deg": 1.0},
-        # The paper gives no master SPO gains; use the same bandwidth, pole placement.
-        "master": {"lambda_d": 13.0, "eps0_deg": 1.0},
+        # Table 3: k1, k2 (lambda_d = 13), eps0 and alpha3 per joint.
+        "slave": {"k1": TABLE3.k1, "k2": TABLE3.k2, "alpha3": list(TABLE3.alpha3),
+                  "eps0_deg": TABLE3.eps0_deg},
+        # The paper gives no master SPO gains; use the same bandwidth, pole placement
+        # (smcspo.paper.DEPARTURES, "Table 3").
+        "master": {"lambda_d": TABLE3.lambda_d, "eps0_deg": TABLE3.eps0_deg},
     },
     "controller": {
-        # Table 3: c = 13, K = 25 (end effector), 250 (2nd link), 8 (base), e = 1.
-        "c": 13.0,
-        "K": [8.0, 250.0, 25.0],
-        "boundary": 1.0,
+        # Table 3: c, K per joint, the controller's boundary layer e.
+        "c": TABLE3.c,
+        "K": list(TABLE3.K),
+        "boundary": TABLE3.boundary,
     },
     "sensors": {"noise_std_deg": 0.0, "resolution_deg": 0.0},
     "operator": {"stiffness": 200.0, "damping": 20.0},

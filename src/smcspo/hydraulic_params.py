@@ -13,8 +13,8 @@ that the cavitation floor is a small positive number; the tank is at 1 bar.
 
 Where the paper is silent (linkage, masses, valve size, leakage, friction) the
 defaults are chosen so that the linearised joint model at mid-stroke equals the
-identified model of Table 2 (eq. 48): see :func:`linearised_joint` and
-``docs/hydraulic-model.md``.
+identified model of Table 2 (eq. 48), read from :mod:`smcspo.paper`: see
+:func:`calibrated_joint`, :func:`linearised_joint` and ``docs/hydraulic-model.md``.
 
 References
 ----------
@@ -25,22 +25,22 @@ Paper: /work/shared/seed/000_423b61e9652ac007.txt, Section 2 (eq. 2-4), Section 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from smcspo.blocks.linkage import cylinder_length, joint_angle_at_length, moment_arm
+from smcspo.blocks.linkage import joint_angle_at_length, moment_arm
+from smcspo.paper import JOINTS, TABLE1, TABLE2
 
 G = 9.81  # gravity [m/s^2]
 LPM = 1.0e-3 / 60.0  # one litre per minute [m^3/s]
 BAR = 1.0e5  # [Pa]
 
-#: Table 2 identified slave model, ``[base, link2, end_effector]`` (eq. 48).
-TABLE2_J_S = (355.91, 59.52, 303.26)  # [kg m^2]
-TABLE2_D_S = (2214.0, 5241.66, 17355.5)  # [N m s/rad]
+#: Table 2 identified slave model, ``[base, link2, end_effector]`` (eq. 48), the target
+#: of the calibration.
+TABLE2_J_S = TABLE2.J_s  # [kg m^2]
+TABLE2_D_S = TABLE2.B_s  # [N m s/rad]
 
-#: Joint index of each cylinder record in ``[base, link2, end_effector]``.
-CYL_JOINT = (1, 2)
 N_CYL = 2
 
 CYL_PARAMS = np.dtype([
@@ -110,9 +110,9 @@ class ValveParams:
     """Moog D633-313A class direct-drive proportional valve (Table 1)."""
 
     #: 20 l/min per land pair at 35 bar/land: one of the D633 series' nominal flows
-    #: (5/10/20/40 l/min); 20 l/min matches the pump of Table 1. The flow code of
+    #: (5/10/20/40 l/min), the one that matches the pump of Table 1. The flow code of
     #: "-313A" was not verified.
-    q_rated: float = 20.0 * LPM  # [m^3/s]
+    q_rated: float = TABLE1.pump_flow_max_lpm * LPM  # [m^3/s]
     dp_rated: float = 35.0 * BAR  # [Pa], D633 rating is per land (70 bar valve drop)
     #: sqrt_reg error vs sqrt is < 0.1 % above 20 bar of drop and the orifice
     #: conductance stays finite at zero drop, so explicit integrators stay stable.
@@ -124,9 +124,9 @@ class ValveParams:
     #: null offset (spool bias), normalised; 0 = ideal null.
     xv_bias: float = 0.0  # [-]
     u_max: float = 10.0  # [V], +/-10 V command input
-    #: laminar leakage conductance per land [m^3/(s Pa)]. Not in the paper; chosen
-    #: per joint so that the linearised damping (A13) equals Table 2 (see
-    #: ``linearised_joint``). Null P->T leakage is c_leak * dp.
+    #: laminar leakage conductance per land [m^3/(s Pa)]. Not in the paper; the default
+    #: joints choose it so that the linearised damping (A13) equals Table 2
+    #: (:func:`calibrated_joint`). Null P->T leakage is c_leak * dp.
     c_leak: float = 1.0e-12
 
 
@@ -134,9 +134,9 @@ class ValveParams:
 class CylinderParams:
     """Differential cylinder of Table 1 and its chamber model (A7-A8)."""
 
-    d_piston: float = 0.040  # [m], Table 1
-    d_rod: float = 0.022  # [m], Table 1
-    stroke: float = 0.20  # [m], Table 1
+    d_piston: float = TABLE1.piston_diameter_m  # [m]
+    d_rod: float = TABLE1.rod_diameter_m  # [m]
+    stroke: float = TABLE1.stroke_m  # [m]
     #: valve-to-cylinder hose and port volume per chamber (about 1 m of 8 mm bore)
     V0: float = 5.0e-5  # [m^3]
     #: effective bulk modulus: mineral oil 1.4-1.8 GPa, lowered for hoses and air
@@ -154,8 +154,8 @@ class CylinderParams:
     k_stop: float = 5.0e7  # [N/m]
     c_stop: float = 2.0e5  # [N s/m]
     #: laminar cross-port leakage A -> B through the piston (a bypass/damping orifice),
-    #: [m^3/(s Pa)]. 0 here; the default joints set it so that the linearised damping
-    #: matches Table 2 in the identified unit (see ``_default_link2``).
+    #: [m^3/(s Pa)]. 0 by default: the default joints meet Table 2's damping through the
+    #: valve's leakage instead (:func:`calibrated_joint`).
     c_bypass: float = 0.0
 
     @property
@@ -189,7 +189,8 @@ class LinkParams:
     """Rigid link driven by one joint (eq. 3-4).
 
     ``J_link`` is the inertia about the joint of everything the joint moves except
-    the cylinder's piston and rod; set so that the linearised J equals Table 2.
+    the cylinder's piston and rod; the default joints set it so that the linearised J
+    equals Table 2 (:func:`calibrated_joint`).
     ``M`` and ``L`` only set the gravity torque (masses are not in the paper).
     """
 
@@ -223,13 +224,13 @@ class CylinderJointParams:
 class SupplyParams:
     """Pump, relief valve, supply compliance and tank (Table 1)."""
 
-    q_pump: float = 20.0 * LPM  # [m^3/s], Table 1 Q_max
-    p_pump_max: float = 210.0 * BAR  # [Pa], Table 1 P_max
+    q_pump: float = TABLE1.pump_flow_max_lpm * LPM  # [m^3/s]
+    p_pump_max: float = TABLE1.pump_pressure_max_bar * BAR  # [Pa]
     dp_pump_cut: float = 5.0 * BAR  # [Pa]
-    #: Table 1 prints 20 bar. Taken as 20 MPa = 200 bar: a relief set just under the
-    #: 210 bar pump maximum is the usual arrangement, and 20 bar (2.5 kN stall force)
-    #: could not lift links whose identified inertias are hundreds of kg m^2. Set
-    #: 20 bar here to reproduce the table literally.
+    #: Table 1 prints 20 bar. Taken as 20 MPa = 200 bar (``smcspo.paper.DEPARTURES``,
+    #: "Table 1"): a relief set just under the 210 bar pump maximum is the usual
+    #: arrangement, and 20 bar (2.5 kN stall force) could not lift links whose identified
+    #: inertias are hundreds of kg m^2. Set 20 bar here to reproduce the table literally.
     p_relief: float = 200.0 * BAR  # [Pa]
     #: the whole pump flow passes at 5 bar override
     dp_override: float = 5.0 * BAR  # [Pa]
@@ -239,19 +240,24 @@ class SupplyParams:
     p_tank: float = 1.0 * BAR  # [Pa abs]
 
 
+#: The base drive's gear ratio [-], rotor inertia [kg m^2] and motor bearing friction
+#: [N m s/rad]: a 1 kW class AC servo; the load side is calibrated against them.
+_N_GEAR, _J_ROTOR, _B_MOTOR = 100.0, 1.6e-4, 1.0e-3
+
+
 @dataclass(frozen=True)
 class BaseParams:
     """Base joint: AC servo motor and gear (1 kW class servo; not in the paper)."""
 
-    n_gear: float = 100.0  # [-]
+    n_gear: float = _N_GEAR  # [-]
     eta_gear: float = 0.9  # [-], planetary/harmonic reducer class
-    J_rotor: float = 1.6e-4  # [kg m^2], 1 kW AC servo rotor class
-    #: base load inertia, set so that J_load + n^2 J_rotor = Table 2 J_s (355.91)
-    J_load: float = 355.91 - 100.0**2 * 1.6e-4  # [kg m^2]
-    B_motor: float = 1.0e-3  # [N m s/rad], motor bearings
-    #: output viscous friction, set so that B_out + n^2 B_motor = Table 2 D_s (2214);
+    J_rotor: float = _J_ROTOR  # [kg m^2], 1 kW AC servo rotor class
+    #: base load inertia, set so that J_load + n^2 J_rotor = Table 2's J_s
+    J_load: float = TABLE2.J_s[0] - _N_GEAR**2 * _J_ROTOR  # [kg m^2]
+    B_motor: float = _B_MOTOR  # [N m s/rad], motor bearings
+    #: output viscous friction, set so that B_out + n^2 B_motor = Table 2's D_s;
     #: far above a bare gearbox's, so the identified D must include the drive's loop
-    B_out: float = 2214.0 - 100.0**2 * 1.0e-3  # [N m s/rad]
+    B_out: float = TABLE2.B_s[0] - _N_GEAR**2 * _B_MOTOR  # [N m s/rad]
     T_c_out: float = 20.0  # [N m]
     om_c: float = 0.01  # [rad/s]
     T_motor_max: float = 9.5  # [N m], peak torque of a 1 kW (3.18 N m rated) servo
@@ -259,20 +265,42 @@ class BaseParams:
     w_motor_max: float = 5000.0 * 2.0 * math.pi / 60.0  # [rad/s], max 5000 rpm
 
 
+def _significant(x: float, digits: int) -> float:
+    """``x`` rounded to ``digits`` significant digits."""
+    return float(f"{x:.{digits}g}")
+
+
+def calibrated_joint(joint: str, link: LinkParams) -> CylinderJointParams:
+    """A cylinder joint with the default valve, cylinder and linkage, and the link inertia
+    and valve leakage that make its linearised model at mid-stroke (:func:`linearised_joint`)
+    Table 2's ``J_s``, ``D_s`` (eq. 48):
+
+        J_link = J_s - M_p r^2
+        c_leak = (A1^2 + A2^2) / (2 (D_s / r^2 - B_p))
+
+    the second from A13 for unequal areas without bypass, ``D = r^2 (B_p + (A1^2 +
+    A2^2)/(2 c_leak))``, with ``r`` the moment arm at mid-stroke (:func:`mid_stroke_angle`).
+    ``link.J_link`` is replaced. ``r`` is taken to 5 significant digits (10 um) and
+    ``c_leak`` to 4, the precision of the defaults that the stored reference runs
+    (``tests/reference``) were made with; the linearised J and D are then Table 2's
+    within 4e-8 and 1.1e-4 relative, the rest left to :func:`identified_unit`.
+    """
+    j = JOINTS.index(joint)
+    jp = CylinderJointParams(link=link)
+    g, c = jp.linkage, jp.cylinder
+    r = _significant(moment_arm(g.a, g.b, g.phi0, mid_stroke_angle(jp)), 5)
+    c_leak = _significant((c.A1**2 + c.A2**2) / (2.0 * (TABLE2.B_s[j] / r**2 - c.B_p)), 4)
+    return replace(jp, link=replace(link, J_link=TABLE2.J_s[j] - c.M_p * r**2),
+                   valve=replace(jp.valve, c_leak=c_leak))
+
+
 def _default_link2() -> CylinderJointParams:
-    # c_leak from A13 with Table 2's D = 5241.66 (see linearised_joint)
-    return CylinderJointParams(
-        link=LinkParams(J_link=59.52 - 3.0 * 0.11971**2, M=40.0, L=0.5, gravity="cos"),
-        valve=ValveParams(c_leak=3.226e-12),
-    )
+    return calibrated_joint("link2", LinkParams(J_link=0.0, M=40.0, L=0.5, gravity="cos"))
 
 
 def _default_end_effector() -> CylinderJointParams:
-    return CylinderJointParams(
-        link=LinkParams(J_link=303.26 - 3.0 * 0.11971**2, M=30.0, L=0.8,
-                        gravity="half_sin"),
-        valve=ValveParams(c_leak=9.707e-13),
-    )
+    return calibrated_joint("end_effector",
+                            LinkParams(J_link=0.0, M=30.0, L=0.8, gravity="half_sin"))
 
 
 @dataclass(frozen=True)
@@ -401,20 +429,6 @@ def identified_unit(p: HydraulicSlaveParams, joint: str, D_s: float) -> float:
     if joint == "base":
         return 1.0
     return D_s / linearised_joint(p, joint)[1]
-
-
-def hydraulic_stiffness(p: HydraulicSlaveParams, joint: str) -> float:
-    """Oil-column stiffness reflected to the joint at mid-stroke,
-    ``r^2 beta (A1^2/V1 + A2^2/V2)`` [N m/rad]; with J it gives the hydraulic natural
-    frequency that A12 neglects."""
-    jp: CylinderJointParams = getattr(p, joint)
-    g, c = jp.linkage, jp.cylinder
-    th = mid_stroke_angle(jp)
-    r = moment_arm(g.a, g.b, g.phi0, th)
-    x = cylinder_length(g.a, g.b, g.phi0, th) - g.L0
-    V1 = c.V0 + c.A1 * x
-    V2 = c.V0 + c.A2 * (c.stroke - x)
-    return r * r * c.beta * (c.A1**2 / V1 + c.A2**2 / V2)
 
 
 # ------------------------------------------------------------ controller interface

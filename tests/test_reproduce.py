@@ -11,6 +11,7 @@ change of the kernels or scenarios, regenerate them with
 
 from __future__ import annotations
 
+import base64
 import csv
 import json
 import math
@@ -22,11 +23,18 @@ import numpy as np
 import pytest
 
 import smcspo
+from smcspo import paper
+from smcspo.analysis.plots import LABELS
 from smcspo.analysis.summary import normalise_master, normalise_slave
 from smcspo.errors import ScenarioError
-from smcspo.experiments import reproduce as rep
+from smcspo.experiments import metrics, plan, report
+from smcspo.experiments.probe import probe_loop
+from smcspo.experiments.reproduce import reproduce
+from smcspo.sim.params import LOG_SIGNALS
+from smcspo.units import DEG
 
 REFERENCE = Path(__file__).parent / "reference" / "paper_experiments.json"
+README = Path(__file__).parent.parent / "README.md"
 
 #: Regression tolerances: (relative, absolute) per metric. Runs are deterministic for a
 #: seed, so these only absorb floating-point and compiler noise: errors get 3 % or
@@ -44,11 +52,11 @@ TOLERANCES = {
     "contact_s": (0.0, 0.010),
 }
 
-PAPER_SCENARIOS = [e.scenario for e in rep.EXPERIMENTS]
+PAPER_SCENARIOS = [e.scenario for e in plan.EXPERIMENTS]
 #: Scenario -> the joints it is about.
-JOINTS_OF = {e.scenario: (list(rep.PAPER_TABLE4) if e.joint == "all" else [e.joint])
-             for e in rep.EXPERIMENTS}
-PID_SCENARIOS = [rep.SCENARIO[k] for k in rep.FREE_MOTION.values()]
+JOINTS_OF = {e.scenario: (list(paper.TABLE4) if e.joint == "all" else [e.joint])
+             for e in plan.EXPERIMENTS}
+PID_SCENARIOS = [plan.SCENARIO[k] for k in plan.FREE_MOTION.values()]
 
 
 def _key_numbers(name: str, overrides: dict | None = None) -> dict:
@@ -65,7 +73,7 @@ def regenerate(path: Path = REFERENCE) -> None:
                 "absolute) in '_tolerances', copied from TOLERANCES in tests/test_reproduce.py.",
         "_tolerances": {k: list(v) for k, v in TOLERANCES.items()},
         "experiments": {name: _key_numbers(name) for name in PAPER_SCENARIOS},
-        "pid": {name: _key_numbers(name, rep.PID_OVERRIDES) for name in PID_SCENARIOS},
+        "pid": {name: _key_numbers(name, plan.PID_OVERRIDES) for name in PID_SCENARIOS},
     }
     path.write_text(json.dumps(data, indent=2) + "\n")
 
@@ -100,7 +108,7 @@ def test_paper_scenario_loads_and_runs(name):
 
 
 def test_pid_counterpart_runs_with_same_motion_and_plant():
-    sc = smcspo.load_scenario("paper/end-effector", overrides={"duration_s": 3.0, **rep.PID_OVERRIDES})
+    sc = smcspo.load_scenario("paper/end-effector", overrides={"duration_s": 3.0, **plan.PID_OVERRIDES})
     base = smcspo.load_scenario("paper/end-effector", overrides={"duration_s": 3.0})
     assert sc.controller.kind == "pid"
     assert sc.operator == base.operator and sc.mismatch == base.mismatch and sc.sensors == base.sensors
@@ -120,7 +128,7 @@ def test_regression_against_reference(name):
 @pytest.mark.parametrize("name", PID_SCENARIOS)
 def test_pid_regression_against_reference(name):
     ref = json.loads(REFERENCE.read_text())["pid"][name]
-    _check(smcspo.simulate(name, overrides=rep.PID_OVERRIDES).summary(), ref, name)
+    _check(smcspo.simulate(name, overrides=plan.PID_OVERRIDES).summary(), ref, name)
 
 
 # ---------------------------------------------------------------- contact
@@ -130,7 +138,7 @@ def _fake_contact(tau: list[float], dt: float = 0.001, theta_deg: list[float] | 
     """A stand-in for a Result with a given tau_e (and slave angle) per period."""
     tau = np.asarray(tau, float)
     th = np.full(tau.shape, 1.0) if theta_deg is None else np.asarray(theta_deg, float)
-    sig = {"tau_e": tau, "theta_s": th * rep.DEG}
+    sig = {"tau_e": tau, "theta_s": th * DEG}
     sc = SimpleNamespace(dt_s=dt, environment=SimpleNamespace(obstacles=[
         SimpleNamespace(joint="link2", position_deg=0.0, side="above")]))
     return SimpleNamespace(scenario=sc, signal=lambda name, joint: sig[name])
@@ -141,8 +149,8 @@ def test_contact_episodes_hand_computed():
     # gap 200 ms; touch C: 50 periods at 300 N m. With a 50 ms gap: episodes {A, B}, {C}.
     tau = [0.0] * 5 + [500.0] * 100 + [0.0] * 20 + [2.0] * 3 + [0.0] * 200 + [300.0] * 50 + [0.0] * 5
     r = _fake_contact(tau)
-    assert rep.contact_touches(r, "link2") == [(5, 105), (125, 128), (328, 378)]
-    eps = rep.contact_episodes(r, "link2", gap_s=0.050)
+    assert metrics.contact_touches(r, "link2") == [(5, 105), (125, 128), (328, 378)]
+    eps = metrics.contact_episodes(r, "link2", gap_s=0.050)
     assert [e.touches for e in eps] == [2, 1]
     a, c = eps
     assert math.isclose(a.start_s, 0.005) and math.isclose(a.end_s, 0.128)
@@ -152,12 +160,12 @@ def test_contact_episodes_hand_computed():
     assert a.gap_min_penetration_deg == 1.0  # the slave stayed 1 deg inside the object
     assert c.retouch_s == () and c.gap_min_penetration_deg is None
     # a gap of 20 ms is a new episode when the allowed gap is shorter
-    assert len(rep.contact_episodes(r, "link2", gap_s=0.010)) == 3
+    assert len(metrics.contact_episodes(r, "link2", gap_s=0.010)) == 3
     # a re-touch of 12 ms, or of 2 % of the peak, is not brief
     long = _fake_contact([500.0] * 100 + [0.0] * 20 + [2.0] * 12)
-    assert not rep.contact_episodes(long, "link2")[0].retouches_brief()
+    assert not metrics.contact_episodes(long, "link2")[0].retouches_brief()
     strong = _fake_contact([500.0] * 100 + [0.0] * 20 + [10.0] * 3)
-    assert not rep.contact_episodes(strong, "link2")[0].retouches_brief()
+    assert not metrics.contact_episodes(strong, "link2")[0].retouches_brief()
 
 
 @pytest.mark.parametrize("name, joint", [("paper/end-effector-contact", "end_effector"),
@@ -166,10 +174,10 @@ def test_contact_is_one_episode_per_press(name, joint):
     """Each press makes one contact episode (touches closer than 50 ms), and any re-touch
     within it is brief: at most 10 ms and below 1 % of the peak contact torque."""
     r = smcspo.simulate(name)
-    eps = rep.contact_episodes(r, joint)
+    eps = metrics.contact_episodes(r, joint)
     assert len(eps) == 1
     assert eps[0].retouches_brief(), (eps[0].retouch_s, eps[0].retouch_peak_Nm)
-    assert rep.RETOUCH_MAX_S == 0.010 and rep.RETOUCH_MAX_FRACTION == 0.01
+    assert metrics.RETOUCH_MAX_S == 0.010 and metrics.RETOUCH_MAX_FRACTION == 0.01
     # the true contact torque does not oscillate: its sample-to-sample changes are
     # small against its peak once the contact is made
     te = r.signal("tau_e", joint)
@@ -179,8 +187,8 @@ def test_contact_is_one_episode_per_press(name, joint):
 def test_estimate_is_the_observer_transfer_function_on_the_exact_model():
     """On the exact model the slave's reaction-torque estimate is the true torque through
     the SPO's linear transfer function (spo.py): what is left is under 0.1 % of the peak."""
-    r = smcspo.simulate("paper/end-effector-contact", overrides=rep.EXACT_OVERRIDES)
-    lag = rep.estimate_lag(r, "end_effector")
+    r = smcspo.simulate("paper/end-effector-contact", overrides=plan.EXACT_OVERRIDES)
+    lag = metrics.estimate_lag(r, "end_effector")
     assert lag["rest_pct"] < 0.1
     assert math.isclose(lag["lag_pct"], lag["total_pct"], abs_tol=0.1)
     # tau_lag = (a beta + b)/(alpha3^2 b), a = 39, b = 507, beta = 17355.5/303.26, alpha3 = 4.08
@@ -193,14 +201,14 @@ def test_estimate_is_the_observer_transfer_function_on_the_exact_model():
 
 def test_error_budget_parts_add_up_to_the_error():
     sc = smcspo.load_scenario("paper/base", overrides={"duration_s": 6.0})
-    p = rep.probe_loop(sc)
+    p = probe_loop(sc)
     assert not p.diverged and p.theta_m.shape == (6000, 3)
-    b = rep.error_budget(p, "base", sc)
+    b = metrics.error_budget(p, "base", sc)
     total = b["master_observer_deg"] + b["reference_lag_deg"] + b["slave_tracking_deg"]
     assert math.isclose(abs(total), b["max_error_deg"], rel_tol=1e-9)
     # the probe steps the same kernel as simulate(): the same trajectory
     r = smcspo.simulate(sc)
-    np.testing.assert_array_equal(p.theta_s, r.log[:, rep.LOG_SIGNALS.index("theta_s"), :])
+    np.testing.assert_array_equal(p.theta_s, r.log[:, LOG_SIGNALS.index("theta_s"), :])
 
 
 # ---------------------------------------------------------------- slave model
@@ -208,24 +216,24 @@ def test_error_budget_parts_add_up_to_the_error():
 
 def test_unknown_slave_model_is_refused():
     with pytest.raises(ScenarioError, match="slave"):
-        rep.slave_overrides("no-such-slave")
+        plan.slave_overrides("no-such-slave")
     with pytest.raises(ScenarioError):
-        rep.reproduce("/nonexistent-never-written", slave="no-such-slave", progress=lambda s: None)
+        reproduce("/nonexistent-never-written", slave="no-such-slave", progress=lambda s: None)
 
 
 def test_slave_overrides_reach_every_run(monkeypatch):
     """Every scenario the reproduction loads carries the slave model's overrides."""
     marker = {"slave.torque_limit_Nm": [40000.0, 40000.0, 40000.0]}
-    monkeypatch.setitem(rep.SLAVE_MODELS, "test-slave", marker)
+    monkeypatch.setitem(plan.SLAVE_MODELS, "test-slave", marker)
     seen = []
-    real = rep.load_scenario
+    real = plan.load_scenario
 
     def spy(name, overrides=None):
         seen.append((name, dict(overrides or {})))
         return real(name, overrides={**(overrides or {}), "duration_s": 0.2})
 
-    monkeypatch.setattr(rep, "load_scenario", spy)
-    runs = rep.run_experiments(lambda s: None, slave="test-slave")
+    monkeypatch.setattr(plan, "load_scenario", spy)
+    runs = plan.run_experiments(lambda s: None, slave="test-slave")
     assert len(seen) == len(runs) > 40
     for name, ov in seen:
         assert ov["slave.torque_limit_Nm"] == marker["slave.torque_limit_Nm"], name
@@ -236,15 +244,15 @@ def test_slave_overrides_reach_every_run(monkeypatch):
 
 def test_paper_protocol_peaks():
     """Operator motions reproduce the paper's peaks and times (within 1 deg, 1 s)."""
-    for name, joint, peak, t_peak in (("paper/end-effector", "end_effector", 81, 14.0),
-                                      ("paper/link2", "link2", 60, 13.5),
-                                      ("paper/base", "base", 100, 13.0)):
+    for name, joint in (("paper/end-effector", "end_effector"), ("paper/link2", "link2"),
+                        ("paper/base", "base")):
+        peak, t_peak = paper.TRAJECTORY_PEAKS[joint]
         r = smcspo.simulate(name)
-        th = r.signal("theta_m", joint) / rep.DEG
+        th = r.signal("theta_m", joint) / DEG
         assert abs(th.max() - peak) < 1.0
         assert abs(r.time[np.argmax(th)] - t_peak) < 1.0
     r = smcspo.simulate("paper/combined")
-    for joint, peak in rep.PAPER_COMBINED_MAX.items():
+    for joint, peak in paper.COMBINED_MAX_TRAJECTORY_DEG.items():
         assert abs(r.summary()[joint]["max_abs_theta_m_deg"] - peak) < 1.0
 
 
@@ -284,7 +292,7 @@ def test_normalised_ranges_and_mirror():
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("results")
-    num = rep.reproduce(out, progress=lambda s: None)
+    num = reproduce(out, progress=lambda s: None)
     return out, num
 
 
@@ -302,13 +310,57 @@ def test_table4_csv(results):
 def test_report_names_every_figure_and_they_exist(results):
     out, _ = results
     md = (out / "report.md").read_text()
-    figs = rep.referenced_figures(md)
+    figs = report.referenced_figures(md)
     assert figs == [f"fig{i}.png" for i in range(10, 24)]
     for f in figs:
         assert (out / f).stat().st_size > 1000
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") == len(figs)
     assert 'src="fig' not in page  # self-contained
+    assert page.count("<table>") == md.count("\n|---") and "|---|" not in page
+
+
+def test_report_html_renders_the_markdown_and_embeds_the_figures():
+    png = b"\x89PNG\r\n\x1a\n not really a picture"
+    md = ("# Title\n\nA **verdict**, `code`, *emphasis* and x_d_hat - xhat1_m.\n\n"
+          "| a | b |\n|---|---|\n| 1 | 2 |\n\n![fig10](fig10.png)\n")
+    page = report.report_html(md, {"fig10.png": png})
+    assert page.startswith("<!DOCTYPE html>")
+    for part in ("<h1>Title</h1>", "<strong>verdict</strong>", "<code>code</code>",
+                 "<em>emphasis</em>", "<th>a</th>", "<td>2</td>", 'alt="fig10"'):
+        assert part in page, part
+    assert "x_d_hat - xhat1_m" in page  # underscores inside words are not emphasis
+    assert f'src="data:image/png;base64,{base64.b64encode(png).decode()}"' in page
+    assert report.referenced_figures(md) == ["fig10.png"]
+
+
+def _readme_departures_section() -> str:
+    text = README.read_text()
+    start = text.index("## Where the code departs from the printed paper")
+    end = text.find("\n## ", start + 1)
+    return text[start:end if end >= 0 else None]
+
+
+def test_readme_names_every_departure():
+    """The README cannot import smcspo.paper; its list is written by hand from
+    paper.DEPARTURES, and must name every departure by its equation label."""
+    section = _readme_departures_section()
+    missing = [d.equation for d in paper.DEPARTURES if d.equation not in section]
+    assert not missing, f"README.md's departures section does not name {missing}"
+
+
+def test_report_states_every_departure_with_this_run(results):
+    out, num = results
+    md = (out / "report.md").read_text()
+    assert [d["equation"] for d in num["departures"]] == [d.equation for d in paper.DEPARTURES]
+    for d in paper.DEPARTURES:
+        assert f"- {paper.departure_sentence(d)}" in md, d.equation
+    shown = {d["equation"]: d["in_this_run"] for d in num["departures"] if d["in_this_run"]}
+    assert set(shown) == {"Eq. 9-12", "Eq. 40", "Eq. 42-46", "Table 3"}
+    assert all(text in md for text in shown.values())
+    # the k_f = 1 run of the plan diverges, and the report says when
+    assert num["k_f_one"]["diverged"]
+    assert f"diverges at {num['k_f_one']['time_s']:g} s" in shown["Eq. 40"]
 
 
 def test_summary_json_has_all_numbers(results):
@@ -332,9 +384,9 @@ def test_report_verdicts_follow_the_numbers(results):
     md = (out / "report.md").read_text()
     for target, rows in num["targets"].items():
         for joint, ok in rows.items():
-            assert f"{rep.LABELS[joint]}: {'met' if ok else '**missed**'}" in md
+            assert f"{LABELS[joint]}: {'met' if ok else '**missed**'}" in md
     for p in num["perturbation"]:
-        assert f"{rep.LABELS[p['joint']]}: {p['contact_episodes']} episode(s), " \
+        assert f"{LABELS[p['joint']]}: {p['contact_episodes']} episode(s), " \
                f"{p['contact_touches']} touch(es)" in md
 
 

@@ -199,6 +199,14 @@ class Departure(NamedTuple):
 
 DEPARTURES: tuple[Departure, ...] = (
     Departure(
+        "Eq. 9-12",
+        "the SPO in continuous time",
+        "the observers are advanced by forward Euler on the sample taken at the start of "
+        "each control period, as a real-time controller does",
+        "RK4 with that sample held over the period lags the measurement by v dt/2, which "
+        "eq. 27's (k1/eps0) x2tilde term amplifies beyond K",
+    ),
+    Departure(
         "Eq. 18",
         "(k1/eps0) p in the denominator of the observer's transfer functions",
         "(k2/eps0) p, as the error dynamics of eq. 9-12 give",
@@ -269,14 +277,6 @@ DEPARTURES: tuple[Departure, ...] = (
         "u_s = J_s ubar_s + B_s xhat2_s, without the alpha3 that eq. 8 puts in front of ubar",
         "u_s = J_s alpha3 ubar_s + B_s xhat2_s",
         "eq. 8 defines the new input through alpha3 ubar = f(xhat) + b u",
-    ),
-    Departure(
-        "Eq. 9-12",
-        "the SPO in continuous time",
-        "the observers are advanced by forward Euler on the sample taken at the start of "
-        "each control period, as a real-time controller does",
-        "RK4 with that sample held over the period lags the measurement by v dt/2, which "
-        "eq. 27's (k1/eps0) x2tilde term amplifies beyond K",
     ),
     Departure(
         "Table 1",

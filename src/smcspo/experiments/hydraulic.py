@@ -12,12 +12,13 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-#: Paper scenarios with their Table 4 maximum error [deg] (``None``: not in Table 4;
-#: the values of :data:`smcspo.experiments.reproduce.PAPER_TABLE4`).
+from smcspo.paper import TABLE4
+
+#: Paper scenarios with their Table 4 maximum error [deg] (``None``: not in Table 4).
 PAPER_SCENARIOS: dict[str, tuple[str, float | None]] = {
-    "paper/end-effector": ("end_effector", 0.62),
-    "paper/link2": ("link2", 0.41),
-    "paper/base": ("base", 1.3),
+    "paper/end-effector": ("end_effector", TABLE4["end_effector"].max_error_deg),
+    "paper/link2": ("link2", TABLE4["link2"].max_error_deg),
+    "paper/base": ("base", TABLE4["base"].max_error_deg),
     "paper/end-effector-contact": ("end_effector", None),
     "paper/link2-contact": ("link2", None),
 }

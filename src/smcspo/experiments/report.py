@@ -1,0 +1,464 @@
+"""The reproduction report: ``report.md`` from the numbers of
+:mod:`smcspo.experiments.metrics`, and ``report.html``, the same page self-contained.
+
+Every sentence that states a result is built from the numbers of the run; the rest
+states fixed facts of the method. Figures are referenced as ``figNN.png`` beside the
+Markdown (:mod:`smcspo.experiments.figures`) and embedded in the HTML.
+"""
+
+from __future__ import annotations
+
+import base64
+import re
+from typing import Any, Callable
+
+import numpy as np
+
+from smcspo.analysis.plots import LABELS
+from smcspo.experiments.figures import FIGURES
+from smcspo.experiments.metrics import (
+    CONTACT_GAP_S,
+    CONTACT_TARGET_PCT,
+    RETOUCH_MAX_FRACTION,
+    RETOUCH_MAX_S,
+)
+from smcspo.experiments.plan import CONTACT, FREE_MOTION, PID_BANDWIDTH
+from smcspo.paper import PAPER_ROW_ORDER, TABLE3, TABLE4, Departure, departure_sentence
+
+__all__ = ["departure_text", "referenced_figures", "report_html", "report_markdown"]
+
+#: A Markdown image, ``![alt](file)``.
+_IMAGE = re.compile(r"!\[(.*?)\]\((.*?)\)")
+_STYLE = ("body{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}"
+          "table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #999;"
+          "padding:2px 6px}img{max-width:100%}code{background:#eee}")
+
+
+def _table(rows: list[dict], cols: list[str] | None = None) -> str:
+    cols = cols or list(rows[0])
+    fmt = lambda v: "-" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))  # noqa: E731
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(fmt(r.get(c)) for c in cols) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _poles(ps) -> str:
+    return ", ".join(f"{re_:.3g}" if abs(im) < 1e-9 else f"{re_:.3g} {'+' if im > 0 else '-'} {abs(im):.3g}j"
+                     for re_, im in ps)
+
+
+def _by_joint(items, fmt: Callable[[Any], str]) -> str:
+    """``"end effector a, 2nd link b, base c"`` from ``(joint, item)`` pairs."""
+    return ", ".join(f"{LABELS[j]} {fmt(x)}" for j, x in items)
+
+
+def _range(vals, fmt: str = ".3g", unit: str = "") -> str:
+    vals = [v for v in vals if v is not None]
+    if not vals:
+        return "-"
+    lo, hi = min(vals), max(vals)
+    return f"{lo:{fmt}}{unit}" if f"{lo:{fmt}}" == f"{hi:{fmt}}" else f"{lo:{fmt}}-{hi:{fmt}}{unit}"
+
+
+def _budget_text(num: dict[str, Any]) -> list[str]:
+    bud = [b for b in num["error_budget"] if not b.get("diverged")]
+    sm = [b for b in bud if b["run"] == "smcspo"]
+    ex = [b for b in bud if b["run"] == "smcspo, exact model"]
+    if not sm:
+        return ["The error budget runs diverged; no budget."]
+    shares = [b["channel_share_pct"] for b in sm]
+    channel = [b for b in sm if b["channel_share_pct"] is not None and b["channel_share_pct"] > 50.0]
+    L = ["Each error is split into three parts that add up to it: the master SPO's position "
+         "error x1tilde_m = xhat1_m - theta_m, the reference state's lag x_d - xhat1_m "
+         "(k1 sat(x1tilde_m)/c in steady motion, i.e. k1/(c eps0) times x1tilde_m inside "
+         "the observer's layer) and the slave's tracking error theta_s - x_d; the first two "
+         "are the channel master -> slave, on which the slave controller acts only through "
+         "the reflected force, so it is nearly the same for both controllers. Values at the "
+         "instant of the largest error, and the largest slave tracking error over the run."]
+    if len(channel) == len(sm):
+        L.append(
+            f"At the largest error the channel makes {_range(shares, '.0f')} % of the SMCSPO "
+            "error on every joint"
+            + (" (above 100 %: the slave runs slightly ahead of x_d there)" if max(shares) > 100.5 else "")
+            + ", and the slave's own tracking error stays below "
+            f"{max(b['max_slave_tracking_deg'] for b in sm):.2g} deg over the whole run: the "
+            "master-slave error is set by the master SPO's x1tilde_m and the reference lag "
+            f"it causes (measured {_range([b['reference_lag_per_x1tilde'] for b in sm], '.2f')} "
+            f"times x1tilde_m, predicted {sm[0]['reference_lag_per_x1tilde_predicted']:.3g}), "
+            "not by the slave controller (the only part the robust gain K acts on).")
+    else:
+        slave_side = [LABELS[b["joint"]] for b in sm if b not in channel]
+        L.append(f"The slave's tracking error is the larger part on {', '.join(slave_side)}; "
+                 f"the channel makes {_range(shares, '.0f')} % of the error at the maximum.")
+    corr = [(b["joint"], b["corr_x1tilde_m_dtau_h"]) for b in ex
+            if b.get("corr_x1tilde_m_dtau_h") is not None]
+    if corr:
+        L.append("The master SPO's x1tilde_m follows the rate of change of the operator torque, "
+                 "which that observer must estimate as the master's perturbation "
+                 "(tau_h = J_m psi_m): on the exact model their correlation is "
+                 f"{_by_joint(corr, lambda c: f'{c:.3f}')}.")
+    return [" ".join(L), ""]
+
+
+def _contact_text(num: dict[str, Any]) -> list[str]:
+    pert = num["perturbation"]
+    L = []
+    for p in pert:
+        j = LABELS[p["joint"]]
+        if p["slave_peak_in_contact"]:
+            s = (f"{j}: the slave's largest estimated perturbation ({p['sim_slave_max_Nm']:.4g} N m at "
+                 f"{p['sim_slave_t_s']:.3g} s) is the contact; in free motion it reaches "
+                 f"{p['sim_slave_max_free_motion_Nm']:.4g} N m (the slave's model error).")
+        else:
+            s = (f"{j}: the slave's largest estimated perturbation ({p['sim_slave_max_Nm']:.4g} N m at "
+                 f"{p['sim_slave_t_s']:.3g} s) is in free motion, i.e. the slave's model error, "
+                 f"not the contact (true peak {p['sim_true_tau_e_max_Nm']:.4g} N m).")
+        s += (f" The true contact torque peaks at {p['sim_true_tau_e_t_s']:.3g} s (the paper's "
+              f"perturbation peaks: {p['paper_slave_t_s']:g} s).")
+        if p["master_slave_corr_contact"] is not None:
+            s += (" During contact the master's and slave's J psihat correlate at "
+                  f"{p['master_slave_corr_contact']:.2f}"
+                  + (" (opposite signs, as in the paper)." if p["master_slave_corr_contact"] < 0
+                     else " (the paper reports opposite signs)."))
+        L += [s, ""]
+    # episodes
+    L += ["### Contact episodes", "",
+          f"A contact episode is a run of touches (periods of non-zero true contact torque) "
+          f"each starting less than {CONTACT_GAP_S * 1e3:g} ms after the previous one ended; a "
+          f"re-touch (any touch of an episode but its longest) counts as brief when it lasts at "
+          f"most {RETOUCH_MAX_S * 1e3:g} ms and stays below {100 * RETOUCH_MAX_FRACTION:g} % "
+          "of the episode's peak torque.", ""]
+    for p in pert:
+        j = LABELS[p["joint"]]
+        s = f"- {j}: {p['contact_episodes']} episode(s), {p['contact_touches']} touch(es)"
+        for e in p["episodes"]:
+            s += f"; {e['start_s']:.3f}-{e['end_s']:.3f} s, peak {e['peak_Nm']:.4g} N m"
+            if e["retouch_s"]:
+                s += (f", re-touches of {_range([d * 1e3 for d in e['retouch_s']], '.0f')} ms "
+                      f"and at most {max(e['retouch_peak_Nm']):.3g} N m "
+                      f"({'brief' if e['retouches_brief'] else '**not brief**'})")
+                pen = e["gap_min_penetration_deg"]
+                if pen is not None and pen > 0:
+                    s += (f"; the slave stays at least {pen:.2g} deg inside the object between the "
+                          "touches, so only the spring-damper force max(0, k d + b d') dropped to "
+                          "zero as the slave withdrew, not the contact itself")
+                elif pen is not None:
+                    s += "; the slave leaves the object between the touches"
+        L.append(s + ".")
+    L.append("")
+    # estimate error
+    L += ["### What the reaction-torque estimate error is made of", "",
+          "The SPO is linear inside its layers, psihat = H(p) psi with H = alpha3^2 b / "
+          "(p (p + beta)(p + a) + b p + alpha3^2 b), a = k1/eps0, b = k2/eps0, beta = B_s/J_s; "
+          "for a slowly changing torque H is a delay tau_lag = (a beta + b)/(alpha3^2 b). "
+          "Passing the true tau_e through H gives the estimate an exact model would make "
+          "(*lag part*); tau_e_hat - H tau_e is what the imperfections add. RMS during "
+          "contact, % of the peak contact torque:", "",
+          _table(pert, ["joint", "rms_tau_e_error_contact_pct", "lag_part_pct", "imperfection_part_pct",
+                        "exact_model_rms_tau_e_error_contact_pct", "estimate_lag_s", "alpha3_s",
+                        "beta_s_per_s", "max_abs_estimate_error_Nm"]), ""]
+    for p in pert:
+        j = LABELS[p["joint"]]
+        verdict = "met" if p["target_met"] else "**missed**"
+        lag_dominates = (p["lag_part_pct"] is not None and p["imperfection_part_pct"] is not None
+                         and p["lag_part_pct"] > p["imperfection_part_pct"])
+        s = (f"{j}: {p['rms_tau_e_error_contact_pct']:.3g} % ({verdict}); the observer's lag "
+             f"accounts for {p['lag_part_pct']:.3g} % and the imperfections for "
+             f"{p['imperfection_part_pct']:.3g} %, so the error is "
+             + ("mostly lag" if lag_dominates else "mostly the imperfections") + ".")
+        if not p["target_met"] and lag_dominates:
+            need = CONTACT_TARGET_PCT / p["estimate_lag_s"]
+            s += (f" With alpha3 = {p['alpha3_s']:g} (Table 3) and beta = B_s/J_s = "
+                  f"{p['beta_s_per_s']:.3g} 1/s, tau_lag = {p['estimate_lag_s']:.3g} s; an error of "
+                  "tau_lag times the torque's rate stays within 5 % of the peak only if the "
+                  f"contact torque changes by at most 5 %/tau_lag = {need:.3g} % of its peak per "
+                  f"second (RMS); in this run it changes by {p['rms_rate_pct_per_s']:.3g} %/s.")
+        L.append(s)
+    L.append("")
+    # variants
+    for joint in CONTACT:
+        vs = [v for v in num["contact_variants"] if v["joint"] == joint]
+        if len(vs) <= 2:
+            continue
+        L += [f"### {LABELS[joint].capitalize()}: contact variants (imperfections unchanged)", "",
+              _table(vs, ["variant", "rms_tau_e_error_contact_pct", "contact_s", "pct_times_contact_s",
+                          "peak_tau_e_Nm", "episodes", "touches", "max_error_deg", "target_met"]), ""]
+        ok = [v for v in vs if v["target_met"] and v["episodes"] == 1 and v["kind"] != "exact"]
+        s = []
+        proto = next(v for v in vs if v["kind"] == "protocol")
+        if ok:
+            s.append("Reaches 5 % with one contact episode: "
+                     + "; ".join(f"'{v['variant']}' ({v['rms_tau_e_error_contact_pct']:.3g} %, "
+                                 f"{v['contact_s']:.3g} s of contact, master-slave error "
+                                 f"{v['max_error_deg']:.3g} deg against the protocol's "
+                                 f"{proto['max_error_deg']:.3g} deg)" for v in ok)
+                     + ". Reported, not adopted: the target is judged on the paper-protocol "
+                     "press, and a motion chosen after the fact to pass it would be a tuning.")
+        else:
+            s.append("No variant reaches 5 % with one contact episode.")
+        for v in vs:
+            if v["kind"] == "obstacle":
+                d = v["rms_tau_e_error_contact_pct"] - proto["rms_tau_e_error_contact_pct"]
+                s.append(f"{v['variant'][0].upper()}{v['variant'][1:]}: "
+                         f"{v['rms_tau_e_error_contact_pct']:.3g} % ({d:+.2g} points).")
+        press = [v for v in vs if v["kind"] in ("protocol", "press") and v["episodes"] == 1]
+        prods = [v["pct_times_contact_s"] for v in press if v["pct_times_contact_s"] is not None]
+        if len(prods) >= 2:
+            need_s = float(np.mean(prods)) / CONTACT_TARGET_PCT
+            s.append("Over the press timings with one contact episode, RMS % times contact "
+                     f"duration stays at {_range(prods, '.3g')} % s: a fixed lag error spread "
+                     f"over a longer contact. 5 % would need about {need_s:.3g} s of contact, "
+                     f"against {proto['contact_s']:.3g} s in the paper protocol.")
+        for v in vs:
+            if v["kind"] == "press" and v["episodes"] > 1:
+                early = v["first_contact_s"] is not None and v["first_contact_s"] < v["approach_end_s"]
+                s.append(f"'{v['variant']}' makes {v['episodes']} contact episodes"
+                         + (f", the first at {v['first_contact_s']:.3g} s, before the approach ends "
+                            f"({v['approach_end_s']:g} s): the fast approach carries the slave into "
+                            "the object" if early else "")
+                         + f" (master-slave error {v['max_error_deg']:.3g} deg), so the press "
+                         "cannot start much earlier before the paper's 14 s peak with the operator "
+                         "starting from rest at 2 s.")
+        L += [" ".join(s), ""]
+    return L
+
+
+def _margin(r: dict[str, Any]) -> str:
+    """PID's maximum error minus SMCSPO's, in deg and % of PID's."""
+    d = r["pid_max_error_deg"] - r["smcspo_max_error_deg"]
+    return f"{d:+.2g} deg ({100 * d / r['pid_max_error_deg']:+.0f} %)"
+
+
+def _pid_text(num: dict[str, Any]) -> list[str]:
+    pid = num["pid_comparison"]["rows"]
+    bud = {(b["joint"], b["run"]): b for b in num["error_budget"] if not b.get("diverged")}
+    better = [r for r in pid if r["smcspo_better"]]
+    worse = [r for r in pid if not r["smcspo_better"]]
+    L = [f"SMCSPO's maximum error is below PID's on {len(better)} of {len(pid)} joints"
+         + (f" (not on {', '.join(LABELS[r['joint']] for r in worse)})" if worse else "")
+         + ", by " + _by_joint([(r["joint"], r) for r in pid], _margin)
+         + ". Both follow the same master and channel, so the channel part of their error is "
+         "nearly the same (error budget above); they differ in the slave's tracking part "
+         "theta_s - x_d."]
+    for r in pid:
+        j = r["joint"]
+        bs, bp = bud.get((j, "smcspo")), bud.get((j, "pid"))
+        if bs is None or bp is None:
+            continue
+        s = (f"{LABELS[j]}: at the largest error SMCSPO's tracking part is "
+             f"{bs['slave_tracking_deg']:+.3g} deg, PID's {bp['slave_tracking_deg']:+.3g} deg; "
+             f"over the run max |theta_s - x_d| is {bs['max_slave_tracking_deg']:.3g} vs "
+             f"{bp['max_slave_tracking_deg']:.3g} deg.")
+        if r["smcspo_better"] and bs["max_slave_tracking_deg"] >= bp["max_slave_tracking_deg"]:
+            channel = bs["master_observer_deg"] + bs["reference_lag_deg"]
+            s += (" SMCSPO wins here although its slave is not closer to x_d over the run"
+                  + (": at the largest error its tracking part has the opposite sign of the "
+                     "channel part and takes a little off it." if channel * bs["slave_tracking_deg"] < 0
+                     else "."))
+        L.append(s)
+    larger = [r for r in pid if r["exact_smcspo_max_error_deg"] > r["smcspo_max_error_deg"]
+              and r["exact_pid_max_error_deg"] > r["pid_max_error_deg"]]
+    if larger:
+        L.append("On the exact model both controllers' errors are larger than with the "
+                 "imperfections on, on " + ", ".join(LABELS[r["joint"]] for r in larger) + " ("
+                 + _by_joint([(r["joint"], r) for r in larger],
+                             lambda r: f"SMCSPO {r['exact_smcspo_max_error_deg']:.3g} vs "
+                                       f"{r['smcspo_max_error_deg']:.3g}, PID "
+                                       f"{r['exact_pid_max_error_deg']:.3g} vs {r['pid_max_error_deg']:.3g} deg")
+                 + "); the next section finds why.")
+    return [" ".join(L), ""]
+
+
+def _mismatch_text(num: dict[str, Any]) -> list[str]:
+    st = num["exact_vs_mismatch"]
+    L = []
+    confirmed = []
+    for joint in FREE_MOTION:
+        rows = [r for r in st if r["joint"] == joint]
+        ex = next(r for r in rows if r["run"] == "exact model")
+        imp = next(r for r in rows if r["run"] == "imperfections on")
+        nokf = next(r for r in rows if r["run"] == "imperfections on, k_f = 0")
+        fac = [r for r in rows if "factor" in r]
+        top = max(fac, key=lambda r: abs(r["max_error_deg"] - ex["max_error_deg"]))
+        master = max(abs(r["max_error_deg"] - ex["max_error_deg"]) for r in fac
+                     if r["factor"].startswith("master"))
+        bd = next((r for r in rows if "B_d" in r), None)
+        master_txt = "less than 0.001 deg" if master < 5e-4 else f"at most {master:.2g} deg"
+        s = (f"{LABELS[joint]}: exact model {ex['max_error_deg']:.3g} deg, imperfections on "
+             f"{imp['max_error_deg']:.3g} deg. One factor at a time on the exact model, "
+             f"{top['factor']} moves it most ({top['max_error_deg']:.3g} deg); the master's "
+             f"inertia and damping change it by {master_txt}. With force reflection "
+             f"off (k_f = 0) the mismatched run gives {nokf['max_error_deg']:.3g} deg")
+        if bd is not None:
+            s += (f"; the exact model with B_d lowered by k_f (1 - r) B_s to {bd['B_d']:.3g} N m s/rad "
+                  f"gives {bd['max_error_deg']:.3g} deg")
+        s += (f". Peak operator torque: exact {ex['max_tau_h_Nm']:.3g}, imperfections on "
+              f"{imp['max_tau_h_Nm']:.3g}, k_f = 0 {nokf['max_tau_h_Nm']:.3g} N m.")
+        L.append("- " + s)
+        if (top["factor"] == "slave_damping"
+                and abs(nokf["max_error_deg"] - ex["max_error_deg"]) <= 0.25 * ex["max_error_deg"]
+                and (bd is None or bd["max_error_deg"] < ex["max_error_deg"])):
+            confirmed.append(joint)
+    L.append("")
+    mech = ("the slave plant's damping is lower than its model by (1 - r) B_s, so the slave SPO "
+            "reads (1 - r) B_s omega_s as an external torque pushing the slave along; the master "
+            "reflects k_f tau_e_hat, a negative damping k_f (1 - r) B_s that cancels part of the "
+            "impedance's B_d; the operator then pushes against less, the master's perturbation "
+            "tau_h/J_m changes more slowly, the master SPO's x1tilde_m is smaller, and with it the "
+            "channel part of the error (error budget), for both controllers alike")
+    if len(confirmed) == len(FREE_MOTION):
+        L += [f"Why the exact model gives the larger error, on every joint: {mech}. The "
+              "master's own mismatch (which would slow the master) plays no part.", ""]
+    elif confirmed:
+        L += [f"On {', '.join(LABELS[j] for j in confirmed)} the larger exact-model error has this "
+              f"reason: {mech}. On the other joints these runs do not confirm it.", ""]
+    else:
+        L += ["These runs do not single out slave damping reflected through k_f as the reason "
+              "for the exact model's larger error.", ""]
+    return L
+
+
+def _sweep_text(num: dict[str, Any]) -> list[str]:
+    sw = [r for r in num["mismatch_sweep_end_effector"] if not (r["smcspo_diverged"] or r["pid_diverged"])]
+    if not sw:
+        return []
+    below = sum(r["smcspo_max_error_deg"] < r["pid_max_error_deg"] for r in sw)
+    ratios = [r["slave_inertia_ratio"] for r in sw]
+    return [f"Over slave inertia x{min(ratios):g}-x{max(ratios):g} the SMCSPO maximum error spans "
+            f"{_range([r['smcspo_max_error_deg'] for r in sw])} deg and PID's "
+            f"{_range([r['pid_max_error_deg'] for r in sw])} deg; SMCSPO is below PID at {below} of "
+            f"{len(sw)} ratios.", ""]
+
+
+def report_markdown(num: dict[str, Any], wall_s: float) -> str:
+    """The report, as Markdown; figures referenced as ``figNN.png`` beside it."""
+    t4 = num["table4"]
+    pert = num["perturbation"]
+    pid = num["pid_comparison"]["rows"]
+    tg = num["targets"]
+    L = []
+    L += ["# SMCSPO bilateral teleoperation: reproduction of the paper's Section 6", "",
+          "Electronics 2018, *Estimated Reaction Force-Based Bilateral Control between 3DOF "
+          "Master and Hydraulic Slave Manipulators for Dismantlement*. Produced by "
+          f"`smcspo reproduce --slave {num['slave_model']}` in {wall_s:.1f} s. Every number "
+          "below is in `summary.json`.", "",
+          "## Imperfections on in every run (unless marked *exact model*)", ""]
+    L += [f"- {s}" for s in num["imperfections"]]
+    if num.get("diverged_runs"):
+        L += [f"- **Diverged runs**: {', '.join(num['diverged_runs'])}."]
+    L += ["", "## Targets", ""]
+
+    def verdict(d):
+        return ", ".join(f"{LABELS[j]}: {'met' if ok else '**missed**'}" for j, ok in d.items())
+    paper_max = ", ".join(f"{TABLE4[j].max_error_deg:g}" for j in TABLE4)
+    L += [f"- Simulated maximum error at most the paper's ({paper_max} deg): {verdict(tg['max_error_at_most_paper'])}.",
+          f"- SMCSPO's error below PID's on every joint: {verdict(tg['smcspo_below_pid'])}.",
+          f"- Contact estimate RMS error at most 5 % of the peak contact torque: {verdict(tg['contact_estimate_rms_at_most_5pct'])}.",
+          ""]
+    L += ["## Table 4: maximum master-slave error and maximum trajectory", "",
+          "Written to `table4.csv`.", "",
+          _table(t4, ["joint", "paper_max_error_deg", "sim_max_error_deg",
+                      "paper_max_trajectory_deg", "sim_max_trajectory_deg",
+                      "paper_t_max_error_s", "sim_t_max_error_s", "target_met"]), ""]
+    L += ["### What the master-slave error is made of", "",
+          _table(num["error_budget"], ["joint", "run", "max_error_deg", "t_max_error_s",
+                                       "master_observer_deg", "reference_lag_deg",
+                                       "slave_tracking_deg", "channel_share_pct",
+                                       "max_slave_tracking_deg"]), ""]
+    L += _budget_text(num)
+    L += ["## Experiments", ""]
+    for stem, cap in FIGURES.items():
+        L += [f"### {stem}: {cap}", "", f"![{stem}]({stem}.png)", ""]
+        if stem in ("fig12", "fig17", "fig22"):
+            r = next(x for x in t4 if x["joint"] == {"fig12": "end_effector", "fig17": "link2",
+                                                       "fig22": "base"}[stem])
+            L += [f"Paper: max {r['paper_max_error_deg']:g} deg at {r['paper_t_max_error_s']:g} s. "
+                  f"Simulation: {r['sim_max_error_deg']:.3g} deg at {r['sim_t_max_error_s']:.3g} s.", ""]
+    L += ["## Perturbation (experiments 2 and 4)", "",
+          "Paper maxima and times beside the simulation's; the simulation also knows the true "
+          "reaction torque (the paper had no force sensor). Written to `perturbation.csv`.", "",
+          _table(pert, ["joint", "paper_master_max_Nm", "paper_master_t_s", "sim_master_max_Nm",
+                        "sim_master_t_s", "paper_slave_max_Nm", "paper_slave_t_s",
+                        "sim_slave_max_Nm", "sim_slave_t_s", "sim_true_tau_e_max_Nm",
+                        "sim_true_tau_e_t_s", "rms_tau_e_error_contact_Nm",
+                        "rms_tau_e_error_contact_pct", "exact_model_rms_tau_e_error_contact_pct",
+                        "contact_episodes", "contact_touches"]), ""]
+    L += _contact_text(num)
+    L += ["## PID against SMCSPO (Fig. 10)", "",
+          f"PID on the slave, tuned to the same closed-loop bandwidth as the SMCSPO design "
+          f"(three poles of the model plant at -{PID_BANDWIDTH:g} 1/s: kp = 3 l^2 J_s, "
+          "ki = l^3 J_s, kd = max(0, 3 l J_s - B_s), clipped to 0 where the plant's own damping "
+          "exceeds it), derivative filtered (5 ms), integrator clamped and frozen in "
+          "saturation. Same operator motion, same plant, same imperfections, same master, "
+          "force reflection and x_d. Written to `pid_comparison.csv`.", "",
+          _table(pid, ["joint", "smcspo_max_error_deg", "pid_max_error_deg", "smcspo_rms_error_deg",
+                       "pid_rms_error_deg", "smcspo_max_slave_tracking_deg",
+                       "pid_max_slave_tracking_deg", "exact_smcspo_max_error_deg",
+                       "exact_pid_max_error_deg"]), ""]
+    L += _pid_text(num)
+    L += ["### Exact model against mismatch", "",
+          "SMCSPO, free-motion experiments: the exact model, each mismatch factor put back "
+          "alone, the imperfect run, the imperfect run without force reflection, and the exact "
+          "model with the master's damping lowered as the reflected slave damping deficit "
+          "lowers it.", "",
+          _table(num["exact_vs_mismatch"], ["joint", "run", "max_error_deg", "max_tau_h_Nm"]), ""]
+    L += _mismatch_text(num)
+    if num["mismatch_sweep_end_effector"]:
+        L += ["Mismatch sweep, end effector (slave inertia ratio true/model, other imperfections as above):", "",
+              _table(num["mismatch_sweep_end_effector"]), ""]
+    else:
+        L += ["No slave-inertia sweep on this slave model: its true/model ratio belongs to the "
+              "identified model (the physical slave's parameters are the plant).", ""]
+    L += _sweep_text(num)
+    L += ["## Combined run (Fig. 23)", "",
+          _table([{"joint": j, **v} for j, v in num["combined_max_trajectory"].items()]), ""]
+    L += ["## Table 3 (gain check)", ""]
+    t3 = num["table3"]
+    k1_sq = TABLE3.k1**2 / TABLE3.eps0_deg
+    for j in PAPER_ROW_ORDER:
+        s = t3["slave"][j]
+        L += [f"- {LABELS[j]} (alpha3 = {s['alpha3']:g}, K = {s['K']:g}): observer alone (eq. 31) "
+              f"{'stable' if s['stable'] else '**unstable**'}, poles {_poles(s['observer_poles'])}; "
+              f"closed loop with the plant's damping {'stable' if s['closed_loop_stable'] else 'unstable'}, "
+              f"poles {_poles(s['closed_loop_poles'])}; eq. 28 (K >= k1^2/eps0 = {k1_sq:g}) "
+              f"{'satisfied' if s['eq28_satisfied'] else 'fails'}."]
+    pp = t3["pole_placement_alpha3"]
+    L += [f"- Pole-placement alpha3 = sqrt({TABLE3.lambda_d:g}/3) leaves a slow closed-loop pole at "
+          f"{pp['end_effector']['closed_loop_poles'][0][0]:.3g} (end effector) and "
+          f"{pp['link2']['closed_loop_poles'][0][0]:.3g} (2nd link) 1/s, which may be why the "
+          "authors raised alpha3.",
+          "- On the master's light plant alpha3 = 10 is "
+          f"{'unstable' if not t3['master']['link2']['observer_stable_with_plant'] else 'stable'} "
+          f"with the master's damping; the master SPO uses lambda_d = {TABLE3.lambda_d:g}.", ""]
+    L += ["## Departures from the printed paper", ""]
+    L += [f"- {departure_text(d)}" for d in num["departures"]]
+    L += ["", "## Files", "",
+          "`fig10.png` .. `fig23.png`, `table4.csv`, `perturbation.csv`, `pid_comparison.csv`, "
+          "`summary.json`, `report.md`, `report.html`.", ""]
+    return "\n".join(L)
+
+def departure_text(d: dict[str, str]) -> str:
+    """One entry of ``summary.json``'s ``departures`` as the report's sentence: the paper's
+    (:func:`smcspo.paper.departure_sentence`) and what this run shows of it."""
+    text = departure_sentence(Departure(*(d[k] for k in Departure._fields)))
+    return f"{text} {d['in_this_run']}" if d["in_this_run"] else text
+
+
+def report_html(md: str, images: dict[str, bytes]) -> str:
+    """A self-contained HTML page of the report: the Markdown rendered by Python-Markdown
+    (with its ``tables`` extension), each figure it names embedded as a base64 PNG
+    ``data:`` URI from ``images`` (file name -> bytes)."""
+    import markdown
+
+    def embed(m: re.Match) -> str:
+        data = base64.b64encode(images[m.group(2)]).decode("ascii")
+        return f"![{m.group(1)}](data:image/png;base64,{data})"
+
+    body = markdown.markdown(_IMAGE.sub(embed, md), extensions=["tables"], output_format="html")
+    return ("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>smcspo reproduce</title>"
+            f"<style>{_STYLE}</style></head><body>\n{body}\n</body></html>\n")
+
+
+def referenced_figures(md: str) -> list[str]:
+    """The figure files a report names (``![..](figNN.png)``)."""
+    return [m.group(2) for m in _IMAGE.finditer(md)]

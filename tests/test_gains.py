@@ -19,7 +19,7 @@ from smcspo.gains import (
     lambda_from_tau_hw,
     observer_error_polynomial,
 )
-from smcspo.paper import JOINTS
+from smcspo.paper import JOINTS, TABLE3
 
 #: Tolerance of the analytic-vs-numerical Jacobian agreement (relative to max |A|).
 JACOBIAN_RTOL = 1e-6
@@ -39,6 +39,17 @@ def test_design_lambda13_matches_table3_k1_k2_c():
     assert gs.k1_rad == pytest.approx(39.0 * math.pi / 180.0)
     assert gs.k2_rad == pytest.approx(507.0 * math.pi / 180.0)
     assert gs.eps0_rad == pytest.approx(math.pi / 180.0)
+
+
+def test_table3_is_pole_placement_at_13_with_raised_alpha3():
+    """k1, k2, c of Table 3 are eq. 32 at lambda_d = k2/k1 = 13; its alpha3 are
+    sqrt(lambda/3) for lambda = 20, 300, 50 (base, 2nd link, end effector), as printed
+    to three digits."""
+    assert TABLE3.lambda_d == 13.0
+    gs = design_gains(lambda_d=TABLE3.lambda_d, eps0_deg=TABLE3.eps0_deg)
+    assert (gs.k1, gs.k2, gs.c) == pytest.approx((TABLE3.k1, TABLE3.k2, TABLE3.c), rel=1e-12)
+    np.testing.assert_allclose(TABLE3.alpha3, np.sqrt(np.array([20.0, 300.0, 50.0]) / 3.0),
+                               atol=5e-3)
 
 
 def test_design_places_all_four_poles_at_minus_lambda():

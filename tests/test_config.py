@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import textwrap
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from smcspo.config import (
     load_scenario,
     loads_scenario,
     resolve,
+    validate_raw,
 )
 from smcspo.errors import ScenarioError
 
@@ -359,6 +361,43 @@ def test_invalid_toml_reports_line():
 def test_section_of_wrong_shape():
     refused("master = 3\n", "master", "must be a table")
     refused("[operator]\nmoves = 3\n", "operator.moves", "list")
+
+
+def _nested(depth: int) -> list:
+    value: list = [1.0]
+    for _ in range(depth - 1):
+        value = [value]
+    return value
+
+
+def test_deep_nesting_refused_naming_the_key():
+    deep = "[" * 40 + "1" + "]" * 40
+    refused(f"[master]\ninertia = {deep}\n", "master.inertia", "nested more than 16 levels")
+    refused(f"[[operator.moves]]\njoint = 'base'\ntimes_s = {deep}\nangles_deg = [0]\n",
+            "operator.moves[0].times_s", "nested more than 16 levels")
+    refused("[master]\ninertia = " + "{a = " * 40 + "1" + "}" * 40 + "\n", "master.inertia",
+            "nested more than 16 levels")
+    # Deeper than the TOML parser's own recursion: refused as invalid TOML.
+    refused("[master]\ninertia = " + "[" * 5000 + "]" * 5000 + "\n", "", "invalid TOML",
+            "nested too deeply")
+    # Trees from callers, deeper than Python's recursion limit or containing themselves.
+    loop: list = []
+    loop.append(loop)
+    for value in (_nested(3 * sys.getrecursionlimit()), loop):
+        with pytest.raises(ScenarioError) as info:
+            validate_raw({"name": "t", "master": {"damping": value}}, file="tree")
+        assert (info.value.file, info.value.key) == ("tree", "master.damping")
+    with pytest.raises(ScenarioError) as info:
+        load(overrides={"master.inertia": _nested(3 * sys.getrecursionlimit())})
+    assert (info.value.file, info.value.key) == ("<override>", "master.inertia")
+
+
+def test_override_indices_are_decimal_digits():
+    s = load(overrides={"master.inertia.\u0661": 7.0})  # ARABIC-INDIC DIGIT ONE
+    assert s.master.inertia == (0.74, 7.0, 1.35135)
+    with pytest.raises(ScenarioError) as info:
+        load(overrides={"master.inertia.\u00b2": 7.0})  # SUPERSCRIPT TWO: a digit, not decimal
+    assert info.value.file == "<override>" and info.value.key == "master.inertia.\u00b2"
 
 
 # --------------------------------------------------------------------- replay CSV

@@ -36,10 +36,18 @@ def format_key(path: typing.Sequence[str | int]) -> str:
     return out
 
 
+#: Lists and tables inside one value, at most. A scenario's values are numbers, strings,
+#: booleans or lists of them; the bound lets a tree built from a file or a caller be
+#: copied, merged and validated without exhausting Python's recursion limit.
+MAX_NESTING = 16
+
+
 def check_keys(model: type[BaseModel], data: Any, file: str,
                path: tuple[str | int, ...] = ()) -> None:
-    """Refuse keys the schema does not have, naming the keys allowed there."""
+    """Refuse keys the schema does not have, naming the keys allowed there, and values
+    nested deeper than :data:`MAX_NESTING` (see :func:`check_nesting`)."""
     if not isinstance(data, Mapping):
+        check_nesting(data, file, format_key(path))
         return
     allowed = allowed_keys(model)  # type: ignore[arg-type]
     for key, value in data.items():
@@ -47,14 +55,35 @@ def check_keys(model: type[BaseModel], data: Any, file: str,
             raise ScenarioError(file, format_key(path + (key,)),
                                 unknown_key_message(str(key), allowed))
         sub, is_seq = nested_model(model.model_fields[key].annotation)
-        if sub is None:
-            continue
-        if is_seq:
-            if isinstance(value, list):
-                for i, item in enumerate(value):
-                    check_keys(sub, item, file, path + (key, i))
-        else:
+        if sub is not None and is_seq and isinstance(value, list):
+            for i, item in enumerate(value):
+                check_keys(sub, item, file, path + (key, i))
+        elif sub is not None and not is_seq:
             check_keys(sub, value, file, path + (key,))
+        else:
+            check_nesting(value, file, format_key(path + (key,)))
+
+
+def check_nesting(value: Any, file: str, key: str) -> None:
+    """Refuse a value with lists or tables nested more than :data:`MAX_NESTING` deep.
+
+    The walk keeps its own stack, so that the check itself cannot exhaust the recursion
+    limit, and stops at the bound, so that it ends on a structure that contains itself.
+    """
+    stack = [(value, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, Mapping):
+            children = list(node.values())
+        elif isinstance(node, (list, tuple)):
+            children = list(node)
+        else:
+            continue
+        if depth == MAX_NESTING:
+            raise ScenarioError(file, key, f"lists or tables nested more than {MAX_NESTING} "
+                                           "levels deep; a value is a number, a string, a "
+                                           "boolean or a list of them")
+        stack.extend((child, depth + 1) for child in children)
 
 
 def unknown_key_message(key: str, allowed: list[str]) -> str:

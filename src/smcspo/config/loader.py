@@ -24,8 +24,10 @@ from pydantic import BaseModel, ValidationError
 
 from smcspo.config.control import OBSERVER_DESIGN_KEYS, OBSERVER_FORMS, ObserverConfig
 from smcspo.config.keys import (
+    MAX_NESTING,
     allowed_keys,
     check_keys,
+    check_nesting,
     format_key,
     is_per_joint,
     nested_model,
@@ -112,6 +114,11 @@ def loads_scenario(text: str, file: str = "<string>", base_dir: str | Path | Non
         user = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(file, "", f"invalid TOML: {exc}") from None
+    except RecursionError:
+        # tomllib parses nested arrays and inline tables recursively.
+        raise ScenarioError(file, "", "invalid TOML: arrays or inline tables nested too deeply "
+                                      f"to parse (a value nests at most {MAX_NESTING} levels)"
+                            ) from None
     return validate_raw(user, file=file, base_dir=base_dir, overrides=overrides)
 
 
@@ -119,8 +126,8 @@ def validate_raw(user: Mapping[str, Any], file: str = "<dict>",
                  base_dir: str | Path | None = None,
                  overrides: Mapping[str, object] | None = None) -> Scenario:
     """Validate a scenario given as a parsed (unmerged) dict; see :func:`load_scenario`."""
-    user = copy.deepcopy(dict(user))
     check_keys(Scenario, user, file)
+    user = copy.deepcopy(dict(user))
     name = user.get("preset", "paper")
     if not isinstance(name, str) or name not in PRESETS:
         raise ScenarioError(file, "preset", f"unknown preset {name!r}; allowed: "
@@ -197,7 +204,8 @@ def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, object]) -> lis
     for dotted, value in overrides.items():
         if not isinstance(dotted, str) or not dotted:
             raise ScenarioError(OVERRIDE_FILE, str(dotted), "override keys must be dotted strings")
-        path: list[str | int] = [int(s) if s.isdigit() else s for s in dotted.split(".")]
+        path: list[str | int] = [int(s) if s.isdecimal() else s for s in dotted.split(".")]
+        check_nesting(value, OVERRIDE_FILE, format_key(path))
         _set_path(raw, path, copy.deepcopy(value))
         done.append(format_key(path))
     return done

@@ -8,12 +8,11 @@ import pytest
 import smcspo
 from smcspo.sim.compile import compile_scenario
 from smcspo.sim.params import N_LOG
+from smcspo.units import DEG
 from smcspo.world.identified import integrate_world
 from smcspo.world.inputs import world_inputs
 from smcspo.world.integrators.exact import exact_step_matrices
 from smcspo.world.params import X_OM_M, X_TH_M
-
-DEG = math.pi / 180
 
 EE_MOVE = """
 name = "ee"

@@ -26,7 +26,7 @@ from smcspo.hydraulic_params import (
     linearised_joint, mid_stroke_angle, rest_supply_pressure,
 )
 
-JOINTS = ("base", "link2", "end_effector")
+from smcspo.paper import JOINTS  # noqa: E402
 #: relative tolerance on the linearised model vs Table 2
 TABLE2_RTOL = 0.01
 

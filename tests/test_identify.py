@@ -12,7 +12,7 @@ import pytest
 from smcspo.identify import chirp, fit_eq48, identify
 from smcspo.hydraulic_params import TABLE2_D_S, TABLE2_J_S
 
-JOINTS = ("base", "link2", "end_effector")
+from smcspo.paper import JOINTS  # noqa: E402
 #: identify on an exactly linear plant (the identified model): relative tolerance
 LINEAR_RTOL = 0.01
 #: identify on the hydraulic defaults vs Table 2 (docs/hydraulic-model.md, calibration):

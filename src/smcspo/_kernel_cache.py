@@ -2,7 +2,7 @@
 the options of the hot kernels.
 
 Numba's ``cache=True`` revalidates a cached function against its *own* file only, so a
-kernel in ``sim/loop.py`` would keep running an old ``blocks/spo.py`` after an edit.
+kernel in ``sim/loop.py`` would keep running an old ``control/spo.py`` after an edit.
 Keying the cache folder by a hash of every kernel source file makes any edit start a
 fresh cache. Imported by :mod:`smcspo.models`, :mod:`smcspo.control` and
 :mod:`smcspo.world` before any kernel is defined; a ``NUMBA_CACHE_DIR`` set by the user is

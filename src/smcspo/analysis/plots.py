@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from smcspo.sim.params import JOINTS
+from smcspo.paper import JOINTS
 from smcspo.units import DEG
 
 MASTER = "tab:blue"

@@ -7,7 +7,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from smcspo.sim.params import JOINTS, LOG_SIGNALS
+from smcspo.paper import JOINTS
+from smcspo.sim.params import LOG_SIGNALS
 from smcspo.units import DEG
 
 

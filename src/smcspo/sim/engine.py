@@ -21,9 +21,8 @@ from smcspo.control.compile import as_scenario
 from smcspo.control.slave import first_message
 from smcspo.sim.compile import Compiled, compile_scenario
 from smcspo.sim.loop import period_buffers, period_scratch, run, step_period
-from smcspo.sim.params import (
-    JOINTS, N_JOINTS, N_LOG, N_LOG_HYDRAULIC, SLAVE_HYDRAULIC, STATE_SIGNALS,
-)
+from smcspo.paper import JOINTS, N_JOINTS
+from smcspo.sim.params import N_LOG, N_LOG_HYDRAULIC, SLAVE_HYDRAULIC, STATE_SIGNALS
 from smcspo.world.params import I_ACCEPTED, I_REJECTED
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from smcspo.control.params import (
     MASTER_MESSAGE, MASTER_TELEMETRY, SLAVE_COMMANDS, SLAVE_MESSAGE, SLAVE_TELEMETRY,
 )
-from smcspo.paper import JOINTS, N_JOINTS  # noqa: F401  (re-exported)
+from smcspo.paper import N_JOINTS
 
 #: Slave plant models (``Compiled.slave_model``).
 SLAVE_IDENTIFIED = 0

@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from smcspo.sim.params import HYDRAULIC_LOG_SIGNALS, JOINTS, LOG_SIGNALS, N_LOG
+from smcspo.paper import CYLINDER_JOINTS, JOINTS
+from smcspo.sim.params import HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG
 from smcspo.units import DEG
 
 
@@ -34,7 +35,6 @@ HYDRAULIC_COLUMNS = (
     ("spool", "spool", 1.0),
     ("valve_V", "valve_V", 1.0),
 )
-CYLINDER_JOINTS = ("link2", "end_effector")
 
 
 @dataclass

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from smcspo.io import write_figure, write_json
-from smcspo.sim.params import JOINTS
+from smcspo.paper import JOINTS
 from smcspo.sweep.spec import Grid, SweepSpec
 from smcspo.sweep.worker import STATUS_OK, TAIL_COLUMNS
 from smcspo.analysis.plots import pyplot

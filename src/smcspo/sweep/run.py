@@ -301,7 +301,7 @@ def merge_rows(frames: list[pd.DataFrame], spec: SweepSpec) -> pd.DataFrame:
 
 
 def _joint_index(col: str) -> int:
-    from smcspo.sim.params import JOINTS
+    from smcspo.paper import JOINTS
 
     joint = col.split(".", 1)[0]
     return JOINTS.index(joint) if joint in JOINTS else len(JOINTS)

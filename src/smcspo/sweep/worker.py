@@ -13,7 +13,7 @@ from typing import Any, Mapping, Sequence
 
 from smcspo.config import validate_raw
 from smcspo.errors import ScenarioError
-from smcspo.sim.params import JOINTS
+from smcspo.paper import JOINTS
 
 #: Per-joint metrics of ``Result.summary()`` left out of the sweep table (not a metric).
 SKIP_METRICS = frozenset({"t_max_abs_error_s"})

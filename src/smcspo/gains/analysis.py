@@ -1,25 +1,10 @@
-"""SMCSPO gain design and gain checking (eq. 28, 31-33 of the paper).
+"""SMCSPO gain checking: eq. 28, eq. 31 and the linearised closed loop.
 
-Two questions, two functions:
-
-* :func:`design_gains` -- pole placement of eq. 32 from a bandwidth ``lambda_d`` or from
-  the hardware time constant (eq. 33, ``lambda_d = 1/(15 tau_hw)``).
-* :func:`check_gains` -- for *any* gain set: the observer-alone poles of eq. 31, the
-  reaching condition of eq. 28 and, given an identified plant ``J x'' + B x' = u``
-  (eq. 39, 48), the observer error poles with the plant's damping and the poles of the
-  whole linearised loop (plant, SPO, SMC law of eq. 26).
-
-Units
------
-The paper's boundary layers (``eps0 = 1``, ``e = 1``) are in degrees (``e`` in deg/s,
-being a layer on ``shat = ehat' + c ehat``), so the gains here are stated in degree
-units: ``k1`` [deg/s], ``k2`` [deg/s^2], ``K`` [deg/s^2], ``eps0_deg`` [deg] and
-``boundary`` [deg/s]. The ratios that set the dynamics, ``k1/eps0``
-[1/s], ``k2/eps0`` [1/s^2], ``K/e`` [1/s], are unit-free in the angle, and so are the
-poles. ``alpha3`` enters only as ``alpha3^2`` [1/s] in the error dynamics (eq. 31) and
-is otherwise a free scaling of the new input ``ubar`` (eq. 8). ``c`` is [1/s]. The
-internal unit system of the toolkit is radians; :class:`GainSet` gives ``k1_rad``,
-``k2_rad``, ``eps0_rad``, ``K_rad`` for it.
+:func:`check_gains` takes *any* gain set and reports the observer-alone poles of eq. 31,
+the reaching condition of eq. 28 and, given an identified plant ``J x'' + B x' = u``
+(eq. 39, 48), the observer error poles with the plant's damping and the poles of the
+whole linearised loop (plant, SPO, SMC law of eq. 26). :func:`check_table3` runs it on
+the paper's Table 3 (:data:`smcspo.paper.TABLE3`) with Table 2's plants.
 
 Why two sets of poles
 ---------------------
@@ -51,199 +36,34 @@ factorisation; the tests check the two against each other.
 
 References
 ----------
-Eq. numbers refer to the paper in ``shared/seed`` (Electronics 2018, "Estimated Reaction
-Force-Based Bilateral Control between 3DOF Master and Hydraulic Slave Manipulators for
-Dismantlement"), section 3.1 and Table 3.
+Section 3.1 and Table 3 of the paper (:mod:`smcspo.paper`).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 
 from smcspo.errors import ScenarioError
+from smcspo.gains.design import ARGS, positive
+from smcspo.paper import JOINTS, TABLE2, TABLE3
 
 __all__ = [
-    "GainSet",
+    "STABILITY_RTOL",
     "GainReport",
-    "design_gains",
     "check_gains",
     "check_table3",
-    "observer_error_polynomial",
     "closed_loop_matrix",
-    "TABLE3",
-    "add_cli",
+    "observer_error_polynomial",
 ]
-
-_ARGS = "<arguments>"
-_DEG = math.pi / 180.0
 
 #: Relative tolerance of the stability verdicts: a pole counts as stable when its real
 #: part is below ``-STABILITY_RTOL * max(1, max|pole|)``.
 STABILITY_RTOL = 1e-9
 
-JOINTS = ("base", "link2", "end_effector")
 
-#: Table 2 and Table 3 of the paper, per joint (Table 3 lists the rows in the order
-#: end effector, 2nd link, base). Gains in degree units (see module docstring).
-TABLE3: dict[str, Any] = {
-    "k1": 39.0,
-    "k2": 507.0,
-    "eps0_deg": 1.0,
-    "c": 13.0,
-    "boundary": 1.0,
-    "alpha3": {"base": 2.58, "link2": 10.0, "end_effector": 4.08},
-    "K": {"base": 8.0, "link2": 250.0, "end_effector": 25.0},
-    "J_s": {"base": 355.91, "link2": 59.52, "end_effector": 303.26},
-    "B_s": {"base": 2214.0, "link2": 5241.66, "end_effector": 17355.5},
-    "J_m": {"base": 0.74, "link2": 1.5, "end_effector": 1.35135},
-    "B_m": {"base": 3.99, "link2": 3.99, "end_effector": 3.99},
-}
-
-
-# --------------------------------------------------------------------------- validation
-def _positive(key: str, value: float | None, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as a float, or raise :class:`ScenarioError` naming ``key``."""
-    if value is None:
-        raise ScenarioError(_ARGS, key, "is required")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ScenarioError(_ARGS, key, f"must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ScenarioError(_ARGS, key, f"must be finite, got {v!r}")
-    if v < 0.0 or (v == 0.0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ScenarioError(_ARGS, key, f"must be {bound}, got {v!r}")
-    return v
-
-
-# --------------------------------------------------------------------------- design
-@dataclass(frozen=True)
-class GainSet:
-    """One SPO + SMC gain set in degree units (eq. 32).
-
-    Attributes
-    ----------
-    k1 : float
-        Observer gain of eq. 9 [deg/s].
-    k2 : float
-        Observer gain of eq. 10 [deg/s^2].
-    alpha3 : float
-        Observer / new-input scaling of eq. 8, 11, 12; enters the error dynamics as
-        ``alpha3^2`` [1/s].
-    eps0_deg : float
-        Observer boundary layer of eq. 13 [deg].
-    c : float
-        Sliding-surface slope of eq. 19/22 [1/s].
-    K : float
-        Robust gain of eq. 24/26 [deg/s^2]; the design takes ``K = lambda_d * e`` with
-        the controller boundary layer ``e = eps0``.
-    lambda_d : float or None
-        Design bandwidth [1/s] when the set came from :func:`design_gains`.
-    """
-
-    k1: float
-    k2: float
-    alpha3: float
-    eps0_deg: float
-    c: float
-    K: float
-    lambda_d: float | None = None
-
-    @property
-    def k1_rad(self) -> float:
-        """``k1`` in [rad/s]."""
-        return self.k1 * _DEG
-
-    @property
-    def k2_rad(self) -> float:
-        """``k2`` in [rad/s^2]."""
-        return self.k2 * _DEG
-
-    @property
-    def eps0_rad(self) -> float:
-        """``eps0`` in [rad]."""
-        return self.eps0_deg * _DEG
-
-    @property
-    def K_rad(self) -> float:
-        """``K`` in [rad/s^2]."""
-        return self.K * _DEG
-
-    def check(
-        self, *, boundary: float | None = None, plant: tuple[float, float] | None = None
-    ) -> GainReport:
-        """Run :func:`check_gains` on this set (``boundary`` [deg/s], ``plant = (J, B)``)."""
-        return check_gains(
-            self.k1, self.k2, self.alpha3, self.eps0_deg, c=self.c, K=self.K,
-            boundary=boundary, plant=plant, lambda_d=self.lambda_d,
-        )
-
-
-def design_gains(
-    *, lambda_d: float | None = None, tau_hw_s: float | None = None, eps0_deg: float
-) -> GainSet:
-    """Place all four poles of eq. 31 at ``-lambda_d`` (eq. 32, 33).
-
-    ``k1/eps0 = 3 lambda_d``, ``k2/eps0 = 3 lambda_d^2``, ``alpha3 = sqrt(lambda_d/3)``,
-    ``c = lambda_d``, ``K/eps0 = lambda_d`` (the controller boundary layer is taken equal
-    to ``eps0``). Then ``(p + c)(p^3 + (k1/eps0) p^2 + (k2/eps0) p + alpha3^2 k2/eps0)
-    = (p + lambda_d)^4``.
-
-    Parameters
-    ----------
-    lambda_d : float, optional
-        Design bandwidth [1/s]. Exactly one of ``lambda_d`` and ``tau_hw_s``.
-    tau_hw_s : float, optional
-        Hardware time constant [s]; eq. 33 gives ``lambda_d = 1/(15 tau_hw_s)``.
-    eps0_deg : float
-        Observer boundary layer [deg] (the paper uses 1).
-
-    Returns
-    -------
-    GainSet
-        With ``lambda_d = 13``, ``eps0_deg = 1``: ``k1 = 39``, ``k2 = 507``, ``c = 13``,
-        ``K = 13``, ``alpha3 = sqrt(13/3)``.
-
-    Raises
-    ------
-    ScenarioError
-        Neither or both of ``lambda_d``/``tau_hw_s``; any value non-positive or
-        non-finite.
-
-    Notes
-    -----
-    Eq. 28 (``K >= k1^2/eps0``) is not enforced: with ``K/eps0 = lambda_d`` it fails
-    for every ``lambda_d > 1/9``. :func:`check_gains` reports it.
-    """
-    if (lambda_d is None) == (tau_hw_s is None):
-        raise ScenarioError(
-            _ARGS, "lambda_d/tau_hw_s",
-            "give exactly one of lambda_d [1/s] or tau_hw_s [s] (eq. 33: lambda_d = 1/(15 tau_hw))",
-        )
-    eps0 = _positive("eps0_deg", eps0_deg)
-    if tau_hw_s is not None:
-        lam = 1.0 / (15.0 * _positive("tau_hw_s", tau_hw_s))
-    else:
-        lam = _positive("lambda_d", lambda_d)
-    return GainSet(
-        k1=3.0 * lam * eps0,
-        k2=3.0 * lam**2 * eps0,
-        alpha3=math.sqrt(lam / 3.0),
-        eps0_deg=eps0,
-        c=lam,
-        K=lam * eps0,
-        lambda_d=lam,
-    )
-
-
-# --------------------------------------------------------------------------- analysis
 def observer_error_polynomial(
     k1: float, k2: float, alpha3: float, eps0_deg: float, *, beta: float = 0.0,
     c: float | None = None,
@@ -522,13 +342,13 @@ def check_gains(
     ``a > alpha3^2``. With a plant, see the module docstring for
     ``p (p + beta)(p + a) + b p + alpha3^2 b`` and :func:`closed_loop_matrix`.
     """
-    k1 = _positive("k1", k1)
-    k2 = _positive("k2", k2)
-    alpha3 = _positive("alpha3", alpha3)
-    eps0 = _positive("eps0_deg", eps0_deg)
-    c = None if c is None else _positive("c", c)
-    K = None if K is None else _positive("K", K)
-    e = eps0 if boundary is None else _positive("boundary", boundary)
+    k1 = positive("k1", k1)
+    k2 = positive("k2", k2)
+    alpha3 = positive("alpha3", alpha3)
+    eps0 = positive("eps0_deg", eps0_deg)
+    c = None if c is None else positive("c", c)
+    K = None if K is None else positive("K", K)
+    e = eps0 if boundary is None else positive("boundary", boundary)
     notes: list[str] = []
 
     a, b = k1 / eps0, k2 / eps0
@@ -546,9 +366,9 @@ def check_gains(
         try:
             J_raw, B_raw = plant
         except (TypeError, ValueError):
-            raise ScenarioError(_ARGS, "plant", "must be a pair (J, B)") from None
-        J = _positive("plant.J", J_raw)
-        B = _positive("plant.B", B_raw, allow_zero=True)
+            raise ScenarioError(ARGS, "plant", "must be a pair (J, B)") from None
+        J = positive("plant.J", J_raw)
+        B = positive("plant.B", B_raw, allow_zero=True)
         beta = B / J
         with_plant = np.roots(observer_error_polynomial(k1, k2, alpha3, eps0, beta=beta))
         report.update(
@@ -602,88 +422,21 @@ def check_table3(
       poles are ``-0.568`` (link2), ``-0.826`` (end effector), ``-3.68`` (base).
     * eq. 28 (``K >= 1521``) fails for every row.
     """
-    t = TABLE3
+    t3, t2 = TABLE3, TABLE2
+    if side not in ("slave", "master"):
+        raise ScenarioError(ARGS, "side", f"must be 'slave' or 'master', got {side!r}")
     out: dict[str, GainReport] = {}
-    for joint in JOINTS:
-        a3 = t["alpha3"][joint] if alpha3 is None else alpha3
+    for j, joint in enumerate(JOINTS):
+        a3 = t3.alpha3[j] if alpha3 is None else alpha3
         if side == "slave":
             out[joint] = check_gains(
-                t["k1"], t["k2"], a3, t["eps0_deg"], c=t["c"], K=t["K"][joint],
-                boundary=t["boundary"], plant=(t["J_s"][joint], t["B_s"][joint]),
-            )
-        elif side == "master":
-            out[joint] = check_gains(
-                t["k1"], t["k2"], a3, t["eps0_deg"],
-                plant=(t["J_m"][joint], t["B_m"][joint]),
+                t3.k1, t3.k2, a3, t3.eps0_deg, c=t3.c, K=t3.K[j],
+                boundary=t3.boundary, plant=(t2.J_s[j], t2.B_s[j]),
             )
         else:
-            raise ScenarioError(_ARGS, "side", f"must be 'slave' or 'master', got {side!r}")
+            out[joint] = check_gains(
+                t3.k1, t3.k2, a3, t3.eps0_deg, plant=(t2.J_m[j], t2.B_m[j]),
+            )
     return out
 
 
-# --------------------------------------------------------------------------- CLI
-def add_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Register the ``gains`` sub-command.
-
-    Forms::
-
-        smcspo gains (--lambda-d L | --tau-hw T) --eps0 E [--json] [--plant J B] [--boundary e]
-        smcspo gains --k1 K1 --k2 K2 --alpha3 A --eps0 E [--c C --K K] [--json] [--plant J B] [--boundary e]
-        smcspo gains --table3 [--side slave|master] [--alpha3 A] [--json]
-    """
-    p = subparsers.add_parser(
-        "gains",
-        help="design SMCSPO gains (eq. 32-33) or check a gain set (eq. 28, 31, closed loop)",
-        description=__doc__.split("\n\n")[0] if __doc__ else None,
-    )
-    p.add_argument("--lambda-d", type=float, help="design bandwidth lambda_d [1/s]")
-    p.add_argument("--tau-hw", type=float, help="hardware time constant [s] (eq. 33)")
-    p.add_argument("--k1", type=float, help="observer gain k1 [deg/s]")
-    p.add_argument("--k2", type=float, help="observer gain k2 [deg/s^2]")
-    p.add_argument("--alpha3", type=float, help="observer gain alpha3")
-    p.add_argument("--eps0", type=float, help="observer boundary layer eps0 [deg]")
-    p.add_argument("--c", type=float, help="sliding-surface slope c [1/s]")
-    p.add_argument("--K", type=float, help="robust gain K [deg/s^2]")
-    p.add_argument("--boundary", type=float, help="controller boundary layer e [deg] (default eps0)")
-    p.add_argument("--plant", type=float, nargs=2, metavar=("J", "B"),
-                   help="identified plant J [kg m^2], B [N m s/rad] (eq. 39)")
-    p.add_argument("--table3", action="store_true", help="check the paper's Table 3 rows")
-    p.add_argument("--side", choices=("slave", "master"), default="slave",
-                   help="with --table3: the slave (default) or master plants")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(handler=_run_cli)
-    return p
-
-
-def _run_cli(args: argparse.Namespace) -> int:
-    design = args.lambda_d is not None or args.tau_hw is not None
-    manual = any(v is not None for v in (args.k1, args.k2, args.c, args.K))
-    if args.table3:
-        if design or manual or args.plant is not None or args.eps0 is not None:
-            raise ScenarioError(_ARGS, "--table3", "takes only --side, --alpha3 and --json")
-        reports = check_table3(side=args.side, alpha3=args.alpha3)
-        if args.json:
-            print(json.dumps({j: r.to_dict() for j, r in reports.items()}, indent=2))
-        else:
-            print("\n\n".join(f"[{j}, {args.side}]\n{r.format()}" for j, r in reports.items()))
-        return 0
-    if args.side != "slave":
-        raise ScenarioError(_ARGS, "--side", "only applies with --table3")
-    if design and (manual or args.alpha3 is not None):
-        raise ScenarioError(_ARGS, "--lambda-d/--tau-hw",
-                            "design from a bandwidth or check given gains, not both")
-    plant = tuple(args.plant) if args.plant is not None else None
-    if design:
-        gs = design_gains(lambda_d=args.lambda_d, tau_hw_s=args.tau_hw, eps0_deg=args.eps0)
-        report = gs.check(boundary=args.boundary, plant=plant)
-    else:
-        for name in ("k1", "k2", "alpha3", "eps0"):
-            if getattr(args, name) is None:
-                raise ScenarioError(
-                    _ARGS, f"--{name}",
-                    "is required (or use --lambda-d/--tau-hw with --eps0, or --table3)",
-                )
-        report = check_gains(args.k1, args.k2, args.alpha3, args.eps0, c=args.c, K=args.K,
-                             boundary=args.boundary, plant=plant)
-    print(json.dumps(report.to_dict(), indent=2) if args.json else report.format())
-    return 0

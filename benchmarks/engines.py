@@ -120,7 +120,7 @@ def problem_from_compiled(c, **alter) -> Problem:
                    [tuple(map(float, r)) for r in w.disturbances], list(map(float, w.x0)),
                    [list(map(float, r)) for r in c.master0["obs"][0]],
                    [list(map(float, r)) for r in c.slave0["obs"][0]],
-                   ctrl0, w.Z, float(c.dt), int(c.nsub))
+                   ctrl0, w.noise, float(c.dt), int(c.nsub))
 
 
 # ------------------------------------------------------------ scalar building blocks

@@ -140,8 +140,8 @@ def test_sensor_draws_are_numpys_standard_normal_stream():
     for bit, so seeded runs and stored references do not depend on which one draws."""
     sc = smcspo.load_scenario("paper/end-effector", overrides={"seed": 7, "duration_s": 2.0})
     c = compile_scenario(sc)
-    assert c.Z.shape == (c.n_steps, 6)
-    assert np.array_equal(c.Z, np.random.default_rng(7).standard_normal((c.n_steps, 6)))
+    assert c.world.noise.shape == (c.n_steps, 6)
+    assert np.array_equal(c.world.noise, np.random.default_rng(7).standard_normal((c.n_steps, 6)))
 
 
 def test_free_motion_exact_model_tracks_within_half_a_degree():

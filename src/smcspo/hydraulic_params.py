@@ -283,10 +283,10 @@ def calibrated_joint(joint: str, link: LinkParams) -> CylinderJointParams:
     """
     j = JOINTS.index(joint)
     jp = CylinderJointParams(link=link)
-    g, c = jp.linkage, jp.cylinder
+    g, cy = jp.linkage, jp.cylinder
     r = _significant(moment_arm(g.a, g.b, g.phi0, mid_stroke_angle(jp)), 5)
-    c_leak = _significant((c.A1**2 + c.A2**2) / (2.0 * (TABLE2.B_s[j] / r**2 - c.B_p)), 4)
-    return replace(jp, link=replace(link, J_link=TABLE2.J_s[j] - c.M_p * r**2),
+    c_leak = _significant((cy.A1**2 + cy.A2**2) / (2.0 * (TABLE2.B_s[j] / r**2 - cy.B_p)), 4)
+    return replace(jp, link=replace(link, J_link=TABLE2.J_s[j] - cy.M_p * r**2),
                    valve=replace(jp.valve, c_leak=c_leak))
 
 
@@ -318,20 +318,20 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
     """Flatten ``p`` into ``(cyl, sup)``: ``CYL_PARAMS[2]`` and ``SUP_PARAMS[1]``."""
     cyl = np.zeros(N_CYL, dtype=CYL_PARAMS)
     for k, jp in enumerate(p.cylinder_joints()):
-        v, c, g, l = jp.valve, jp.cylinder, jp.linkage, jp.link
+        v, cy, g, l = jp.valve, jp.cylinder, jp.linkage, jp.link
         r = cyl[k]
         r["q_rated"], r["dp_rated"], r["dp0"], r["c_leak"] = (
             v.q_rated, v.dp_rated, v.dp0, v.c_leak)
         r["k_orifice"] = v.q_rated / math.sqrt(v.dp_rated)
         r["w_v"], r["zeta_v"] = 2.0 * math.pi * v.f_n, v.zeta
         r["xv_bias"], r["u_max"] = v.xv_bias, v.u_max
-        r["A1"], r["A2"], r["stroke"] = c.A1, c.A2, c.stroke
-        r["V01"], r["V02"], r["beta"] = c.V0, c.V0, c.beta
-        r["beta_min"] = c.beta_min_frac * c.beta
-        r["p_cav"], r["p_air"], r["k_cav"] = c.p_cav, c.p_air, c.k_cav
-        r["c_bypass"] = c.c_bypass
-        r["M_p"], r["B_p"], r["F_c"], r["v_c"] = c.M_p, c.B_p, c.F_c, c.v_c
-        r["k_stop"], r["c_stop"] = c.k_stop, c.c_stop
+        r["A1"], r["A2"], r["stroke"] = cy.A1, cy.A2, cy.stroke
+        r["V01"], r["V02"], r["beta"] = cy.V0, cy.V0, cy.beta
+        r["beta_min"] = cy.beta_min_frac * cy.beta
+        r["p_cav"], r["p_air"], r["k_cav"] = cy.p_cav, cy.p_air, cy.k_cav
+        r["c_bypass"] = cy.c_bypass
+        r["M_p"], r["B_p"], r["F_c"], r["v_c"] = cy.M_p, cy.B_p, cy.F_c, cy.v_c
+        r["k_stop"], r["c_stop"] = cy.k_stop, cy.c_stop
         r["a"], r["b"], r["phi0"], r["L0"] = g.a, g.b, g.phi0, g.L0
         r["J_link"] = l.J_link
         r["g_amp"], r["g_phase"] = l.gravity_amp_phase()
@@ -369,17 +369,17 @@ def centred_bridge(p: HydraulicSlaveParams, joint: str) -> tuple[float, float, f
     [N s/m] (without the seal friction ``B_p``).
     """
     jp: CylinderJointParams = getattr(p, joint)
-    c, v = jp.cylinder, jp.valve
+    cy, v = jp.cylinder, jp.valve
     kq = centred_flow_gain(p, joint)
-    cl, cb = v.c_leak, c.c_bypass
+    cl, cb = v.c_leak, cy.c_bypass
     pm = 0.5 * (rest_supply_pressure(p) + p.supply.p_tank)
     # unknowns d1 = p1 - pm, d2 = p2 - pm
     M = np.array([[-2.0 * cl - cb, cb], [-cb, 2.0 * cl + cb]])
     d_xv = np.linalg.solve(M, [-kq, -kq])
-    d_v = np.linalg.solve(M, [c.A1, c.A2])
-    F_xv = c.A1 * d_xv[0] - c.A2 * d_xv[1]
-    F_v = c.A1 * d_v[0] - c.A2 * d_v[1]
-    return (c.A1 - c.A2) * pm, float(F_xv), float(F_v)
+    d_v = np.linalg.solve(M, [cy.A1, cy.A2])
+    F_xv = cy.A1 * d_xv[0] - cy.A2 * d_xv[1]
+    F_v = cy.A1 * d_v[0] - cy.A2 * d_v[1]
+    return (cy.A1 - cy.A2) * pm, float(F_xv), float(F_v)
 
 
 def linearised_joint(p: HydraulicSlaveParams, joint: str) -> tuple[float, float]:
@@ -403,11 +403,11 @@ def linearised_joint(p: HydraulicSlaveParams, joint: str) -> tuple[float, float]
     if joint not in ("link2", "end_effector"):
         raise ValueError(f"joint: {joint!r}, allowed 'base', 'link2', 'end_effector'")
     jp: CylinderJointParams = getattr(p, joint)
-    g, c = jp.linkage, jp.cylinder
+    g, cy = jp.linkage, jp.cylinder
     r = moment_arm(g.a, g.b, g.phi0, mid_stroke_angle(jp))
-    J = jp.link.J_link + c.M_p * r * r
+    J = jp.link.J_link + cy.M_p * r * r
     _, _, F_v = centred_bridge(p, joint)
-    return J, r * r * (c.B_p - F_v)
+    return J, r * r * (cy.B_p - F_v)
 
 
 def identified_unit(p: HydraulicSlaveParams, joint: str, D_s: float) -> float:
@@ -487,7 +487,7 @@ def from_scenario(sc) -> HydraulicSlaveParams:
     h = sc.hydraulic
     if h is None:
         return HydraulicSlaveParams()
-    v, c, g, lk, su, b = h.valve, h.cylinder, h.linkage, h.links, h.supply, h.base
+    v, cy, g, lk, su, b = h.valve, h.cylinder, h.linkage, h.links, h.supply, h.base
     bar, lpm = BAR, LPM
     joints = []
     for k, gravity in enumerate(("cos", "half_sin")):
@@ -500,15 +500,15 @@ def from_scenario(sc) -> HydraulicSlaveParams:
                 zeta=v.damping_ratio[k], xv_bias=v.null_offset[k],
                 u_max=v.command_limit_V[k], c_leak=v.leakage_m3_per_s_Pa[k]),
             cylinder=CylinderParams(
-                d_piston=c.piston_diameter_m[k], d_rod=c.rod_diameter_m[k],
-                stroke=c.stroke_m[k], V0=c.dead_volume_m3[k], beta=c.bulk_modulus_Pa[k],
-                beta_min_frac=c.bulk_modulus_min_fraction[k], p_cav=c.cavitation_bar[k] * bar,
-                p_air=c.air_release_bar[k] * bar,
-                k_cav=c.cavitation_conductance_m3_per_s_Pa[k], M_p=c.piston_mass_kg[k],
-                B_p=c.viscous_friction_Ns_per_m[k], F_c=c.coulomb_friction_N[k],
-                v_c=c.coulomb_width_m_per_s[k], k_stop=c.stop_stiffness_N_per_m[k],
-                c_stop=c.stop_damping_Ns_per_m[k],
-                c_bypass=c.bypass_conductance_m3_per_s_Pa[k]),
+                d_piston=cy.piston_diameter_m[k], d_rod=cy.rod_diameter_m[k],
+                stroke=cy.stroke_m[k], V0=cy.dead_volume_m3[k], beta=cy.bulk_modulus_Pa[k],
+                beta_min_frac=cy.bulk_modulus_min_fraction[k], p_cav=cy.cavitation_bar[k] * bar,
+                p_air=cy.air_release_bar[k] * bar,
+                k_cav=cy.cavitation_conductance_m3_per_s_Pa[k], M_p=cy.piston_mass_kg[k],
+                B_p=cy.viscous_friction_Ns_per_m[k], F_c=cy.coulomb_friction_N[k],
+                v_c=cy.coulomb_width_m_per_s[k], k_stop=cy.stop_stiffness_N_per_m[k],
+                c_stop=cy.stop_damping_Ns_per_m[k],
+                c_bypass=cy.bypass_conductance_m3_per_s_Pa[k]),
             linkage=LinkageParams(a=g.a_m[k], b=g.b_m[k], phi0=math.radians(g.phi0_deg[k]),
                                      L0=g.retracted_length_m[k])))
     rpm = 2.0 * math.pi / 60.0

@@ -205,35 +205,35 @@ def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any]
         if name not in JOINTS:
             raise ScenarioError("<--joint>", "joint", f"unknown joint {name!r}; allowed: "
                                 + ", ".join(JOINTS))
-    c = compile_scenario(sc)
-    w = c.world
-    spo = c.slave["spo"]
+    run = compile_scenario(sc)
+    w = run.world
+    spo = run.slave["spo"]
     lo = np.radians(np.asarray(sc.slave.min_deg))
     hi = np.radians(np.asarray(sc.slave.max_deg))
     th0 = np.where(hi - lo > math.pi, lo + math.radians(45.0), 0.5 * (lo + hi))
-    n = int(round(duration_s / c.dt))
-    t = np.arange(n) * c.dt
+    n = int(round(duration_s / run.dt))
+    t = np.arange(n) * run.dt
     kp = spo["B"] * HOLD_BANDWIDTH
     rng = np.random.default_rng(seed)
     out: dict[str, JointFit] = {}
     for name in joints:
         j = JOINTS.index(name)
-        x = _start_state(c, th0)
+        x = _start_state(run, th0)
         amp = float(spo["B"][j] * AMPLITUDE_RAD_S)
         exc = np.zeros((n, N_JOINTS))
         exc[:, j] = amp * chirp(t)
         noise = rng.standard_normal((n, N_JOINTS))
         ylog = np.zeros((n, N_JOINTS))
         ulog = np.zeros((n, N_JOINTS))
-        done = excite(w.P, c.slave, w.cyl, w.sup, np.zeros((0, 5)), x, th0, kp, exc,
-                      noise, c.dt, c.nsub, c.tol, ylog, ulog)
+        done = excite(w.P, run.slave, w.cyl, w.sup, np.zeros((0, 5)), x, th0, kp, exc,
+                      noise, run.dt, run.nsub, run.tol, ylog, ulog)
         if done < n:
             raise ScenarioError(sc.source_file, "slave", f"identification of {name} diverged "
-                                f"at t = {done * c.dt:.3f} s")
+                                f"at t = {done * run.dt:.3f} s")
         y = ylog[:, j]
         ug = spo["g_amp"][j] * np.cos(y + spo["g_phase"][j])
         J, D, off, vaf = fit_eq48(t, y, ulog[:, j] - ug)
-        K_u = 1.0 / c.slave["interface"]["cmd_gain"][j] if sc.slave.model == "hydraulic" else None
+        K_u = 1.0 / run.slave["interface"]["cmd_gain"][j] if sc.slave.model == "hydraulic" else None
         out[name] = JointFit(J=J, D=D, offset=off, vaf=vaf, input_unit=input_unit(sc, name, K_u),
                              J_model=float(spo["J"][j]), D_model=float(spo["B"][j]),
                              amplitude=amp,
@@ -241,16 +241,17 @@ def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any]
     return out
 
 
-def _start_state(c, th0: np.ndarray) -> np.ndarray:
+def _start_state(run, th0: np.ndarray) -> np.ndarray:
     """The compiled start state with every slave joint (and the master) at ``th0``."""
     from smcspo.world.hydraulics import hydraulic_slave_rest_state
 
-    x = c.world.x0.copy()
+    x = run.world.x0.copy()
     x[:N_X] = 0.0
     x[0:3] = th0
     x[X_TH_S:X_TH_S + N_JOINTS] = th0
-    if c.slave_model == SLAVE_HYDRAULIC:
-        hydraulic_slave_rest_state(c.world.cyl, c.world.sup, x[X_TH_S:X_TH_S + N_JOINTS], x[N_X:])
+    if run.slave_model == SLAVE_HYDRAULIC:
+        w = run.world
+        hydraulic_slave_rest_state(w.cyl, w.sup, x[X_TH_S:X_TH_S + N_JOINTS], x[N_X:])
     return x
 
 

@@ -149,7 +149,7 @@ def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
     for k, name in enumerate(CYLINDER_JOINTS):
         j = JOINTS.index(name)
         jp = getattr(m, name)
-        v, c, g = jp.valve, jp.cylinder, jp.linkage
+        v, cy, g = jp.valve, jp.cylinder, jp.linkage
         rec = itf[j]
         rec["kind"] = ITF_BRIDGE if itf_cfg.command == "bridge" else ITF_LINEAR
         K_u = (itf_cfg.valve_gain_Nm_per_V[k] if itf_cfg.valve_gain_Nm_per_V is not None
@@ -161,8 +161,8 @@ def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
         rec["k_orifice"] = v.q_rated / math.sqrt(v.dp_rated)
         rec["c_leak"] = v.c_leak
         rec["u_max"] = v.u_max
-        rec["A1"], rec["A2"] = c.A1, c.A2
-        rec["B_p"], rec["F_c"], rec["v_c"] = c.B_p, c.F_c, c.v_c
+        rec["A1"], rec["A2"] = cy.A1, cy.A2
+        rec["B_p"], rec["F_c"], rec["v_c"] = cy.B_p, cy.F_c, cy.v_c
         rec["a"], rec["b"], rec["phi0"] = g.a, g.b, g.phi0
         rec["ps"], rec["pt"] = ps, m.supply.p_tank
         if itf_cfg.gravity_compensation:

@@ -49,7 +49,7 @@ def actuator_command(itf, u_s, y_s, om_s=np.nan, previous=np.nan):
 
 # ------------------------------------------- steady bridge: u_s <-> joint torque
 #
-# ``c`` below is a record with the fields of INTERFACE_PARAMS' valve model (the plant's
+# ``cy`` below is a record with the fields of INTERFACE_PARAMS' valve model (the plant's
 # CYL_PARAMS has them too, which the tests use to check the map against the plant).
 #
 # The valve-cylinder bridge with the chamber pressures in steady flow (A7 with p' = 0,
@@ -81,7 +81,7 @@ def _land_root(cl, X, Q):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def steady_bridge_force(c, xv, xd, ps, pt):
+def steady_bridge_force(cy, xv, xd, ps, pt):
     """Piston force of the valve-cylinder bridge in steady flow (A1-A2, A7 with
     ``p' = 0``) at normalised spool ``xv`` and piston speed ``xd`` [m/s], supply and
     tank pressures ``ps``, ``pt`` [Pa abs] (module comment above).
@@ -90,36 +90,36 @@ def steady_bridge_force(c, xv, xd, ps, pt):
     [N], the chamber pressures [Pa abs]. Without friction and end stops.
     """
     x = min(1.0, max(-1.0, xv))
-    cl = c.c_leak
-    Kf = c.k_orifice
+    cl = cy.c_leak
+    Kf = cy.k_orifice
     X = Kf * abs(x)
     cP = cl * (ps - pt)
     if x >= 0.0:
-        s1 = _land_root(cl, X, cP + c.A1 * xd)
-        s2 = _land_root(cl, X, cP + c.A2 * xd)
+        s1 = _land_root(cl, X, cP + cy.A1 * xd)
+        s2 = _land_root(cl, X, cP + cy.A2 * xd)
         p1 = ps - s1 * abs(s1)
         p2 = pt + s2 * abs(s2)
     else:
-        s1 = _land_root(cl, X, cP - c.A1 * xd)
-        s2 = _land_root(cl, X, cP - c.A2 * xd)
+        s1 = _land_root(cl, X, cP - cy.A1 * xd)
+        s2 = _land_root(cl, X, cP - cy.A2 * xd)
         p1 = pt + s1 * abs(s1)
         p2 = ps - s2 * abs(s2)
     # implicit derivative of each root: (4 cl |sigma| + X) dsigma = -K sigma d|xv|
-    dF = 2.0 * Kf * (c.A1 * s1 * abs(s1) / (4.0 * cl * abs(s1) + X + 1e-300)
-                     + c.A2 * s2 * abs(s2) / (4.0 * cl * abs(s2) + X + 1e-300))
-    return c.A1 * p1 - c.A2 * p2, dF, p1, p2
+    dF = 2.0 * Kf * (cy.A1 * s1 * abs(s1) / (4.0 * cl * abs(s1) + X + 1e-300)
+                     + cy.A2 * s2 * abs(s2) / (4.0 * cl * abs(s2) + X + 1e-300))
+    return cy.A1 * p1 - cy.A2 * p2, dF, p1, p2
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def _spool_in(c, F, xd, ps, pt, lo, hi, guess):
+def _spool_in(cy, F, xd, ps, pt, lo, hi, guess):
     """Root of ``steady_bridge_force(xv) = F`` in ``[lo, hi]``, given that the force
     at ``lo`` is below ``F`` and at ``hi`` above it: Newton's method from ``guess`` (the
     bracket's middle when it is outside, or NaN), kept inside the shrinking bracket
     (bisection when a step leaves it)."""
     x = guess if lo < guess < hi else 0.5 * (lo + hi)
-    tol = 1e-12 * c.A1 * ps
+    tol = 1e-12 * cy.A1 * ps
     for _ in range(80):
-        f, df, _, _ = steady_bridge_force(c, x, xd, ps, pt)
+        f, df, _, _ = steady_bridge_force(cy, x, xd, ps, pt)
         f -= F
         if abs(f) <= tol:
             break
@@ -137,7 +137,7 @@ def _spool_in(c, F, xd, ps, pt, lo, hi, guess):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def spool_for_force(c, F, xd, ps, pt, guess=np.nan):
+def spool_for_force(cy, F, xd, ps, pt, guess=np.nan):
     """Inverse of :func:`steady_bridge_force`: the normalised spool ``xv`` in [-1, 1]
     whose steady force at piston speed ``xd`` is ``F`` [N]; ``guess`` starts the Newton
     iteration (the previous period's spool, in the loop).
@@ -146,40 +146,40 @@ def spool_for_force(c, F, xd, ps, pt, guess=np.nan):
     the wanted force is out of reach the spool goes to the end of its travel, or stays
     closed when opening that way would lower the force (an overrunning load, which a
     closed valve brakes hardest)."""
-    F0, dF0, _, _ = steady_bridge_force(c, 0.0, xd, ps, pt)
+    F0, dF0, _, _ = steady_bridge_force(cy, 0.0, xd, ps, pt)
     if F >= F0:
-        if dF0 <= 0.0 and steady_bridge_force(c, 1e-6, xd, ps, pt)[0] <= F0:
+        if dF0 <= 0.0 and steady_bridge_force(cy, 1e-6, xd, ps, pt)[0] <= F0:
             return 0.0
-        F1 = steady_bridge_force(c, 1.0, xd, ps, pt)[0]
+        F1 = steady_bridge_force(cy, 1.0, xd, ps, pt)[0]
         if F >= F1:
             return 1.0 if F1 > F0 else 0.0
-        return _spool_in(c, F, xd, ps, pt, 0.0, 1.0, guess)
-    if steady_bridge_force(c, -1e-6, xd, ps, pt)[0] >= F0:
+        return _spool_in(cy, F, xd, ps, pt, 0.0, 1.0, guess)
+    if steady_bridge_force(cy, -1e-6, xd, ps, pt)[0] >= F0:
         return 0.0
-    Fm = steady_bridge_force(c, -1.0, xd, ps, pt)[0]
+    Fm = steady_bridge_force(cy, -1.0, xd, ps, pt)[0]
     if F <= Fm:
         return -1.0 if Fm < F0 else 0.0
-    return _spool_in(c, F, xd, ps, pt, -1.0, 0.0, guess)
+    return _spool_in(cy, F, xd, ps, pt, -1.0, 0.0, guess)
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def steady_joint_torque(c, xv, th, om, ps, pt):
+def steady_joint_torque(cy, xv, th, om, ps, pt):
     """Joint torque [N m] the cylinder joint delivers in steady flow at spool ``xv``,
     angle ``th`` and rate ``om``: ``r (F_bridge - B_p x' - F_c tanh(x'/v_c))`` with
     ``x' = r om`` (:func:`steady_bridge_force`, A8 without the piston's inertia)."""
-    r = moment_arm(c.a, c.b, c.phi0, th)
+    r = moment_arm(cy.a, cy.b, cy.phi0, th)
     xd = r * om
-    F = steady_bridge_force(c, xv, xd, ps, pt)[0]
-    return r * (F - c.B_p * xd - c.F_c * smooth_sign(xd / c.v_c))
+    F = steady_bridge_force(cy, xv, xd, ps, pt)[0]
+    return r * (F - cy.B_p * xd - cy.F_c * smooth_sign(xd / cy.v_c))
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def bridge_command_volts(c, T, th, om, ps, pt, guess_volts=np.nan):
+def bridge_command_volts(cy, T, th, om, ps, pt, guess_volts=np.nan):
     """Valve command [V] whose steady joint torque at angle ``th`` and rate ``om`` is
     ``T`` [N m] (inverse of :func:`steady_joint_torque`; the valve's own null offset
     ``xv_bias`` is taken as unknown, i.e. 0). ``guess_volts``, e.g. the previous
     period's command, starts the inversion's Newton iteration."""
-    r = moment_arm(c.a, c.b, c.phi0, th)
+    r = moment_arm(cy.a, cy.b, cy.phi0, th)
     xd = r * om
-    F = T / r + c.B_p * xd + c.F_c * smooth_sign(xd / c.v_c)
-    return c.u_max * spool_for_force(c, F, xd, ps, pt, guess_volts / c.u_max)
+    F = T / r + cy.B_p * xd + cy.F_c * smooth_sign(xd / cy.v_c)
+    return cy.u_max * spool_for_force(cy, F, xd, ps, pt, guess_volts / cy.u_max)

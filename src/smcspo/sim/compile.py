@@ -34,11 +34,6 @@ class Compiled(NamedTuple):
     #: SLAVE_IDENTIFIED or SLAVE_HYDRAULIC
     slave_model: int = SLAVE_IDENTIFIED
 
-    @property
-    def Z(self) -> np.ndarray:
-        """The sensors' standard normal draws (:attr:`World.Z`)."""
-        return self.world.Z
-
 
 def compile_scenario(sc) -> Compiled:
     """Turn a validated scenario into the arrays of a run, initial state included.

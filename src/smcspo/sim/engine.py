@@ -26,10 +26,10 @@ from smcspo.sim.params import N_LOG, N_LOG_HYDRAULIC, SLAVE_HYDRAULIC, STATE_SIG
 from smcspo.world.params import I_ACCEPTED, I_REJECTED
 
 
-def log_rows(c: Compiled) -> int:
+def log_rows(compiled: Compiled) -> int:
     """Rows of the log per period: the hydraulic slave logs its pressures, spools and
     valve commands too."""
-    return N_LOG_HYDRAULIC if c.slave_model == SLAVE_HYDRAULIC else N_LOG
+    return N_LOG_HYDRAULIC if compiled.slave_model == SLAVE_HYDRAULIC else N_LOG
 
 
 @dataclass(frozen=True)
@@ -55,21 +55,21 @@ class _RunState:
     state: world ``x`` and ``integ``, the stations' states, the channel (holding the
     slave's first message) and the period's signals."""
 
-    def __init__(self, c: Compiled):
-        w = c.world
+    def __init__(self, compiled: Compiled):
+        w = compiled.world
         self.x = w.x0.copy()
         self.integ = w.integ0.copy()
-        self.master = c.master0.copy()
-        self.slave = c.slave0.copy()
+        self.master = compiled.master0.copy()
+        self.slave = compiled.slave0.copy()
         self.io, self.channel = period_buffers()
-        first_message(c.slave, self.slave, self.io["commands"], 0.0,
+        first_message(compiled.slave, self.slave, self.io["commands"], 0.0,
                       self.channel["master_received"])
 
-    def arrays(self, c: Compiled) -> tuple:
+    def arrays(self, compiled: Compiled) -> tuple:
         """The kernel's arguments up to the channel, in :func:`smcspo.sim.loop.run`'s order."""
-        w = c.world
+        w = compiled.world
         return (w.P, w.cyl, w.sup, w.knot_t, w.knot_q, w.knot_n, w.knot_kind, w.obstacles,
-                w.disturbances, c.master, c.slave, self.x, self.integ, self.master,
+                w.disturbances, compiled.master, compiled.slave, self.x, self.integ, self.master,
                 self.slave, self.channel)
 
 
@@ -83,17 +83,18 @@ def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | 
     from smcspo.sim.result import Result
 
     sc = as_scenario(scenario, overrides)
-    c = compile_scenario(sc)
-    log = np.empty((c.n_steps, log_rows(c), N_JOINTS))
-    s = _RunState(c)
+    compiled = compile_scenario(sc)
+    log = np.empty((compiled.n_steps, log_rows(compiled), N_JOINTS))
+    s = _RunState(compiled)
     t0 = time.perf_counter()
-    done, status = run(*s.arrays(c), c.dt, c.nsub, c.tol, c.n_steps, c.Z, log, s.io)
+    done, status = run(*s.arrays(compiled), compiled.dt, compiled.nsub, compiled.tol,
+                       compiled.n_steps, compiled.world.noise, log, s.io)
     wall = time.perf_counter() - t0
-    divergence = Divergence.from_status(status, done * c.dt) if status else None
-    return Result(scenario=sc, time=np.arange(done) * c.dt, log=log[:done],
+    divergence = Divergence.from_status(status, done * compiled.dt) if status else None
+    return Result(scenario=sc, time=np.arange(done) * compiled.dt, log=log[:done],
                   wall_time_s=wall, divergence=divergence,
                   plant_steps=((int(s.integ[I_ACCEPTED]), int(s.integ[I_REJECTED]))
-                               if c.tol > 0.0 else None))
+                               if compiled.tol > 0.0 else None))
 
 
 class Stepper:
@@ -117,8 +118,8 @@ class Stepper:
     def __init__(self, scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | None = None):
         self.scenario = as_scenario(scenario, overrides)
         self.compiled: Compiled = compile_scenario(self.scenario)
-        c = self.compiled
-        s = _RunState(c)
+        compiled = self.compiled
+        s = _RunState(compiled)
         self.x = s.x
         self.master_state = s.master
         self.slave_state = s.slave
@@ -126,15 +127,16 @@ class Stepper:
         self.signals = s.io
         self._integ = s.integ
         self.k = 0
-        self._stage, self._work = period_scratch(c.nsub, self.x.shape[0])
-        self.row = np.empty((log_rows(c), N_JOINTS))
+        self._stage, self._work = period_scratch(compiled.nsub, self.x.shape[0])
+        self.row = np.empty((log_rows(compiled), N_JOINTS))
         self._measured = self.signals["y_m"][0], self.signals["y_s"][0]
         # the kernel's arguments, bound once: every array is updated in place, so the
         # compiled function is called directly (smcspo._kernel_cache.entry_point)
-        self._head = s.arrays(c)
+        self._head = s.arrays(compiled)
         self._tail = (self._stage, self._work, self.signals, self.row)
-        self._step = entry_point(step_period, (*self._head, 0.0, c.dt, c.nsub, c.tol, c.Z[0],
-                                               False, *self._tail))
+        self._step = entry_point(step_period, (
+            *self._head, 0.0, compiled.dt, compiled.nsub, compiled.tol,
+            compiled.world.noise[0], False, *self._tail))
 
     @property
     def plant_steps(self) -> tuple[int, int] | None:
@@ -152,9 +154,9 @@ class Stepper:
     def step(self, y=None) -> np.ndarray:
         """One period; ``y`` (optional, shape (2, 3) [rad]): the master's and the slave's
         measured angles to use instead of the simulated sensors'."""
-        c = self.compiled
+        compiled = self.compiled
         k = self.k
-        Z = c.Z
+        noise = compiled.world.noise
         measured = y is not None
         if measured:
             y = np.asarray(y, dtype=np.float64)
@@ -163,11 +165,11 @@ class Stepper:
                                  f"got {y.shape}")
             self._measured[0][:] = y[0]
             self._measured[1][:] = y[1]
-        status = self._step(*self._head, k * c.dt, c.dt, c.nsub, c.tol, Z[k % Z.shape[0]],
-                            measured, *self._tail)
+        status = self._step(*self._head, k * compiled.dt, compiled.dt, compiled.nsub,
+                            compiled.tol, noise[k % noise.shape[0]], measured, *self._tail)
         self.k = k + 1
         if status:
             from smcspo.errors import DivergenceError
 
-            raise DivergenceError(str(Divergence.from_status(status, self.k * c.dt)))
+            raise DivergenceError(str(Divergence.from_status(status, self.k * compiled.dt)))
         return self.row

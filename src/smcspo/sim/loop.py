@@ -42,7 +42,7 @@ from smcspo.world.sensors import sense_angles
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
 def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                   disturbances, Pm, Ps, x, integ, sm, ss, ch, t, dt, nsub, tol, z,
+                   disturbances, Pm, Ps, x, integ, sm, ss, ch, t, dt, nsub, tol, draws,
                    measured, stage, work, io, log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
 
@@ -72,7 +72,7 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         Start of the period and its length [s]; ``nsub``: the world's RK4 substeps where
         it takes them; ``tol``: the hydraulic slave's adaptive-step tolerance, 0 for
         ``nsub`` RK4 steps.
-    z : (6,) float array
+    draws : (6,) float array
         Standard normal draws for the sensor noise ``[master x3, slave x3]``.
     measured : bool
         The stations take ``io.y_m``, ``io.y_s`` as given (measurements from outside)
@@ -94,7 +94,7 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, stage)
     # sensors
     if not measured:
-        sense_angles(Pw, x, z, io.y_m, io.y_s)
+        sense_angles(Pw, x, draws, io.y_m, io.y_s)
     # master station, on its measurement and the slave's last message
     master_step(Pm, sm, io.y_m, ch.master_received, t, dt, io.u_m, ch.master_sent, io.master)
     # channel master -> slave
@@ -205,11 +205,11 @@ def period_buffers() -> tuple[np.ndarray, np.ndarray]:
 
 @njit(cache=True)
 def run(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances, Pm, Ps,
-        x, integ, sm, ss, ch, dt, nsub, tol, n_steps, Z, log, io):
+        x, integ, sm, ss, ch, dt, nsub, tol, n_steps, noise, log, io):
     """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
 
     ``sm``, ``ss``, ``ch``, ``io``: one-element record arrays (the stations' states, the
-    channel, the period's signals). ``Z`` holds the standard normal sensor draws, one
+    channel, the period's signals). ``noise`` holds the standard normal sensor draws, one
     row of six per period (a single row is reused when the sensors are noise-free).
     ``log`` has ``N_LOG`` rows per period, or ``N_LOG_HYDRAULIC`` to log the hydraulic
     signals too. Returns ``(steps_done, status)``: on divergence ``steps_done`` counts
@@ -218,20 +218,20 @@ def run(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances
     stage, work = period_scratch(nsub, x.shape[0])
     return run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
                        disturbances, Pm, Ps, x, integ, sm, ss, ch, dt, nsub, tol, n_steps,
-                       Z, log, stage, work, io)
+                       noise, log, stage, work, io)
 
 
 @njit(cache=True, **NO_REFCOUNT)
 def run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                Pm, Ps, x, integ, sm, ss, ch, dt, nsub, tol, n_steps, Z, log, stage, work,
+                Pm, Ps, x, integ, sm, ss, ch, dt, nsub, tol, n_steps, noise, log, stage, work,
                 io):
     """The loop of :func:`run` on its scratch arrays (no reference counting: the row
-    views ``Z[k]``, ``log[k]`` of every period are free)."""
-    nz = Z.shape[0]
+    views ``noise[k]``, ``log[k]`` of every period are free)."""
+    nz = noise.shape[0]
     for k in range(n_steps):
         status = control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
                                 disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0], k * dt,
-                                dt, nsub, tol, Z[k % nz], False, stage, work, io[0], log[k])
+                                dt, nsub, tol, noise[k % nz], False, stage, work, io[0], log[k])
         if status != 0:
             return k + 1, status
     return n_steps, 0
@@ -239,10 +239,10 @@ def run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, dist
 
 @njit(cache=True, **NO_REFCOUNT)
 def step_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                Pm, Ps, x, integ, sm, ss, ch, t, dt, nsub, tol, z, measured, stage, work,
+                Pm, Ps, x, integ, sm, ss, ch, t, dt, nsub, tol, draws, measured, stage, work,
                 io, log_row):
     """:func:`control_period` on one-element arrays of its records: the entry point of
     :class:`smcspo.sim.engine.Stepper`."""
     return control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
                           disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0], t, dt, nsub,
-                          tol, z, measured, stage, work, io[0], log_row)
+                          tol, draws, measured, stage, work, io[0], log_row)

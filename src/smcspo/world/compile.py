@@ -52,7 +52,7 @@ class World(NamedTuple):
     integ0: np.ndarray
     #: standard normal draws of the sensors, one row ``[master x3, slave x3]`` per
     #: period (one row of zeros for noise-free sensors)
-    Z: np.ndarray
+    noise: np.ndarray
 
 
 def world_params(sc) -> np.ndarray:
@@ -144,9 +144,9 @@ def compile_world(sc, start: np.ndarray) -> World:
         hydraulic_slave_rest_state(cyl, sup, x0[X_TH_S:X_TH_S + N_JOINTS], x0[X_Z:])
     n_steps = int(round(sc.duration_s * sc.control_rate_hz))
     if np.any(P["noise_std"] > 0.0):
-        Z = np.empty((n_steps, 2 * N_JOINTS))
-        standard_normal_draws(np.random.default_rng(sc.seed), Z)
+        noise = np.empty((n_steps, 2 * N_JOINTS))
+        standard_normal_draws(np.random.default_rng(sc.seed), noise)
     else:
-        Z = np.zeros((1, 2 * N_JOINTS))
+        noise = np.zeros((1, 2 * N_JOINTS))
     return World(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                 x0, np.zeros(N_INTEG), Z)
+                 x0, np.zeros(N_INTEG), noise)

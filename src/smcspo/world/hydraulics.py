@@ -74,33 +74,33 @@ def softplus(x):
 
 
 @njit(cache=True, inline="always")
-def valve_volts(c, u):
+def valve_volts(cy, u):
     """Command after the valve amplifier's saturation [V]."""
-    return min(c.u_max, max(-c.u_max, u))
+    return min(cy.u_max, max(-cy.u_max, u))
 
 
 @njit(cache=True, inline="always")
-def spool_rhs(c, u, xv, vv):
+def spool_rhs(cy, u, xv, vv):
     """Spool dynamics ``xv'' = w^2 (xv_ref - xv) - 2 zeta w xv'`` with
     ``xv_ref = sat(u)/u_max + xv_bias`` (the K_sv of Fig. A1, normalised).
 
     Returns ``(xv', vv')`` [1/s, 1/s^2]."""
-    xref = valve_volts(c, u) / c.u_max + c.xv_bias
-    w = c.w_v
-    return vv, w * w * (xref - xv) - 2.0 * c.zeta_v * w * vv
+    xref = valve_volts(cy, u) / cy.u_max + cy.xv_bias
+    w = cy.w_v
+    return vv, w * w * (xref - xv) - 2.0 * cy.zeta_v * w * vv
 
 
 @njit(cache=True, inline="always")
-def orifice_flow(c, xv_abs, dp):
+def orifice_flow(cy, xv_abs, dp):
     """Flow through one metering land ``Q = q_rated |xv| sqrt_reg(dp)/sqrt(dp_rated)``
     [m^3/s]; the rated-flow form of A1-A2 (``Cd w sqrt(2/rho) = q_rated /
     sqrt(dp_rated)`` at full opening, precomputed as ``k_orifice``). Negative ``dp``
     gives reverse flow."""
-    return c.k_orifice * xv_abs * sqrt_reg(dp, c.dp0)
+    return cy.k_orifice * xv_abs * sqrt_reg(dp, cy.dp0)
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def valve_flows(c, ps, pt, p1, p2, xv):
+def valve_flows(cy, ps, pt, p1, p2, xv):
     """Flows of a 4/3 proportional valve, A1-A2 for both spool directions plus
     laminar leakage across each of its four lands.
 
@@ -112,21 +112,21 @@ def valve_flows(c, ps, pt, p1, p2, xv):
     ``qs - qt = qa - qb``.
     """
     x = min(1.0, max(-1.0, xv))
-    cl = c.c_leak
+    cl = cy.c_leak
     lpa = cl * (ps - p1)
     lat = cl * (p1 - pt)
     lpb = cl * (ps - p2)
     lbt = cl * (p2 - pt)
     if x >= 0.0:
-        qpa = orifice_flow(c, x, ps - p1)
-        qbt = orifice_flow(c, x, p2 - pt)
+        qpa = orifice_flow(cy, x, ps - p1)
+        qbt = orifice_flow(cy, x, p2 - pt)
         qpb = 0.0
         qat = 0.0
     else:
         qpa = 0.0
         qbt = 0.0
-        qpb = orifice_flow(c, -x, ps - p2)
-        qat = orifice_flow(c, -x, p1 - pt)
+        qpb = orifice_flow(cy, -x, ps - p2)
+        qat = orifice_flow(cy, -x, p1 - pt)
     qa = qpa + lpa - qat - lat
     qb = qbt + lbt - qpb - lpb
     qs = qpa + qpb + lpa + lpb
@@ -135,66 +135,66 @@ def valve_flows(c, ps, pt, p1, p2, xv):
 
 
 @njit(cache=True, inline="always")
-def effective_bulk_modulus(c, p):
+def effective_bulk_modulus(cy, p):
     """Bulk modulus with low-pressure softening [Pa]:
     ``beta_min + (beta - beta_min)(1 - exp(-max(p - p_cav, 0)/p_air))``.
 
     Released air makes oil soft near the cavitation floor; the factor slows any
     pressure fall there, so ``p`` cannot run far below ``p_cav`` (see
     :func:`cavitation_flow`) without a stiff clamp."""
-    dp = max(p - c.p_cav, 0.0)
-    if dp > EXP_NEGLIGIBLE * c.p_air:
-        return c.beta  # exp(-40) = 4e-18: below the last bit of (1 - exp)
-    return c.beta_min + (c.beta - c.beta_min) * (1.0 - np.exp(-dp / c.p_air))
+    dp = max(p - cy.p_cav, 0.0)
+    if dp > EXP_NEGLIGIBLE * cy.p_air:
+        return cy.beta  # exp(-40) = 4e-18: below the last bit of (1 - exp)
+    return cy.beta_min + (cy.beta - cy.beta_min) * (1.0 - np.exp(-dp / cy.p_air))
 
 
 @njit(cache=True, inline="always")
-def cavitation_flow(c, p):
+def cavitation_flow(cy, p):
     """Make-up flow ``k_cav max(p_cav - p, 0)`` into a chamber below the floor
     [m^3/s] (vapour and anti-cavitation refill); counted in the mass balance."""
-    return c.k_cav * max(c.p_cav - p, 0.0)
+    return cy.k_cav * max(cy.p_cav - p, 0.0)
 
 
 @njit(cache=True, inline="always")
-def chamber_volumes(c, x):
+def chamber_volumes(cy, x):
     """``(V1, V2)`` [m^3]: dead volumes plus swept volumes, floored at 10 % of the dead
     volume so an end-stop penetration cannot make them vanish."""
-    V1 = max(c.V01 + c.A1 * x, 0.1 * c.V01)
-    V2 = max(c.V02 + c.A2 * (c.stroke - x), 0.1 * c.V02)
+    V1 = max(cy.V01 + cy.A1 * x, 0.1 * cy.V01)
+    V2 = max(cy.V02 + cy.A2 * (cy.stroke - x), 0.1 * cy.V02)
     return V1, V2
 
 
 @njit(cache=True, inline="always")
-def chamber_rhs(c, x, xd, p1, p2, qa, qb):
+def chamber_rhs(cy, x, xd, p1, p2, qa, qb):
     """Chamber pressure rates, A7 written per chamber [Pa/s]:
 
         p1' = beta(p1)/V1(x) ( qa + q_cav1 - A1 x')
         p2' = beta(p2)/V2(x) (-qb + q_cav2 + A2 x')
     """
-    V1, V2 = chamber_volumes(c, x)
-    dp1 = effective_bulk_modulus(c, p1) / V1 * (qa + cavitation_flow(c, p1) - c.A1 * xd)
-    dp2 = effective_bulk_modulus(c, p2) / V2 * (-qb + cavitation_flow(c, p2) + c.A2 * xd)
+    V1, V2 = chamber_volumes(cy, x)
+    dp1 = effective_bulk_modulus(cy, p1) / V1 * (qa + cavitation_flow(cy, p1) - cy.A1 * xd)
+    dp2 = effective_bulk_modulus(cy, p2) / V2 * (-qb + cavitation_flow(cy, p2) + cy.A2 * xd)
     return dp1, dp2
 
 
 @njit(cache=True, inline="always")
-def end_stop_force(c, x, xd):
+def end_stop_force(cy, x, xd):
     """One-sided spring-damper end stops at ``x = 0`` and ``x = stroke`` [N]; never
     pulls (a stop can only push the piston back into the stroke)."""
     f = 0.0
     if x < 0.0:
-        f += max(0.0, c.k_stop * (-x) - c.c_stop * xd)
-    elif x > c.stroke:
-        f -= max(0.0, c.k_stop * (x - c.stroke) + c.c_stop * xd)
+        f += max(0.0, cy.k_stop * (-x) - cy.c_stop * xd)
+    elif x > cy.stroke:
+        f -= max(0.0, cy.k_stop * (x - cy.stroke) + cy.c_stop * xd)
     return f
 
 
 @njit(cache=True, inline="always")
-def cylinder_force(c, x, xd, p1, p2):
+def cylinder_force(cy, x, xd, p1, p2):
     """Net force on the piston rod, extending positive [N] (A8 without ``M_p x''``):
     ``A1 p1 - A2 p2 - B_p x' - F_c tanh(x'/v_c) + F_stop``."""
-    return (c.A1 * p1 - c.A2 * p2 - c.B_p * xd - c.F_c * smooth_sign(xd / c.v_c)
-            + end_stop_force(c, x, xd))
+    return (cy.A1 * p1 - cy.A2 * p2 - cy.B_p * xd - cy.F_c * smooth_sign(xd / cy.v_c)
+            + end_stop_force(cy, x, xd))
 
 
 @njit(cache=True, inline="always")
@@ -236,17 +236,17 @@ def base_friction(s, om):
 
 
 @njit(cache=True, inline="always")
-def piston_kinematics(c, th, om):
+def piston_kinematics(cy, th, om):
     """``(x, x', r, r')``: piston position [m] and speed [m/s], moment arm [m] and its
     slope [m/rad] at joint angle ``th`` [rad] and rate ``om`` [rad/s]."""
     # one cosine, sine and square root for L, r and r' (smcspo.models.linkage's formulas)
-    ab = c.a * c.b
-    phi = th + c.phi0
+    ab = cy.a * cy.b
+    phi = th + cy.phi0
     cs = np.cos(phi)
-    L = np.sqrt(c.a * c.a + c.b * c.b - 2.0 * ab * cs)
+    L = np.sqrt(cy.a * cy.a + cy.b * cy.b - 2.0 * ab * cs)
     r = ab * np.sin(phi) / L
     rp = (ab * cs - r * r) / L
-    return L - c.L0, r * om, r, rp
+    return L - cy.L0, r * om, r, rp
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
@@ -276,23 +276,23 @@ def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
               - tau_e[0]) / base_inertia(s)
     q_out = 0.0
     for k in range(2):
-        c = cyl[k]
+        cy = cyl[k]
         j = k + 1
         o = Z_CYL * k
         xv = z[o + Z_XV]
         p1 = z[o + Z_P1]
         p2 = z[o + Z_P2]
-        dz[o + Z_XV], dz[o + Z_VV] = spool_rhs(c, cmd[j], xv, z[o + Z_VV])
-        x, xd, r, rp = piston_kinematics(c, th[j], om[j])
-        qa, qb, qs, qt = valve_flows(c, ps, pt, p1, p2, xv)
+        dz[o + Z_XV], dz[o + Z_VV] = spool_rhs(cy, cmd[j], xv, z[o + Z_VV])
+        x, xd, r, rp = piston_kinematics(cy, th[j], om[j])
+        qa, qb, qs, qt = valve_flows(cy, ps, pt, p1, p2, xv)
         q_out += qs
         # cross-port (piston bypass) laminar flow A -> B: damps without drawing supply
-        q_ab = c.c_bypass * (p1 - p2)
-        dz[o + Z_P1], dz[o + Z_P2] = chamber_rhs(c, x, xd, p1, p2, qa - q_ab, qb - q_ab)
-        F = cylinder_force(c, x, xd, p1, p2)
-        Jj = c.J_link + c.M_p * r * r
-        dom[j] = (F * r - c.M_p * r * rp * om[j] * om[j]
-                  - gravity_torque(c.g_amp, c.g_phase, th[j]) - tau_e[j]) / Jj
+        q_ab = cy.c_bypass * (p1 - p2)
+        dz[o + Z_P1], dz[o + Z_P2] = chamber_rhs(cy, x, xd, p1, p2, qa - q_ab, qb - q_ab)
+        F = cylinder_force(cy, x, xd, p1, p2)
+        Jj = cy.J_link + cy.M_p * r * r
+        dom[j] = (F * r - cy.M_p * r * rp * om[j] * om[j]
+                  - gravity_torque(cy.g_amp, cy.g_phase, th[j]) - tau_e[j]) / Jj
     qp, qr = supply_flows(s, ps)
     dz[Z_PS] = (qp - qr - q_out) / s.c_supply
 
@@ -307,11 +307,11 @@ def hydraulic_slave_rest_state(cyl, sup, th, z):
     ps = s.p_relief + s.q_pump / s.k_relief
     pm = 0.5 * (ps + s.p_tank)
     for k in range(2):
-        c = cyl[k]
+        cy = cyl[k]
         o = Z_CYL * k
-        r = moment_arm(c.a, c.b, c.phi0, th[k + 1])
-        Fg = gravity_torque(c.g_amp, c.g_phase, th[k + 1]) / r
-        d = (Fg - (c.A1 - c.A2) * pm) / (c.A1 + c.A2)
+        r = moment_arm(cy.a, cy.b, cy.phi0, th[k + 1])
+        Fg = gravity_torque(cy.g_amp, cy.g_phase, th[k + 1]) / r
+        d = (Fg - (cy.A1 - cy.A2) * pm) / (cy.A1 + cy.A2)
         z[o + Z_XV] = 0.0
         z[o + Z_VV] = 0.0
         z[o + Z_P1] = pm + d

@@ -9,24 +9,24 @@ from smcspo.world.params import N_JOINTS, X_TH_M, X_TH_S
 
 
 @njit(cache=True, inline="always")
-def measure(theta, noise_std, resolution, z):
-    """Measured angle [rad]: ``theta`` plus Gaussian noise ``noise_std * z`` (``z`` a
+def measure(theta, noise_std, resolution, draw):
+    """Measured angle [rad]: ``theta`` plus Gaussian noise ``noise_std * draw`` (``draw`` a
     standard normal draw), rounded to the transducer's ``resolution`` (0: none)."""
-    y = theta + noise_std * z
+    y = theta + noise_std * draw
     if resolution > 0.0:
         y = resolution * np.round(y / resolution)
     return y
 
 
 @njit(cache=True, inline="always")
-def sense_angles(P, x, z, y_m, y_s):
+def sense_angles(P, x, draws, y_m, y_s):
     """The angles both devices' sensors report at the period's start [rad]: ``y_m`` of
     the master, ``y_s`` of the slave (``WORLD_JOINT`` records ``P``, world state ``x``,
-    draws ``z = [master x3, slave x3]``)."""
+    standard normal ``draws = [master x3, slave x3]``)."""
     for j in range(N_JOINTS):
         p = P[j]
-        y_m[j] = measure(x[X_TH_M + j], p.noise_std, p.resolution, z[j])
-        y_s[j] = measure(x[X_TH_S + j], p.noise_std, p.resolution, z[N_JOINTS + j])
+        y_m[j] = measure(x[X_TH_M + j], p.noise_std, p.resolution, draws[j])
+        y_s[j] = measure(x[X_TH_S + j], p.noise_std, p.resolution, draws[N_JOINTS + j])
 
 
 @njit(cache=True)

@@ -12,7 +12,7 @@ from smcspo.units import DEG
 from smcspo.world.identified import integrate_world
 from smcspo.world.inputs import world_inputs
 from smcspo.world.integrators.exact import exact_step_matrices
-from smcspo.world.params import X_OM_M, X_TH_M
+from smcspo.world.params import X_TH_M
 
 EE_MOVE = """
 name = "ee"
@@ -76,53 +76,6 @@ def test_exact_world_steps_the_hand_held_master_exactly():
             world_inputs(*_hold_still(), c.world.disturbances, k * dt, dt, nsub, stage)
             integrate_world(P, c.world.obstacles, stage, x, zero, zero, dt, nsub)
         assert abs(x[X_TH_M + j] - exact(T)) < 1e-13
-
-
-@pytest.mark.parametrize("K", [0.0, 40.0])
-def test_exact_step_is_exact_for_a_quadratic_input(K):
-    """``F x0 + H [v(0), v(dt/2), v(dt)]`` against a tight adaptive solve of
-    ``J th'' + B th' + K th = v(t)`` with ``v`` quadratic."""
-    from scipy.integrate import solve_ivp
-
-    J, B, dt = 2.0, 3.0, 0.05
-    x0 = np.array([0.2, -1.5])
-    v = lambda t: 4.0 - 30.0 * t + 900.0 * t * t
-    F, H = exact_step_matrices(J, B, K, dt)
-    got = F @ x0 + H @ np.array([v(0.0), v(dt / 2), v(dt)])
-    ref = solve_ivp(lambda t, x: [x[1], (v(t) - B * x[1] - K * x[0]) / J], (0.0, dt), x0,
-                    method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
-    np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-14)
-
-
-def test_rk4_in_contact_is_fourth_order():
-    """A slave joint pressed into an object oscillates about its equilibrium inside it,
-    ``J th'' + (B + b) th' + k (th - pos) = u``, never leaving: the world takes RK4
-    substeps there, and the error falls as ``nsub^-4``."""
-    j = 1
-    pos, k_obs, b_obs = 0.5, 400.0, 2.0
-    J, B, u = 1.0, 0.5, 400.0 * 0.1  # equilibrium 0.1 rad inside the object
-    sc = smcspo.loads_scenario(EE_MOVE.format(T=1.0), file="<test>")
-    c = compile_scenario(sc)
-    P = c.world.P.copy()
-    P["J_s"][j], P["B_s"][j] = J, B
-    obstacles = np.array([[j, pos, 1.0, k_obs, b_obs]])
-    th_eq = pos + u / k_obs
-    zeta_w = (B + b_obs) / (2 * J)
-    exact = _damped(0.05, zeta_w, math.sqrt(k_obs / J - zeta_w**2))  # starts 0.05 from th_eq
-    dt, T = 0.02, 1.0
-    errors = []
-    for nsub in (1, 2, 4, 8):
-        x = np.zeros(12)
-        x[6 + j] = th_eq + 0.05
-        stage = np.zeros((3, 3, 2 * nsub + 1))
-        u_s = np.zeros(3)
-        u_s[j] = u
-        for k in range(int(round(T / dt))):
-            world_inputs(*_hold_still(), c.world.disturbances, k * dt, dt, nsub, stage)
-            integrate_world(P, obstacles, stage, x, np.zeros(3), u_s, dt, nsub)
-        errors.append(abs(x[6 + j] - th_eq - exact(T)))
-    orders = [math.log2(errors[i] / errors[i + 1]) for i in range(3)]
-    assert all(3.8 < p < 4.3 for p in orders), orders
 
 
 def test_same_seed_same_log_and_seed_matters():

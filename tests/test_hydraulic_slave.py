@@ -183,45 +183,6 @@ def test_adaptive_and_three_rk4_substeps_stay_within_a_sensor_step_of_forty_on_c
 # ------------------------------------------------- the adaptive integrator (DP5)
 
 
-def _dp5_fixed_step(f, t, y, h):
-    """One Dormand-Prince step of the module's tableau: ``(5th order, embedded 4th)``."""
-    from smcspo.world.integrators.dopri5 import DP5_A, DP5_C, DP5_E
-
-    k = []
-    for st in range(7):
-        k.append(f(t + DP5_C[st] * h, y + h * sum(DP5_A[st, r] * k[r] for r in range(st))))
-    y5 = y + h * sum(DP5_A[6, r] * k[r] for r in range(6))
-    return y5, y5 - h * sum(DP5_E[r] * k[r] for r in range(7))
-
-
-def test_dormand_prince_tableau_has_orders_five_and_four():
-    """The tableau's weights give a 5th-order solution and a 4th-order embedded one
-    (typos in a coefficient would drop the order): fixed steps on a nonlinear,
-    non-autonomous ODE, global error at t = 1 against DOP853 at rtol 1e-13."""
-    from scipy.integrate import solve_ivp
-    from smcspo.world.integrators.dopri5 import DP5_A, DP5_C
-
-    assert np.allclose(DP5_A.sum(axis=1), DP5_C, rtol=0, atol=1e-15)  # row sums = nodes
-
-    def f(t, y):
-        return np.array([y[1], -y[0] - 0.5 * y[1] * (y[0] ** 2 - 1.0) + np.sin(3.0 * t)])
-
-    y0 = np.array([1.0, 0.5])
-    exact = solve_ivp(f, (0.0, 1.0), y0, method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1]
-    errs = {}
-    for n in (8, 16, 32):  # errors 3e-8 .. 1e-11 (5th order), above DOP853's 1e-13
-        y5 = y4 = y0
-        for i in range(n):
-            # each solution on its own trajectory, so that the global order shows
-            y5 = _dp5_fixed_step(f, i / n, y5, 1.0 / n)[0]
-            y4 = _dp5_fixed_step(f, i / n, y4, 1.0 / n)[1]
-        errs[n] = (np.abs(y5 - exact).max(), np.abs(y4 - exact).max())
-    for a, b in ((8, 16), (16, 32)):
-        p5 = math.log2(errs[a][0] / errs[b][0])
-        p4 = math.log2(errs[a][1] / errs[b][1])
-        assert 4.6 < p5 < 6.5 and 3.6 < p4 < 4.6, (errs, p5, p4)
-
-
 def _hydraulic_start():
     """A hydraulic world state away from rest (spools moving, pressures off balance),
     its held commands and an injected step that starts inside the first period and ends
@@ -330,3 +291,38 @@ def test_adaptive_error_falls_with_the_tolerance_on_a_contact_run():
     rk4_10 = dev({"plant_integrator": "rk4", "plant_substeps": 10})
     assert d9 < d7 < d5 and d9 < d5 / 10.0, (d5, d7, d9)
     assert d7 < rk4_10, (d7, rk4_10)
+
+
+def test_interface_inverts_the_valve_with_its_own_model():
+    """The slave station's interface has its own record of the valve: by default the
+    plant's values; ``[hydraulic.interface.model]`` changes what the controller believes
+    and leaves the plant (``[hydraulic.*]``) as built."""
+    from smcspo.control.interface import actuator_command, steady_joint_torque
+
+    base = compile_scenario(smcspo.load_scenario("paper/end-effector-contact",
+                                                 overrides=hydraulic_overrides()))
+    believed = compile_scenario(smcspo.load_scenario(
+        "paper/end-effector-contact", overrides=hydraulic_overrides({
+            "hydraulic.interface.model.leakage_m3_per_s_Pa": [6.0e-12, 2.0e-12],
+            "hydraulic.interface.model.supply_bar": 190.0,
+            "hydraulic.interface.model.link_mass_kg": [44.0, 30.0]})))
+    for j in (1, 2):
+        plant = base.world.cyl[j - 1]
+        itf = base.slave["interface"][j]
+        for f in ("k_orifice", "c_leak", "A1", "A2", "B_p", "F_c", "v_c", "a", "b", "phi0",
+                  "u_max"):
+            assert itf[f] == plant[f], f  # by default the datasheet is the plant
+    assert np.array_equal(believed.world.cyl, base.world.cyl)  # the plant is unchanged
+    itf = believed.slave["interface"]
+    assert list(itf["c_leak"][1:]) == [6.0e-12, 2.0e-12] and itf["ps"][1] == 190.0e5
+    assert believed.slave["spo"]["g_amp"][1] == pytest.approx(44.0 / 40.0 * base.slave["spo"]["g_amp"][1])
+    # the inversion realises u_s on the believed bridge, not on the plant's
+    th, om, u = 0.8, 0.1, 2500.0
+    p = itf[2]
+    V = actuator_command(p, u, th, om)
+    assert steady_joint_torque(p, V / p["u_max"], th, om, p["ps"], p["pt"]) == pytest.approx(
+        u - p["D_s"] * om, abs=1e-6)
+    cy = believed.world.cyl[1]
+    on_plant = steady_joint_torque(cy, V / p["u_max"], th, om, base.slave["interface"]["ps"][2],
+                                   p["pt"])
+    assert abs(on_plant - (u - p["D_s"] * om)) > 10.0

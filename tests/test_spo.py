@@ -8,7 +8,6 @@ import pytest
 from smcspo.control.params import SPO_PARAMS
 from smcspo.control.spo import psi_hat, spo_reset, spo_update
 from smcspo.gains import design_gains
-from smcspo.units import DEG
 
 
 def run_open_loop(J, B, psi_fn, lam=13.0, eps0_deg=1.0, T=6.0, dt=1e-3, sub=10):

@@ -181,3 +181,35 @@ class ControllerConfig(Section):
         if self.kind == "pid" and self.pid is None:
             raise ValueError('kind = "pid" needs a [controller.pid] section (bandwidth, or kp, ki, kd)')
         return self
+
+
+class EstimatorConfig(Section):
+    """The torque estimate one station reports: the operator's torque on the master
+    (felt through the impedance, eq. 40) or the environment's reaction on the slave (sent
+    to the master, eq. 36-37).
+
+    ``kind = "spo"`` (the default, the paper's): ``J psihat`` of the station's SPO.
+    ``kind = "dob"``: a disturbance observer (:mod:`smcspo.control.dob`), the first-order
+    low pass ``bandwidth`` [1/s] of the torque the station's model leaves unexplained,
+    on the SPO's rate estimate.
+    """
+
+    kind: Literal["spo", "dob"] = "spo"
+    bandwidth: Optional[PosJoint3] = None
+    """The disturbance observer's bandwidth ``g`` [1/s] (``kind = "dob"``)."""
+
+    @model_validator(mode="after")
+    def _bandwidth_for_dob(self) -> "EstimatorConfig":
+        if self.kind == "dob" and self.bandwidth is None:
+            raise ValueError('kind = "dob" needs a bandwidth [1/s]')
+        if self.kind == "spo" and self.bandwidth is not None:
+            raise ValueError('bandwidth belongs to kind = "dob"; the SPO\'s bandwidth is '
+                             "set in [observer.*]")
+        return self
+
+
+class EstimatorsConfig(Section):
+    """The torque estimate of each station (``[estimator.master]``, ``[estimator.slave]``)."""
+
+    master: EstimatorConfig = EstimatorConfig()
+    slave: EstimatorConfig = EstimatorConfig()

@@ -135,6 +135,33 @@ class BaseDriveConfig(Section):
     max_speed_rpm: Pos = _B.w_motor_max * 60.0 / (2.0 * math.pi)
 
 
+class InterfaceModelConfig(Section):
+    """The machine as the slave station believes it: the valve, cylinder, linkage, links
+    and supply of its actuator interface and of its SPO's gravity model. A real
+    controller does not know the plant; every key left out takes the plant's value
+    (``[hydraulic.*]``), which is the machine's datasheet in the default scenario."""
+
+    rated_flow_lpm: Optional[PosCyl2] = None
+    rated_drop_bar: Optional[PosCyl2] = None
+    leakage_m3_per_s_Pa: Optional[PosCyl2] = None
+    command_limit_V: Optional[PosCyl2] = None
+    piston_diameter_m: Optional[PosCyl2] = None
+    rod_diameter_m: Optional[PosCyl2] = None
+    viscous_friction_Ns_per_m: Optional[NonNegCyl2] = None
+    coulomb_friction_N: Optional[NonNegCyl2] = None
+    coulomb_width_m_per_s: Optional[PosCyl2] = None
+    a_m: Optional[PosCyl2] = None
+    b_m: Optional[PosCyl2] = None
+    phi0_deg: Optional[Cyl2] = None
+    link_mass_kg: Optional[NonNegCyl2] = None
+    """The links' masses in the SPO's gravity model (eq. 3-4, 34-37), kg."""
+    link_length_m: Optional[NonNegCyl2] = None
+    supply_bar: Optional[Pos] = None
+    """The supply pressure the bridge inversion assumes, bar abs (default: the plant's
+    relief pressure plus its override, where the pump's whole flow passes)."""
+    tank_bar: Optional[Pos] = None
+
+
 class InterfaceConfig(Section):
     """Between the controllers and the physical slave.
 
@@ -162,6 +189,8 @@ class InterfaceConfig(Section):
     linkage and the chamber pressures put it; or ``"linear"``, ``u_s / K_u + null_V``
     (exact only at mid-stroke with the valve centred: the reaction-torque estimate is then
     off by the arm ratio and the orifice's pressure factor, docs/hydraulic-model.md)."""
+    model: InterfaceModelConfig = InterfaceModelConfig()
+    """What the interface believes of the machine (``[hydraulic.interface.model]``)."""
 
 
 class HydraulicConfig(Section):

@@ -20,7 +20,9 @@ from typing import Annotated, Any, ClassVar, Literal, Optional
 
 from pydantic import Field, ValidationInfo, model_validator
 
-from smcspo.config.control import ControllerConfig, ImpedanceConfig, ObserversConfig, resolve_observer
+from smcspo.config.control import (
+    ControllerConfig, EstimatorsConfig, ImpedanceConfig, ObserversConfig, resolve_observer,
+)
 from smcspo.config.fields import Int, Num, Section, Str
 from smcspo.config.hydraulic import HydraulicConfig
 from smcspo.config.world import (
@@ -66,6 +68,7 @@ class Scenario(Section):
     impedance: ImpedanceConfig
     observer: ObserversConfig
     controller: ControllerConfig
+    estimator: EstimatorsConfig = EstimatorsConfig()
     sensors: SensorsConfig = SensorsConfig()
     operator: OperatorConfig
     environment: EnvironmentConfig = EnvironmentConfig()

@@ -8,7 +8,7 @@ it holds:
   section base;
 - :mod:`smcspo.config.world`: ``[master]``, ``[slave]``, ``[mismatch]``, ``[sensors]``,
   ``[operator]``, ``[environment]``, ``[[disturbances]]``;
-- :mod:`smcspo.config.control`: ``[impedance]``, ``[observer.*]``, ``[controller]``
+- :mod:`smcspo.config.control`: ``[impedance]``, ``[observer.*]``, ``[estimator.*]``, ``[controller]``
   and ``[controller.pid]``;
 - :mod:`smcspo.config.hydraulic`: the ``[hydraulic.*]`` sections of the physical slave;
 - :mod:`smcspo.config.scenario`: the :class:`Scenario` that holds them, with the checks
@@ -19,6 +19,8 @@ from smcspo.config.control import (
     OBSERVER_DESIGN_KEYS,
     OBSERVER_FORMS,
     ControllerConfig,
+    EstimatorConfig,
+    EstimatorsConfig,
     ImpedanceConfig,
     ObserverConfig,
     ObserverGains,
@@ -33,6 +35,7 @@ from smcspo.config.hydraulic import (
     CylinderConfig,
     HydraulicConfig,
     InterfaceConfig,
+    InterfaceModelConfig,
     LinkageConfig,
     LinksConfig,
     SupplyConfig,
@@ -63,12 +66,15 @@ __all__ = [
     "OBSERVER_FORMS",
     "BaseDriveConfig",
     "ControllerConfig",
+    "EstimatorConfig",
+    "EstimatorsConfig",
     "CylinderConfig",
     "Disturbance",
     "EnvironmentConfig",
     "HydraulicConfig",
     "ImpedanceConfig",
     "InterfaceConfig",
+    "InterfaceModelConfig",
     "JointName",
     "LinkageConfig",
     "LinksConfig",

@@ -9,6 +9,7 @@ read here: what the controllers believe, never the simulated plant's state.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any, Mapping
@@ -18,8 +19,8 @@ import numpy as np
 from smcspo import hydraulic_params as hp
 from smcspo.config import Scenario, load_scenario, validate_raw
 from smcspo.control.params import (
-    CTRL_PID, CTRL_SMCSPO, ITF_BRIDGE, ITF_LINEAR, ITF_TORQUE, MASTER_PARAMS, MASTER_STATE,
-    SLAVE_PARAMS, SLAVE_STATE, readonly,
+    CTRL_PID, CTRL_SMCSPO, EST_DOB, EST_SPO, ITF_BRIDGE, ITF_LINEAR, ITF_TORQUE,
+    MASTER_PARAMS, MASTER_STATE, SLAVE_PARAMS, SLAVE_STATE, readonly,
 )
 from smcspo.control.pid import pid_gains_from_bandwidth
 from smcspo.control.spo import spo_reset
@@ -83,6 +84,18 @@ def _spo(rec: np.ndarray, observer, J, B) -> None:
     rec["B"] = B
 
 
+def _estimator(P: np.ndarray, cfg, J, B, dt: float) -> None:
+    """The station's torque estimator (``[estimator.*]``): its kind and, for the
+    disturbance observer, its bandwidth on the station's model."""
+    P["estimator"] = EST_DOB if cfg.kind == "dob" else EST_SPO
+    if cfg.kind == "dob":
+        dob = P["dob"]
+        dob["g"] = cfg.bandwidth
+        dob["J"] = J
+        dob["B"] = B
+        dob["decay"] = np.exp(-np.asarray(cfg.bandwidth) * dt)
+
+
 def master_params(sc: Scenario) -> np.ndarray:
     """The master station's ``MASTER_PARAMS`` per joint (read-only): its SPO on the
     master's model (eq. 38, Table 2), the impedance (eq. 40), the motor's limit."""
@@ -95,6 +108,7 @@ def master_params(sc: Scenario) -> np.ndarray:
     imp["k_f"] = sc.impedance.force_scale
     imp["th_ref"] = np.multiply(sc.impedance.reference_deg, DEG)
     P["u_max"] = sc.master.torque_limit_Nm
+    _estimator(P, sc.estimator.master, sc.master.inertia, sc.master.damping, sc.dt_s)
     return readonly(P)
 
 
@@ -124,6 +138,7 @@ def slave_params(sc: Scenario) -> np.ndarray:
     smc["e"] = np.multiply(ctl.boundary, DEG)
     P["u_max"] = sc.slave.torque_limit_Nm
     P["interface"]["D_s"] = sc.slave.damping
+    _estimator(P, sc.estimator.slave, sc.slave.inertia, sc.slave.damping, sc.dt_s)
     if sc.slave.model == "hydraulic":
         _hydraulic_interface(sc, P)
     else:
@@ -131,21 +146,54 @@ def slave_params(sc: Scenario) -> np.ndarray:
     return readonly(P)
 
 
-def interface_machine(sc: Scenario) -> hp.HydraulicSlaveParams:
-    """The machine as the slave station's interface and nominal model believe it: the
-    plant's ``[hydraulic.*]`` parameters (:func:`smcspo.hydraulic_params.from_scenario`)."""
-    return hp.from_scenario(sc)
+def interface_machine(sc: Scenario) -> tuple[hp.HydraulicSlaveParams, float, float]:
+    """The machine as the slave station's interface and gravity model believe it, and the
+    supply and tank pressures [Pa abs] its bridge inversion assumes: the plant's
+    ``[hydraulic.*]`` parameters (:func:`smcspo.hydraulic_params.from_scenario`) with the
+    keys of ``[hydraulic.interface.model]`` in their place."""
+    plant = hp.from_scenario(sc)
+    mdl = sc.hydraulic.interface.model
+    joints = {}
+    for k, name in enumerate(CYLINDER_JOINTS):
+        jp = getattr(plant, name)
+
+        def pick(key, default, scale=1.0):
+            v = getattr(mdl, key)
+            return default if v is None else v[k] * scale
+
+        v, cy, g, ln = jp.valve, jp.cylinder, jp.linkage, jp.link
+        joints[name] = dataclasses.replace(
+            jp,
+            valve=dataclasses.replace(
+                v, q_rated=pick("rated_flow_lpm", v.q_rated, hp.LPM),
+                dp_rated=pick("rated_drop_bar", v.dp_rated, hp.BAR),
+                c_leak=pick("leakage_m3_per_s_Pa", v.c_leak),
+                u_max=pick("command_limit_V", v.u_max)),
+            cylinder=dataclasses.replace(
+                cy, d_piston=pick("piston_diameter_m", cy.d_piston),
+                d_rod=pick("rod_diameter_m", cy.d_rod),
+                B_p=pick("viscous_friction_Ns_per_m", cy.B_p),
+                F_c=pick("coulomb_friction_N", cy.F_c),
+                v_c=pick("coulomb_width_m_per_s", cy.v_c)),
+            linkage=dataclasses.replace(
+                g, a=pick("a_m", g.a), b=pick("b_m", g.b), phi0=pick("phi0_deg", g.phi0, DEG)),
+            link=dataclasses.replace(ln, M=pick("link_mass_kg", ln.M),
+                                     L=pick("link_length_m", ln.L)))
+    believed = dataclasses.replace(plant, **joints)
+    ps = (hp.rest_supply_pressure(believed) if mdl.supply_bar is None
+          else mdl.supply_bar * hp.BAR)
+    pt = believed.supply.p_tank if mdl.tank_bar is None else mdl.tank_bar * hp.BAR
+    return believed, ps, pt
 
 
 def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
     """The hydraulic slave's interface records and the links' gravity in the SPO's
     nominal model (eq. 3-4, 34-37), from what the controller believes of the machine."""
     itf_cfg = sc.hydraulic.interface
-    m = interface_machine(sc)
+    m, ps, pt = interface_machine(sc)
     itf = P["interface"]
     itf[0]["kind"] = ITF_LINEAR
     itf[0]["cmd_gain"] = 1.0 / hp.base_torque_per_motor_torque(m)
-    ps = hp.rest_supply_pressure(m)
     for k, name in enumerate(CYLINDER_JOINTS):
         j = JOINTS.index(name)
         jp = getattr(m, name)
@@ -164,6 +212,6 @@ def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
         rec["A1"], rec["A2"] = cy.A1, cy.A2
         rec["B_p"], rec["F_c"], rec["v_c"] = cy.B_p, cy.F_c, cy.v_c
         rec["a"], rec["b"], rec["phi0"] = g.a, g.b, g.phi0
-        rec["ps"], rec["pt"] = ps, m.supply.p_tank
+        rec["ps"], rec["pt"] = ps, pt
         if itf_cfg.gravity_compensation:
             P[j]["spo"]["g_amp"], P[j]["spo"]["g_phase"] = jp.link.gravity_amp_phase()

@@ -16,13 +16,13 @@ or a device driver.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numba import njit
 
-from smcspo._kernel_cache import NO_REFCOUNT, entry_point
-from smcspo.control.estimate import operator_torque_hat
+from smcspo._kernel_cache import NO_REFCOUNT
+from smcspo.control.estimate import (
+    external_torque_hat, operator_torque_hat, update_estimator,
+)
 from smcspo.control.impedance import impedance_control
 from smcspo.control.limits import saturate
 from smcspo.control.params import (
@@ -30,6 +30,7 @@ from smcspo.control.params import (
 )
 from smcspo.control.spo import psi_hat, spo_rhs, spo_update
 from smcspo.control.state import flush_tiny_rows
+from smcspo.control.station import Station
 from smcspo.paper import N_JOINTS
 
 
@@ -62,7 +63,7 @@ def master_step(P, S, y_m, msg_in, t, dt, u_m, msg_out, tel):
         th_hat = obs[0]
         om_hat = obs[1]
         psi = psi_hat(sp.alpha3, om_hat, obs[2])
-        tau_h_hat = operator_torque_hat(sp.J, psi)
+        tau_h_hat = operator_torque_hat(external_torque_hat(p, S.estimator, j, psi, om_hat))
         u = impedance_control(p.impedance, sp.J, sp.B, th_hat, om_hat, tau_h_hat,
                               msg_in.tau_e_hat[j])
         # the estimates and their rates go to the slave (its reference, eq. 42-46)
@@ -75,7 +76,8 @@ def master_step(P, S, y_m, msg_in, t, dt, u_m, msg_out, tel):
         u_m[j] = u_applied
         tel.tau_h_hat[j] = tau_h_hat
         tel.perturbation[j] = sp.J * psi
-        # the observer sees the period's sample and the applied command
+        # the observers see the period's sample and the applied command
+        update_estimator(p, S.estimator, j, th_hat, om_hat, u_applied)
         spo_update(sp, obs, y_m[j], u_applied, dt)
     flush_tiny_rows(S.obs)
     S.seq += 1
@@ -90,7 +92,7 @@ def master_period(P, state, y_m, msg_in, t, dt, u_m, msg_out, tel):
     master_step(P, state[0], y_m, msg_in[0], t, dt, u_m, msg_out[0], tel[0])
 
 
-class MasterStation:
+class MasterStation(Station):
     """The master station of a scenario, one control period per :meth:`step`.
 
     ``MasterStation(scenario).step(y_m, message_from_slave, t)`` returns ``(u_m,
@@ -108,22 +110,17 @@ class MasterStation:
         Dotted-key overrides, as :func:`smcspo.load_scenario` takes them.
     """
 
-    def __init__(self, scenario: Any, *, overrides=None):
-        from smcspo.control.compile import as_scenario, master_params, start_angles
+    _period = staticmethod(master_period)
+    _inputs = ("y_m", SLAVE_MESSAGE, "message_from_slave", "SLAVE_MESSAGE")
 
-        self.scenario = as_scenario(scenario, overrides)
-        self.params = master_params(self.scenario)
-        self.dt = self.scenario.dt_s
+    def _compile(self, sc) -> None:
+        from smcspo.control.compile import master_params
+
+        self.params = master_params(sc)
         self.state = np.zeros(1, MASTER_STATE)
-        self.u_m = np.zeros(N_JOINTS)
+        self.u_m = self._output = np.zeros(N_JOINTS)
         self.message = np.zeros(1, MASTER_MESSAGE)
         self.telemetry = np.zeros(1, MASTER_TELEMETRY)
-        self._y = np.zeros(N_JOINTS)
-        # the station's buffers are bound once: the compiled kernel is called directly
-        self._kernel = entry_point(master_period, (
-            self.params, self.state, self._y, np.zeros(1, SLAVE_MESSAGE), 0.0, self.dt,
-            self.u_m, self.message, self.telemetry))
-        self.reset(start_angles(self.scenario))
 
     def reset(self, angles) -> None:
         """Start the observers at rest on ``angles`` [rad] (one per joint) with zero
@@ -136,14 +133,4 @@ class MasterStation:
         """One period at time ``t`` [s] on the measured angles ``y_m`` [rad] and the last
         ``SLAVE_MESSAGE`` (a record array of shape (1,), as :meth:`SlaveStation.step`
         returns it). Returns ``(u_m, message_to_slave)``."""
-        y = np.asarray(y_m, dtype=np.float64)
-        if y.shape != (N_JOINTS,):
-            raise ValueError(f"y_m: expected {N_JOINTS} angles [rad], got shape {y.shape}")
-        self._y[:] = y
-        msg = message_from_slave
-        if not (isinstance(msg, np.ndarray) and msg.dtype == SLAVE_MESSAGE and msg.shape == (1,)):
-            raise TypeError("message_from_slave: expected a SLAVE_MESSAGE record array of "
-                            "shape (1,), as SlaveStation.step returns it")
-        self._kernel(self.params, self.state, self._y, msg, float(t), self.dt, self.u_m,
-                      self.message, self.telemetry)
-        return self.u_m, self.message
+        return self._step(y_m, message_from_slave, t)

@@ -63,35 +63,49 @@ INTERFACE_PARAMS = np.dtype([
     ("ps", "f8"), ("pt", "f8"),
 ])
 
+#: Torque estimators a station can report (``MASTER_PARAMS.estimator``,
+#: ``SLAVE_PARAMS.estimator``; :func:`smcspo.control.estimate.external_torque_hat`).
+EST_SPO = 0.0  # J psihat of the station's SPO (eq. 34-37)
+EST_DOB = 1.0  # a disturbance observer on the SPO's rate (smcspo.control.dob)
+
+#: Disturbance observer (:mod:`smcspo.control.dob`): bandwidth ``g`` [1/s], the joint
+#: model ``J`` [kg m^2], ``B`` [N m s/rad], and ``decay = exp(-g dt)`` [-].
+DOB_PARAMS = np.dtype([("g", "f8"), ("J", "f8"), ("B", "f8"), ("decay", "f8")])
+
 #: Slave controller kinds (``SLAVE_PARAMS.controller``).
 CTRL_SMCSPO = 0.0
 CTRL_PID = 1.0
 
 #: One joint of the master station: its SPO, the impedance, the motor's torque limit
-#: ``u_max`` [N m].
+#: ``u_max`` [N m], the estimator of the operator's torque (``EST_*``) and its records.
 MASTER_PARAMS = np.dtype([
     ("spo", SPO_PARAMS), ("impedance", IMPEDANCE_PARAMS), ("u_max", "f8"),
+    ("estimator", "f8"), ("dob", DOB_PARAMS),
 ])
 
 #: One joint of the slave station: its SPO, the controller (``CTRL_SMCSPO`` or
-#: ``CTRL_PID``) and its gains, the input limit ``u_max`` [N m] and the actuator
-#: interface.
+#: ``CTRL_PID``) and its gains, the input limit ``u_max`` [N m], the actuator
+#: interface, the estimator of the reaction torque (``EST_*``) and its records.
 SLAVE_PARAMS = np.dtype([
     ("spo", SPO_PARAMS), ("controller", "f8"), ("smc", SMC_PARAMS), ("pid", PID_PARAMS),
-    ("u_max", "f8"), ("interface", INTERFACE_PARAMS),
+    ("u_max", "f8"), ("interface", INTERFACE_PARAMS), ("estimator", "f8"),
+    ("dob", DOB_PARAMS),
 ])
 
-#: The master station's state: its SPO per joint ``[xhat1, xhat2, xhat3]`` and the
-#: sequence number of the last message it sent.
-MASTER_STATE = np.dtype([("obs", "f8", (N_JOINTS, 3)), ("seq", "i8")])
+#: The master station's state: its SPO per joint ``[xhat1, xhat2, xhat3]``, its torque
+#: estimator's state per joint (the DOB's ``z``) and the sequence number of the last
+#: message it sent.
+MASTER_STATE = np.dtype([
+    ("obs", "f8", (N_JOINTS, 3)), ("estimator", "f8", (N_JOINTS,)), ("seq", "i8"),
+])
 
 #: The slave station's state: its SPO per joint, the desired angle ``x_d`` [rad]
 #: (:mod:`smcspo.control.reference`), the PID's ``[integral, filtered error]``, the last
-#: actuator command (the bridge inversion starts its iteration there) and the sequence
-#: number of the last message it sent.
+#: actuator command (the bridge inversion starts its iteration there), its torque
+#: estimator's state per joint and the sequence number of the last message it sent.
 SLAVE_STATE = np.dtype([
     ("obs", "f8", (N_JOINTS, 3)), ("x_d", "f8", (N_JOINTS,)), ("pid", "f8", (N_JOINTS, 2)),
-    ("command", "f8", (N_JOINTS,)), ("seq", "i8"),
+    ("command", "f8", (N_JOINTS,)), ("estimator", "f8", (N_JOINTS,)), ("seq", "i8"),
 ])
 
 #: Master -> slave, once a period: the master SPO's position and rate estimates

@@ -17,13 +17,13 @@ object.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numba import njit
 
-from smcspo._kernel_cache import NO_REFCOUNT, entry_point
-from smcspo.control.estimate import reaction_torque_hat
+from smcspo._kernel_cache import NO_REFCOUNT
+from smcspo.control.estimate import (
+    external_torque_hat, reaction_torque_hat, update_estimator,
+)
 from smcspo.control.interface import actuator_command
 from smcspo.control.limits import saturate
 from smcspo.control.params import (
@@ -35,6 +35,7 @@ from smcspo.control.reference import reference_rates
 from smcspo.control.sliding_mode import smcspo_control
 from smcspo.control.spo import psi_hat, spo_update
 from smcspo.control.state import flush_tiny, flush_tiny_rows
+from smcspo.control.station import Station
 from smcspo.paper import N_JOINTS
 
 
@@ -81,6 +82,7 @@ def slave_step(P, S, y_s, msg_in, t, dt, cmd, msg_out, tel):
         a = actuator_command(p.interface, u_applied, y, obs[1], S.command[j])
         cmd.actuator[j] = a
         S.command[j] = a
+        update_estimator(p, S.estimator, j, obs[0], obs[1], u_applied)
         spo_update(sp, obs, y, u_applied, dt)
     flush_tiny_rows(S.obs)
     flush_tiny(S.x_d)
@@ -90,13 +92,16 @@ def slave_step(P, S, y_s, msg_in, t, dt, cmd, msg_out, tel):
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
 def slave_message(P, S, cmd, t, msg_out):
-    """The message to the master from the slave's state: ``tau_e_hat`` (eq. 36-37) and
-    the SPO's estimates, the status bits, stamped ``t`` and the next sequence number."""
+    """The message to the master from the slave's state: ``tau_e_hat`` (eq. 36-37, by
+    the station's estimator) and the SPO's estimates, the status bits, stamped ``t`` and
+    the next sequence number."""
     status = STATUS_OK
     for j in range(N_JOINTS):
-        sp = P[j].spo
+        p = P[j]
         obs = S.obs[j]
-        msg_out.tau_e_hat[j] = reaction_torque_hat(sp.J, psi_hat(sp.alpha3, obs[1], obs[2]))
+        psi = psi_hat(p.spo.alpha3, obs[1], obs[2])
+        msg_out.tau_e_hat[j] = reaction_torque_hat(
+            external_torque_hat(p, S.estimator, j, psi, obs[1]))
         msg_out.xhat1_s[j] = obs[0]
         msg_out.xhat2_s[j] = obs[1]
         for i in range(3):
@@ -124,7 +129,7 @@ def first_message(P, state, cmd, t, msg_out):
     slave_message(P, state[0], cmd[0], t, msg_out[0])
 
 
-class SlaveStation:
+class SlaveStation(Station):
     """The slave station of a scenario, one control period per :meth:`step`.
 
     ``SlaveStation(scenario).step(y_s, message_from_master, t)`` returns ``(commands,
@@ -142,22 +147,17 @@ class SlaveStation:
         Dotted-key overrides, as :func:`smcspo.load_scenario` takes them.
     """
 
-    def __init__(self, scenario: Any, *, overrides=None):
-        from smcspo.control.compile import as_scenario, slave_params, start_angles
+    _period = staticmethod(slave_period)
+    _inputs = ("y_s", MASTER_MESSAGE, "message_from_master", "MASTER_MESSAGE")
 
-        self.scenario = as_scenario(scenario, overrides)
-        self.params = slave_params(self.scenario)
-        self.dt = self.scenario.dt_s
+    def _compile(self, sc) -> None:
+        from smcspo.control.compile import slave_params
+
+        self.params = slave_params(sc)
         self.state = np.zeros(1, SLAVE_STATE)
-        self.commands = np.zeros(1, SLAVE_COMMANDS)
+        self.commands = self._output = np.zeros(1, SLAVE_COMMANDS)
         self.message = np.zeros(1, SLAVE_MESSAGE)
         self.telemetry = np.zeros(1, SLAVE_TELEMETRY)
-        self._y = np.zeros(N_JOINTS)
-        # the station's buffers are bound once: the compiled kernel is called directly
-        self._kernel = entry_point(slave_period, (
-            self.params, self.state, self._y, np.zeros(1, MASTER_MESSAGE), 0.0, self.dt,
-            self.commands, self.message, self.telemetry))
-        self.reset(start_angles(self.scenario))
 
     def reset(self, angles) -> None:
         """Start at rest on ``angles`` [rad]: observers there with zero perturbation,
@@ -173,14 +173,4 @@ class SlaveStation:
         """One period at time ``t`` [s] on the measured angles ``y_s`` [rad] and the
         master's ``MASTER_MESSAGE`` (a record array of shape (1,), as
         :meth:`MasterStation.step` returns it). Returns ``(commands, message_to_master)``."""
-        y = np.asarray(y_s, dtype=np.float64)
-        if y.shape != (N_JOINTS,):
-            raise ValueError(f"y_s: expected {N_JOINTS} angles [rad], got shape {y.shape}")
-        self._y[:] = y
-        msg = message_from_master
-        if not (isinstance(msg, np.ndarray) and msg.dtype == MASTER_MESSAGE and msg.shape == (1,)):
-            raise TypeError("message_from_master: expected a MASTER_MESSAGE record array of "
-                            "shape (1,), as MasterStation.step returns it")
-        self._kernel(self.params, self.state, self._y, msg, float(t), self.dt, self.commands,
-                     self.message, self.telemetry)
-        return self.commands, self.message
+        return self._step(y_s, message_from_master, t)

@@ -13,7 +13,6 @@ intention is held.
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from smcspo._kernel_cache import NO_REFCOUNT

@@ -1,0 +1,86 @@
+"""Two source trees of smcspo side by side, in one run: every smcspo row of the benchmark
+(offline runs and ``Stepper.step()``, identified and hydraulic) and the sweep rate.
+
+``python -m benchmarks.compare_revisions OLD NEW [--rounds 3] [--out FILE]``
+
+``OLD`` and ``NEW`` are checkouts of the repository (e.g. ``git worktree add /tmp/old
+REV``). Each round runs the benchmark of ``OLD`` then of ``NEW``, each in a fresh
+process with that tree's own ``benchmarks`` and ``src`` on the path, so that a noisy
+machine affects both alike; the table gives the median over the rounds and the ratio
+NEW / OLD (below 1: NEW is faster). The sweep rate is the marginal rate between a short
+and a long sweep of the same spec on all cores (pool start-up cancels out).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+#: What one tree's process measures; prints one JSON object.
+PROBE = r"""
+import json, sys, time
+from benchmarks.suite import bench_scenario, scenarios
+out = {}
+for label, sc in scenarios():
+    row = bench_scenario(label, sc, horizon_s=3.0, repeats=int(sys.argv[1]), alt_repeats=1,
+                         engines=[])
+    out[label + ": wall s"] = row["engines"]["smcspo"]["wall_s"]
+    out[label + ": Stepper us"] = row["stepper_us_per_step"]
+from smcspo.sweep import Sweep
+spec = {"base": "paper/end-effector", "seed": 0, "vary": {
+    "mismatch.slave_inertia": {"dist": "uniform", "low": 0.8, "high": 1.25},
+    "mismatch.slave_damping": {"dist": "log-uniform", "low": 0.8, "high": 1.25}}}
+wall = {}
+for n in (int(sys.argv[2]), int(sys.argv[3])):
+    t0 = time.perf_counter()
+    Sweep(dict(spec, runs=n)).run()
+    wall[n] = time.perf_counter() - t0
+a, b = int(sys.argv[2]), int(sys.argv[3])
+out["sweep paper/end-effector 30 s: runs/s (marginal)"] = (b - a) / (wall[b] - wall[a])
+print(json.dumps(out))
+"""
+
+
+def measure(tree: Path, repeats: int, short: int, long: int) -> dict[str, float]:
+    env = dict(os.environ, PYTHONPATH=f"{tree / 'src'}{os.pathsep}{tree}")
+    res = subprocess.run([sys.executable, "-c", PROBE, str(repeats), str(short), str(long)],
+                         cwd=tree, env=env, capture_output=True, text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.compare_revisions",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("old", type=Path)
+    ap.add_argument("new", type=Path)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=11, help="repeats of each run (median)")
+    ap.add_argument("--sweep", type=int, nargs=2, default=(400, 2000), metavar=("SHORT", "LONG"))
+    ap.add_argument("--out", type=Path, help="write the medians and ratios as JSON")
+    a = ap.parse_args(argv)
+    runs: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
+    for r in range(a.rounds):
+        for side in ("old", "new"):
+            print(f"round {r + 1}/{a.rounds}: {side} ({getattr(a, side)})", file=sys.stderr)
+            runs[side].append(measure(getattr(a, side).resolve(), a.repeats, *a.sweep))
+    rows = {}
+    for key in runs["old"][0]:
+        old = statistics.median(m[key] for m in runs["old"])
+        new = statistics.median(m[key] for m in runs["new"])
+        rows[key] = {"old": old, "new": new, "new_over_old": new / old}
+    width = max(map(len, rows))
+    print(f"{'row':{width}s} {'old':>10s} {'new':>10s} {'new/old':>8s}")
+    for key, v in rows.items():
+        print(f"{key:{width}s} {v['old']:10.4g} {v['new']:10.4g} {v['new_over_old']:8.3f}")
+    if a.out is not None:
+        a.out.write_text(json.dumps({"rounds": a.rounds, "rows": rows}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,143 @@
+"""The world's integrators, each tested by its order of convergence or exactness: the
+exact step of a linear two-state system (:mod:`smcspo.world.integrators.exact`),
+classical RK4 (:mod:`.rk4`, as the identified slave takes it in contact) and the
+Dormand-Prince 5(4) tableau (:mod:`.dopri5`)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import smcspo
+from smcspo.sim.compile import compile_scenario
+from smcspo.world.identified import integrate_world
+from smcspo.world.inputs import world_inputs
+from smcspo.world.integrators.dopri5 import DP5_A, DP5_C, DP5_E
+from smcspo.world.integrators.exact import exact_step, exact_step_matrices
+
+EE_MOVE = """
+name = "ee"
+duration_s = {T}
+[[operator.moves]]
+joint = "end_effector"
+times_s = [0.0, 2.0, 6.0]
+angles_deg = [0.0, 0.0, 60.0]
+"""
+
+
+def _damped(th0, zeta_w, wd):
+    """Free response from rest of ``th'' + 2 zeta_w th' + (zeta_w^2 + wd^2) th = 0``."""
+    return lambda t: th0 * math.exp(-zeta_w * t) * (math.cos(wd * t) + zeta_w / wd * math.sin(wd * t))
+
+
+def _hold_still():
+    """Knot tables of an operator whose intention stays at 0 on every joint."""
+    return np.zeros((3, 1)), np.zeros((3, 1)), np.ones(3, np.int64), np.zeros(3, np.int64)
+
+
+def test_exact_step_is_fourth_order_for_a_smooth_input():
+    """For an input that is not quadratic over a period (a sine), the exact step's error
+    is that of the input's quadratic interpolation through ``t, t + dt/2, t + dt``, whose
+    leading term integrates to zero over the period (Simpson's rule is exact for cubics):
+    global error ``O(dt^4)``."""
+    from scipy.integrate import solve_ivp
+
+    J, B, K, w, T = 2.0, 3.0, 40.0, 7.0, 1.0
+    v = lambda t: 100.0 * math.sin(w * t)
+    ref = solve_ivp(lambda t, x: [x[1], (v(t) - B * x[1] - K * x[0]) / J], (0.0, T),
+                    [0.1, 0.0], method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
+    errors = []
+    for n in (25, 50, 100, 200):
+        dt = T / n
+        F, H = exact_step_matrices(J, B, K, dt)
+        a, b = 0.1, 0.0
+        for k in range(n):
+            a, b = exact_step(F, H, a, b, v(k * dt), v((k + 0.5) * dt), v((k + 1) * dt))
+        errors.append(abs(a - ref[0]))
+    orders = [math.log2(errors[i] / errors[i + 1]) for i in range(3)]
+    assert all(3.8 < p < 4.2 for p in orders), (errors, orders)
+
+
+@pytest.mark.parametrize("K", [0.0, 40.0])
+def test_exact_step_is_exact_for_a_quadratic_input(K):
+    """``F x0 + H [v(0), v(dt/2), v(dt)]`` against a tight adaptive solve of
+    ``J th'' + B th' + K th = v(t)`` with ``v`` quadratic."""
+    from scipy.integrate import solve_ivp
+
+    J, B, dt = 2.0, 3.0, 0.05
+    x0 = np.array([0.2, -1.5])
+    v = lambda t: 4.0 - 30.0 * t + 900.0 * t * t
+    F, H = exact_step_matrices(J, B, K, dt)
+    got = F @ x0 + H @ np.array([v(0.0), v(dt / 2), v(dt)])
+    ref = solve_ivp(lambda t, x: [x[1], (v(t) - B * x[1] - K * x[0]) / J], (0.0, dt), x0,
+                    method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
+    np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-14)
+
+
+def test_rk4_in_contact_is_fourth_order():
+    """A slave joint pressed into an object oscillates about its equilibrium inside it,
+    ``J th'' + (B + b) th' + k (th - pos) = u``, never leaving: the world takes RK4
+    substeps there, and the error falls as ``nsub^-4``."""
+    j = 1
+    pos, k_obs, b_obs = 0.5, 400.0, 2.0
+    J, B, u = 1.0, 0.5, 400.0 * 0.1  # equilibrium 0.1 rad inside the object
+    sc = smcspo.loads_scenario(EE_MOVE.format(T=1.0), file="<test>")
+    c = compile_scenario(sc)
+    P = c.world.P.copy()
+    P["J_s"][j], P["B_s"][j] = J, B
+    obstacles = np.array([[j, pos, 1.0, k_obs, b_obs]])
+    th_eq = pos + u / k_obs
+    zeta_w = (B + b_obs) / (2 * J)
+    exact = _damped(0.05, zeta_w, math.sqrt(k_obs / J - zeta_w**2))  # starts 0.05 from th_eq
+    dt, T = 0.02, 1.0
+    errors = []
+    for nsub in (1, 2, 4, 8):
+        x = np.zeros(12)
+        x[6 + j] = th_eq + 0.05
+        stage = np.zeros((3, 3, 2 * nsub + 1))
+        u_s = np.zeros(3)
+        u_s[j] = u
+        for k in range(int(round(T / dt))):
+            world_inputs(*_hold_still(), c.world.disturbances, k * dt, dt, nsub, stage)
+            integrate_world(P, obstacles, stage, x, np.zeros(3), u_s, dt, nsub)
+        errors.append(abs(x[6 + j] - th_eq - exact(T)))
+    orders = [math.log2(errors[i] / errors[i + 1]) for i in range(3)]
+    assert all(3.8 < p < 4.3 for p in orders), orders
+
+
+def _dp5_fixed_step(f, t, y, h):
+    """One Dormand-Prince step of the module's tableau: ``(5th order, embedded 4th)``."""
+    k = []
+    for st in range(7):
+        k.append(f(t + DP5_C[st] * h, y + h * sum(DP5_A[st, r] * k[r] for r in range(st))))
+    y5 = y + h * sum(DP5_A[6, r] * k[r] for r in range(6))
+    return y5, y5 - h * sum(DP5_E[r] * k[r] for r in range(7))
+
+
+def test_dormand_prince_tableau_has_orders_five_and_four():
+    """The tableau's weights give a 5th-order solution and a 4th-order embedded one
+    (typos in a coefficient would drop the order): fixed steps on a nonlinear,
+    non-autonomous ODE, global error at t = 1 against DOP853 at rtol 1e-13."""
+    from scipy.integrate import solve_ivp
+
+    assert np.allclose(DP5_A.sum(axis=1), DP5_C, rtol=0, atol=1e-15)  # row sums = nodes
+
+    def f(t, y):
+        return np.array([y[1], -y[0] - 0.5 * y[1] * (y[0] ** 2 - 1.0) + np.sin(3.0 * t)])
+
+    y0 = np.array([1.0, 0.5])
+    exact = solve_ivp(f, (0.0, 1.0), y0, method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1]
+    errs = {}
+    for n in (8, 16, 32):  # errors 3e-8 .. 1e-11 (5th order), above DOP853's 1e-13
+        y5 = y4 = y0
+        for i in range(n):
+            # each solution on its own trajectory, so that the global order shows
+            y5 = _dp5_fixed_step(f, i / n, y5, 1.0 / n)[0]
+            y4 = _dp5_fixed_step(f, i / n, y4, 1.0 / n)[1]
+        errs[n] = (np.abs(y5 - exact).max(), np.abs(y4 - exact).max())
+    for a, b in ((8, 16), (16, 32)):
+        p5 = math.log2(errs[a][0] / errs[b][0])
+        p4 = math.log2(errs[a][1] / errs[b][1])
+        assert 4.6 < p5 < 6.5 and 3.6 < p4 < 4.6, (errs, p5, p4)

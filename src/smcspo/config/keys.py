@@ -8,6 +8,7 @@ overrides, and to name the key an error belongs to.
 from __future__ import annotations
 
 import difflib
+import functools
 import types
 import typing
 from collections.abc import Mapping
@@ -22,7 +23,18 @@ from smcspo.errors import ScenarioError
 
 def allowed_keys(model: type[Section]) -> list[str]:
     """Keys a file may write in the section described by ``model``."""
-    return [k for k in model.model_fields if k not in model.internal_keys]
+    return list(_allowed(model))
+
+
+@functools.cache
+def _allowed(model: type[Section]) -> tuple[str, ...]:
+    return tuple(k for k in model.model_fields if k not in model.internal_keys)
+
+
+@functools.cache
+def _field_model(model: type[BaseModel], key: str) -> tuple[type[BaseModel] | None, bool]:
+    """:func:`nested_model` of a section's field (the schema is fixed: computed once)."""
+    return nested_model(model.model_fields[key].annotation)
 
 
 def format_key(path: typing.Sequence[str | int]) -> str:
@@ -47,29 +59,36 @@ def check_keys(model: type[BaseModel], data: Any, file: str,
     """Refuse keys the schema does not have, naming the keys allowed there, and values
     nested deeper than :data:`MAX_NESTING` (see :func:`check_nesting`)."""
     if not isinstance(data, Mapping):
-        check_nesting(data, file, format_key(path))
+        check_nesting(data, file, path)
         return
-    allowed = allowed_keys(model)  # type: ignore[arg-type]
+    allowed = _allowed(model)  # type: ignore[arg-type]
     for key, value in data.items():
         if key not in allowed:
             raise ScenarioError(file, format_key(path + (key,)),
-                                unknown_key_message(str(key), allowed))
-        sub, is_seq = nested_model(model.model_fields[key].annotation)
+                                unknown_key_message(str(key), list(allowed)))
+        sub, is_seq = _field_model(model, key)
         if sub is not None and is_seq and isinstance(value, list):
             for i, item in enumerate(value):
                 check_keys(sub, item, file, path + (key, i))
         elif sub is not None and not is_seq:
             check_keys(sub, value, file, path + (key,))
         else:
-            check_nesting(value, file, format_key(path + (key,)))
+            check_nesting(value, file, path + (key,))
 
 
-def check_nesting(value: Any, file: str, key: str) -> None:
-    """Refuse a value with lists or tables nested more than :data:`MAX_NESTING` deep.
+def check_nesting(value: Any, file: str, path: str | tuple[str | int, ...]) -> None:
+    """Refuse a value with lists or tables nested more than :data:`MAX_NESTING` deep,
+    naming the dotted key ``path`` (a key, or the path of one).
 
     The walk keeps its own stack, so that the check itself cannot exhaust the recursion
     limit, and stops at the bound, so that it ends on a structure that contains itself.
     """
+    if not isinstance(value, (Mapping, list, tuple)):
+        return
+    if not isinstance(value, Mapping) and not any(isinstance(v, (Mapping, list, tuple))
+                                                  for v in value):
+        return  # a list of values: the common case, one level
+    key = path if isinstance(path, str) else None
     stack = [(value, 0)]
     while stack:
         node, depth = stack.pop()
@@ -80,7 +99,8 @@ def check_nesting(value: Any, file: str, key: str) -> None:
         else:
             continue
         if depth == MAX_NESTING:
-            raise ScenarioError(file, key, f"lists or tables nested more than {MAX_NESTING} "
+            raise ScenarioError(file, key if key is not None else format_key(path),
+                                f"lists or tables nested more than {MAX_NESTING} "
                                            "levels deep; a value is a number, a string, a "
                                            "boolean or a list of them")
         stack.extend((child, depth + 1) for child in children)

@@ -422,15 +422,16 @@ def test_replay_csv_loads(tmp_path):
 
 
 @pytest.mark.parametrize("csv_text, words", [
-    (None, ["not found"]),
-    ("t,theta_m_deg.wrist\n0,1\n", ["unknown column 'theta_m_deg.wrist'", "theta_m_deg.base"]),
-    ("time,theta_m_deg.base\n0,1\n", ["unknown column 'time'"]),
+    (None, ["cannot open", "No such file"]),
+    ("t,theta_m_deg.wrist\n0,1\n", ["not allowed ('theta_m_deg.wrist')", "theta_m_deg.base"]),
+    ("time,theta_m_deg.base\n0,1\n", ["not allowed ('time')"]),
     ("theta_m_deg.base\n1\n", ["missing the time column"]),
     ("t\n0\n1\n", ["no angle column"]),
     ("t,theta_m_deg.base\n", ["no data rows"]),
-    ("", ["cannot read"]),
+    ("", ["is empty"]),
+    ("t,theta_m_deg.base\n0,1\n1,\"a\n", ["cannot be read as a CSV file"]),
     ("t,theta_m_deg.base\n0,1\n1,nan\n", ["row 2", "finite"]),
-    ("t,theta_m_deg.base\n0,1\n1,abc\n", ["row 2", "'abc'"]),
+    ("t,theta_m_deg.base\n0,1\n1,abc\n", ["row 2 is not a finite number"]),
     ("t,theta_m_deg.base\n0,1\n0,2\n", ["strictly increasing", "row 2"]),
     ("t,theta_m_deg.base\n1,1\n0.5,2\n", ["strictly increasing"]),
     ("t,theta_m_deg.base\n-1,1\n0.5,2\n", [">= 0"]),

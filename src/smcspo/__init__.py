@@ -8,9 +8,11 @@ The public API::
     result = smcspo.simulate(sc)
     result.summary(); result.to_pandas(); result.plot("trajectories")
     smcspo.design_gains(lambda_d=13, eps0_deg=1)
+    master, slave = smcspo.MasterStation(sc), smcspo.SlaveStation(sc)   # the stations
 """
 
 from smcspo.config import JOINTS, Scenario, list_builtin, load_scenario, loads_scenario
+from smcspo.control import MasterStation, SlaveStation
 from smcspo.errors import ScenarioError, SmcspoError
 from smcspo.gains import check_gains, design_gains
 from smcspo.sim.engine import Stepper, simulate
@@ -19,7 +21,8 @@ from smcspo.sim.result import Result
 __version__ = "0.1.0"
 
 __all__ = [
-    "JOINTS", "Result", "Scenario", "ScenarioError", "SmcspoError", "Stepper",
+    "JOINTS", "MasterStation", "Result", "Scenario", "ScenarioError", "SlaveStation",
+    "SmcspoError", "Stepper",
     "check_gains", "design_gains", "list_builtin", "load_scenario", "loads_scenario",
     "simulate",
 ]

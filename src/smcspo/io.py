@@ -4,9 +4,32 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
+
+
+#: Longest folder name :func:`output_slug` derives from a run's or a sweep's name.
+SLUG_MAX = 64
+
+
+def output_slug(name: str) -> str:
+    """A folder name for a run or a sweep called ``name``, safe to put below ``runs/`` or
+    ``sweeps/``: letters, digits, ``-``, ``_`` and ``.`` (anything else, path separators
+    and NUL bytes included, becomes ``_``; a run of those marks becomes one ``_``), no
+    leading dot or underscore (so no ``.`` or ``..`` segment and no hidden folder), at
+    most :data:`SLUG_MAX` characters; ``"run"`` when nothing is left
+    (``"paper/end-effector"`` -> ``paper_end-effector``)."""
+    slug = re.sub(r"[^A-Za-z0-9._-]+", "_", str(name))
+    slug = re.sub(r"[._-]{2,}", "_", slug).lstrip("._-")
+    return slug[:SLUG_MAX].rstrip("._-") or "run"
+
+
+def default_out(root: str, name: str) -> Path:
+    """``root/<slug of name>``: the output folder of a run (``runs``) or a sweep
+    (``sweeps``) given no ``--out`` (:func:`output_slug`)."""
+    return Path(root) / output_slug(name)
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:

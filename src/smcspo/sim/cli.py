@@ -26,11 +26,11 @@ def parse_sets(items: list[str] | None) -> dict[str, object]:
 
 def _simulate(args: argparse.Namespace) -> int:
     from smcspo.config import load_scenario
-    from smcspo.io import write_run
+    from smcspo.io import default_out, write_run
     from smcspo.sim.engine import simulate
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
-    out = Path(args.out) if args.out else Path("runs") / sc.name.replace("/", "_").replace(" ", "_")
+    out = Path(args.out) if args.out else default_out("runs", sc.name)
     print(f"simulating {sc.name!r}: {sc.duration_s:g} s at {sc.control_rate_hz:g} Hz ...",
           file=sys.stderr)
     result = simulate(sc)
@@ -66,7 +66,7 @@ def add_cli(sub) -> None:
     p = sub.add_parser("simulate", help="simulate a scenario file or built-in scenario",
                        description="Simulate a scenario and write log, summary and figures.")
     p.add_argument("scenario", help="a scenario .toml file or a built-in name (see 'smcspo scenarios')")
-    p.add_argument("--out", help="output folder (default runs/<name>)")
+    p.add_argument("--out", help="output folder (default runs/<name>, the name's letters, digits, '-', '_' and '.')")
     p.add_argument("--csv", action="store_true", help="also write log.csv")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",

@@ -8,13 +8,17 @@ from pathlib import Path
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from smcspo.io import default_out
     from smcspo.sweep.run import Sweep
     from smcspo.sweep.spec import load_spec
 
     spec = load_spec(args.sweep)
-    out = Path(args.out) if args.out else Path("runs") / f"sweep_{spec.name}"
+    out = Path(args.out) if args.out else default_out("sweeps", spec.name)
     sw = Sweep(spec, out=out, workers=args.workers, scheduler=args.scheduler,
                progress=not args.quiet)
+    if sw.workers_asked is not None and not args.scheduler:
+        print(f"smcspo: warning: --workers {sw.workers_asked} is more than this machine's "
+              f"{sw.workers} cores; using {sw.workers}", file=sys.stderr)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{sw.workers} worker(s)"
     print(f"sweep {spec.name!r}: {spec.n_runs} runs of {spec.base!r} on {where} -> {out}/",
           file=sys.stderr)
@@ -42,7 +46,7 @@ def add_cli(sub) -> None:
                                    "as they finish, then DIR/summary.json and DIR/figures/. "
                                    "Run the same command again to resume an interrupted sweep.")
     p.add_argument("sweep", help="a sweep .toml file or a built-in sweep (see 'smcspo sweeps')")
-    p.add_argument("--out", help="output folder (default runs/sweep_<name>)")
+    p.add_argument("--out", help="output folder (default sweeps/<name>, the name's letters, digits, '-', '_' and '.')")
     p.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask cluster, e.g. tcp://host:8786 (needs smcspo[dask])")

@@ -27,6 +27,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+import numpy as np
 import pandas as pd
 
 from smcspo.config import load_scenario
@@ -77,7 +78,17 @@ class Sweep:
         else:
             self.spec = load_spec(spec)
         self.out = None if out is None else Path(out)
-        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        cores = os.cpu_count() or 1
+        if workers is None:
+            workers = cores
+        elif isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+            raise ScenarioError("<--workers>", "workers",
+                                f"must be a whole number >= 1 (this machine has {cores} cores), "
+                                f"got {workers!r}")
+        #: workers asked for beyond the cores (capped to the cores: more processes than
+        #: cores only share them and add start-up), else None
+        self.workers_asked = int(workers) if workers > cores else None
+        self.workers = min(int(workers), cores)
         self.scheduler = scheduler
         self.progress = progress
         self.stats: dict[str, Any] = {}

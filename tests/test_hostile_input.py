@@ -94,7 +94,8 @@ def test_simulate_with_a_hostile_name_writes_inside_runs(tmp_path):
     assert res.returncode == 0, res.stderr
     made = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")
                   if p.is_file() and p != sc)
-    assert made and all(m.startswith("runs/victim/") for m in made), made
+    assert made and all(m.startswith("runs/victim/") or m == "runs/.victim.lock"
+                        for m in made), made
 
 
 @pytest.mark.parametrize("workers", [0, -1, 1.5, True, "2"])
@@ -113,3 +114,211 @@ def test_sweep_caps_workers_at_the_cores():
     sw = Sweep({"base": "examples/free-motion", "runs": 2, "vary": {"seed": {"values": [0, 1]}}},
                workers=cores + 3)
     assert sw.workers == cores and sw.workers_asked == cores + 3
+
+
+def test_a_scenario_of_zero_periods_is_refused(scenario_text):
+    with pytest.raises(ScenarioError, match="less than one control period") as info:
+        scenario_text('name = "x"\nduration_s = 2\ncontrol_rate_hz = 0.1\n')
+    assert info.value.key == "duration_s"
+
+
+def test_an_override_of_the_preset_is_checked_and_blamed_on_the_override(scenario_text):
+    with pytest.raises(ScenarioError, match="unknown preset 'nope'") as info:
+        scenario_text('name = "x"\nduration_s = 1\n', preset="nope")
+    assert info.value.file == "<override>" and info.value.key == "preset"
+    assert scenario_text('name = "x"\nduration_s = 1\n', preset="paper").preset == "paper"
+
+
+def test_numpy_scalars_are_numbers_and_overrides_must_be_a_mapping():
+    import numpy as np
+
+    sc = smcspo.load_scenario("examples/free-motion", overrides={
+        "mismatch.slave_inertia": np.float32(1.5), "seed": np.int64(3),
+        "master.inertia": np.array([1.0, 1.5, 1.35])})
+    assert sc.mismatch.slave_inertia == (1.5, 1.5, 1.5) and sc.seed == 3
+    with pytest.raises(ScenarioError, match="must be one number .* got bool"):
+        smcspo.load_scenario("examples/free-motion",
+                             overrides={"mismatch.slave_inertia": np.bool_(True)})
+    with pytest.raises(TypeError, match="mapping of dotted keys"):
+        smcspo.load_scenario("examples/free-motion", overrides=[("seed", 1)])
+
+
+def test_summary_with_a_non_finite_value_is_written_as_null_with_a_note(tmp_path):
+    import json
+
+    from smcspo.io import NON_FINITE_KEY, write_json
+
+    write_json(tmp_path / "s.json", {"a": {"x": float("inf"), "y": 1.0}, "b": [float("nan")]})
+    got = json.loads((tmp_path / "s.json").read_text())
+    assert got["a"] == {"x": None, "y": 1.0} and got["b"] == [None]
+    assert got[NON_FINITE_KEY] == ["a.x", "b[0]"]
+
+
+def test_a_run_that_blows_up_reports_its_divergence(tmp_path):
+    """A 1e300 N m disturbance: the run diverges, the summary (with non-finite metrics)
+    is written, the divergence is printed, exit 1, no traceback."""
+    sc = tmp_path / "sc.toml"
+    sc.write_text('name = "boom"\nduration_s = 0.5\n[[disturbances]]\njoint = "link2"\n'
+                  'kind = "step"\namplitude_Nm = 1e300\nstart_s = 0.1\n')
+    env = dict(os.environ, MPLBACKEND="Agg")
+    res = subprocess.run([sys.executable, "-m", "smcspo", "simulate", str(sc), "--no-figures",
+                          "--out", str(tmp_path / "out")], env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 1, res.stderr
+    assert "diverged" in res.stderr and "Traceback" not in res.stderr
+    assert (tmp_path / "out" / "summary.json").is_file()
+
+
+@pytest.mark.parametrize("duration", [-1.0, 0.0, float("nan"), float("inf"), 1e9])
+def test_identify_refuses_a_duration_out_of_range(duration):
+    from smcspo.identify import identify
+
+    with pytest.raises(ScenarioError, match="excitation's length") as info:
+        identify("examples/free-motion", duration_s=duration)
+    assert info.value.key == "duration"
+
+
+def test_stepper_x_assignment_takes_effect_or_is_refused():
+    import numpy as np
+
+    from smcspo.sim.params import LOG_SIGNALS
+
+    st = smcspo.Stepper("examples/free-motion", overrides={"duration_s": 0.1})
+    x = st.x.copy()
+    x[6] += 0.1  # move the slave's base
+    st.x = x
+    assert st.x[6] == x[6]
+    row = st.step()
+    assert row[LOG_SIGNALS.index("theta_s"), 0] == x[6]
+    with pytest.raises(ValueError, match="shape"):
+        st.x = np.zeros(3)
+
+
+def test_a_run_folder_is_replaced_whole_or_left_untouched(tmp_path):
+    from smcspo.io import OutputFolder, write_json
+
+    out = tmp_path / "runs" / "x"
+    with OutputFolder(out) as tmp:
+        write_json(tmp / "summary.json", {"run": 1})
+        (tmp / "log.parquet").write_text("first")
+    assert sorted(p.name for p in out.iterdir()) == ["log.parquet", "summary.json"]
+    # a run that fails half-way (a full disk at the figures) leaves the first run whole
+    with pytest.raises(smcspo.SmcspoError, match="previous run's folder is untouched"):
+        with OutputFolder(out) as tmp:
+            (tmp / "log.parquet").write_text("second")
+            raise OSError(28, "No space left on device")
+    assert (out / "log.parquet").read_text() == "first"
+    # an interrupted run's leftovers are removed by the next run; nothing else remains
+    (tmp_path / "runs" / ".x.part-stale").mkdir()
+    with OutputFolder(out) as tmp:
+        (tmp / "log.parquet").write_text("third")
+    assert (out / "log.parquet").read_text() == "third"
+    assert not (out / "summary.json").exists()  # the folder is the new run's, whole
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == [".x.lock", "x"]
+
+
+def test_a_second_run_on_the_same_folder_is_refused(tmp_path):
+    from smcspo.io import OutputFolder, OutputError
+
+    out = tmp_path / "x"
+    with OutputFolder(out):
+        with pytest.raises(OutputError, match="another run is writing it"):
+            OutputFolder(out).__enter__()
+
+
+@pytest.mark.parametrize("make", ["file", "below a file"])
+def test_out_that_cannot_be_a_folder_is_refused_before_the_run(tmp_path, make):
+    (tmp_path / "f").write_text("")
+    out = tmp_path / "f" if make == "file" else tmp_path / "f" / "sub"
+    sc = tmp_path / "sc.toml"
+    sc.write_text('name = "x"\nduration_s = 600\n')  # would take long: refused first
+    res = subprocess.run([sys.executable, "-m", "smcspo", "simulate", str(sc), "--out",
+                          str(out)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert "cannot write the output folder" in res.stderr and "simulating" not in res.stderr
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads the process table in /proc")
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM"])
+def test_killing_a_sweep_ends_its_workers(tmp_path, sig):
+    import signal
+    import time
+
+    spec = tmp_path / "sw.toml"
+    spec.write_text('base = "paper/end-effector"\nruns = 100000\nseed = 0\n'
+                    '[vary]\n"mismatch.slave_inertia" = { dist = "uniform", low = 0.9, high = 1.1 }\n')
+    proc = subprocess.Popen([sys.executable, "-m", "smcspo", "sweep", str(spec), "--out",
+                             str(tmp_path / "out"), "--workers", "2"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(workers) < 2:
+            time.sleep(0.2)
+            workers = _children(proc.pid)
+        assert workers, "the sweep started no workers"
+        time.sleep(1.0)
+        proc.send_signal(getattr(signal, sig))
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "workers outlived the sweep"
+        if sig == "SIGTERM":
+            assert proc.returncode == 130 and "Traceback" not in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for w in workers:
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("address", ["", "127.0.0.1", "tcp://127.0.0.1:abc", "foo://127.0.0.1:8786",
+                                     "tcp://:8786", 8786])
+def test_a_malformed_scheduler_address_is_refused_before_anything_runs(address):
+    from smcspo.sweep import Sweep
+
+    with pytest.raises(ScenarioError, match="tcp://127.0.0.1:8786") as info:
+        Sweep({"base": "examples/free-motion", "runs": 2, "vary": {"seed": {"values": [0, 1]}}},
+              scheduler=address)
+    assert info.value.key == "scheduler"
+
+
+def test_an_unreachable_scheduler_gets_a_timeout_and_a_message(monkeypatch):
+    pytest.importorskip("distributed")
+    import socket
+
+    from smcspo.sweep import Sweep
+    from smcspo.sweep import run as sweep_run
+
+    with socket.socket() as s:  # a free loopback port that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    sw = Sweep({"base": "examples/free-motion", "runs": 2, "set": {"duration_s": 0.01},
+                "vary": {"seed": {"values": [0, 1]}}}, scheduler=f"tcp://127.0.0.1:{port}")
+    monkeypatch.setattr(sweep_run, "SCHEDULER_TIMEOUT_S", 2.0)
+    with pytest.raises(ScenarioError, match="no Dask scheduler answered"):
+        sw.run()

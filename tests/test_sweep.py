@@ -212,3 +212,44 @@ def test_random_and_grid_field_types():
     s = spec_from_dict(sweep_dict())
     assert isinstance(s.vary["mismatch.slave_inertia"], Random)
     assert s.grid_fields == ["mismatch.slave_damping"]
+
+
+def test_resume_refuses_the_same_name_with_another_base_content(tmp_path):
+    """The fingerprint holds the base scenario's content: editing the base file between
+    a kill and a resume is refused, and --restart starts afresh."""
+    base = tmp_path / "base.toml"
+    text = ('name = "b"\nduration_s = 1.0\n[[operator.moves]]\njoint = "end_effector"\n'
+            'times_s = [0.0, 0.5, 1.0]\nangles_deg = [0.0, 10.0, 0.0]\n')
+    base.write_text(text)
+    spec = {"base": str(base), "runs": 2, "seed": 1,
+            "vary": {"mismatch.slave_inertia": {"dist": "uniform", "low": 0.9, "high": 1.1}}}
+    out = tmp_path / "out"
+    first = Sweep(spec, out=out, workers=1).run()
+    base.write_text(text.replace("10.0", "30.0"))
+    with pytest.raises(ScenarioError, match="--restart"):
+        Sweep(spec, out=out, workers=1).run()
+    again = Sweep(spec, out=out, workers=1, restart=True).run()
+    assert len(again) == 2 and not again.equals(first)
+
+
+def test_rows_without_a_record_or_with_a_corrupt_one_are_refused(tmp_path):
+    Sweep(sweep_dict(runs=1), out=tmp_path / "a", workers=1).run()
+    (tmp_path / "a" / "sweep.json").unlink()  # another sweep's rows, adopted before
+    with pytest.raises(ScenarioError, match="no sweep.json"):
+        Sweep(sweep_dict(runs=1), out=tmp_path / "a", workers=1).run()
+    Sweep(sweep_dict(runs=1), out=tmp_path / "b", workers=1).run()
+    (tmp_path / "b" / "sweep.json").write_text("{not json")
+    with pytest.raises(ScenarioError, match="not a sweep's record"):
+        Sweep(sweep_dict(runs=1), out=tmp_path / "b", workers=1).run()
+
+
+def test_a_corrupt_part_is_done_again(tmp_path):
+    spec = sweep_dict(runs=1)
+    full = Sweep(spec, workers=1).run()
+    out = tmp_path / "c"
+    Sweep(spec, out=out, workers=1).run()
+    (out / "runs.parquet").unlink()
+    (out / "parts").mkdir(exist_ok=True)
+    (out / "parts" / "part-000000000-2.parquet").write_bytes(b"torn")
+    again = Sweep(spec, out=out, workers=1).run()
+    pd.testing.assert_frame_equal(again, full)

@@ -8,6 +8,7 @@ Each sub-command lives in the module that owns its idea and registers itself thr
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from smcspo.errors import SmcspoError
@@ -32,9 +33,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum, frame):  # noqa: ARG001
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # SIGTERM ends a command as Ctrl-C does: flushed rows kept, partial output removed
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args.handler(args) or 0)
     except SmcspoError as exc:

@@ -52,6 +52,9 @@ CHIRP_F0_HZ, CHIRP_F1_HZ = 0.1, 10.0
 AMPLITUDE_RAD_S = 0.05
 HOLD_BANDWIDTH = 1.0
 DURATION_S = 40.0
+#: Longest excitation accepted [s]: the chirp's band needs tens of seconds, an hour is
+#: far beyond what the fit gains from.
+MAX_DURATION_S = 3600.0
 #: State-variable filter corner [Hz]; the first 1 s (filter transient) is not fitted.
 FILTER_HZ = 20.0
 SKIP_S = 1.0
@@ -199,6 +202,11 @@ def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any]
     from smcspo.control.compile import as_scenario
     from smcspo.sim.compile import compile_scenario
 
+    if (isinstance(duration_s, bool) or not isinstance(duration_s, (int, float))
+            or not 1.0 <= duration_s <= MAX_DURATION_S):
+        raise ScenarioError("<--duration>", "duration",
+                            f"the excitation's length must be a number of seconds in "
+                            f"[1, {MAX_DURATION_S:g}], got {duration_s!r}")
     sc = as_scenario(scenario, overrides)
     joints = list(JOINTS) if joint is None else [joint]
     for name in joints:

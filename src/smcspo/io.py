@@ -1,13 +1,22 @@
-"""Writing results: every file appears whole or not at all (write, then rename)."""
+"""Writing results: every file appears whole or not at all (write, then rename), and a
+run's folder appears whole or not at all (:class:`OutputFolder`)."""
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
+import math
 import os
 import re
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
+
+import numpy as np
+
+from smcspo.errors import SmcspoError
 
 
 #: Longest folder name :func:`output_slug` derives from a run's or a sweep's name.
@@ -47,8 +56,36 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
     return path
 
 
+#: The key under which :func:`write_json` lists the values it wrote as null.
+NON_FINITE_KEY = "non_finite_as_null"
+
+
+def json_safe(obj: Any, path: str = "", found: list[str] | None = None) -> Any:
+    """``obj`` with NaN and infinities as ``None`` (JSON has no such numbers) and NumPy
+    scalars as Python's; the dotted keys of the values replaced are appended to
+    ``found``."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v, f"{path}.{k}" if path else str(k), found)
+                for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v, f"{path}[{i}]", found) for i, v in enumerate(obj)]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        if found is not None:
+            found.append(path)
+        return None
+    return obj
+
+
 def write_json(path: Path, obj: Any) -> Path:
-    return atomic_write(path, lambda p: p.write_text(json.dumps(obj, indent=2, allow_nan=False) + "\n"))
+    """``obj`` as JSON, whole or not at all; non-finite numbers are written as null and,
+    in a mapping, named under :data:`NON_FINITE_KEY`."""
+    found: list[str] = []
+    safe = json_safe(obj, found=found)
+    if found and isinstance(safe, dict):
+        safe[NON_FINITE_KEY] = found
+    return atomic_write(path, lambda p: p.write_text(json.dumps(safe, indent=2, allow_nan=False) + "\n"))
 
 
 def write_text(path: Path, text: str) -> Path:
@@ -87,3 +124,105 @@ def write_run(result, out: Path, *, csv: bool = False, figures: bool = True) -> 
         for kind in KINDS:
             written.append(write_figure(out / "figures" / f"{kind}.png", figure(result, kind)))
     return written
+
+
+class OutputError(SmcspoError):
+    """An output folder that cannot be written (exit 2): it names the folder and why."""
+
+    exit_code = 2
+
+
+class OutputFolder:
+    """A run's output folder, written as a whole: ``with OutputFolder(out) as tmp:``.
+
+    On entry (before the run, so that a bad ``--out`` costs nothing): ``out`` must be a
+    folder or not exist, below folders that can be made; a lock (``.<name>.lock`` beside
+    it, held for the whole run) refuses a second run on the same folder; leftovers of
+    interrupted runs (``.<name>.part-*``) are removed. The caller writes into ``tmp``, a
+    hidden sibling. On a clean exit ``tmp`` takes ``out``'s place (the previous run is
+    moved aside, then removed); on an error ``tmp`` is removed and ``out`` is untouched,
+    and an ``OSError`` (a full or read-only disk) becomes :class:`OutputError`.
+    """
+
+    def __init__(self, out: str | Path):
+        self.out = Path(out)
+        self._lock_fd: int | None = None
+        self.tmp: Path | None = None
+
+    def _fail(self, why: str) -> OutputError:
+        return OutputError(f"cannot write the output folder {self.out}: {why}")
+
+    def __enter__(self) -> Path:
+        out = self.out
+        if out.exists() and not out.is_dir():
+            raise self._fail("it exists and is not a folder")
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise self._fail(exc.strerror or str(exc)) from None
+        lock = out.parent / f".{out.name}.lock"
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise self._fail(exc.strerror or str(exc)) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+                raise self._fail("another run is writing it (wait for it, or choose "
+                                 "another --out)") from None
+            raise self._fail(exc.strerror or str(exc)) from None
+        self._lock_fd = fd
+        for stale in out.parent.glob(f".{out.name}.part-*"):
+            shutil.rmtree(stale, ignore_errors=True)
+        try:
+            self.tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.part-", dir=out.parent))
+        except OSError as exc:
+            self._release()
+            raise self._fail(exc.strerror or str(exc)) from None
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        try:
+            if exc_type is None:
+                self._swap()
+            else:
+                shutil.rmtree(self.tmp, ignore_errors=True)
+                if isinstance(exc, OSError):
+                    raise self._fail(f"{exc.strerror or exc}; the previous run's folder is "
+                                     "untouched") from None
+        finally:
+            self._release()
+        return False
+
+    def _swap(self) -> None:
+        out, tmp = self.out, self.tmp
+        os.chmod(tmp, 0o777 & ~_umask())
+        old = None
+        if out.exists():
+            # under the lock no other run uses this name; a crash leaves it to the
+            # next run's clean-up of ``.<name>.part-*``
+            old = out.parent / f".{out.name}.part-old-{os.getpid()}"
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(out, old)
+        try:
+            os.replace(tmp, out)
+        except OSError as exc:
+            if old is not None:
+                os.replace(old, out)
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise self._fail(exc.strerror or str(exc)) from None
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+    def _release(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

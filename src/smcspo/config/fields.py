@@ -12,8 +12,11 @@ for people.
 
 from __future__ import annotations
 
+import numbers
+
 from typing import Annotated, Any, ClassVar, Literal
 
+import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 from pydantic_core import PydanticCustomError
 
@@ -24,8 +27,9 @@ JointName = Literal[JOINTS]  # type: ignore[valid-type]
 
 
 def _number(value: Any) -> float:
-    """Accept int or float (not bool, not str); return a float."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    """Accept a real number, NumPy's scalars included (not a bool, not a string); return
+    a float."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise PydanticCustomError(
             "number_type", "must be a number, got {kind} {value}",
             {"kind": type(value).__name__, "value": repr(value)},
@@ -37,12 +41,13 @@ def _number(value: Any) -> float:
 
 
 def _integer(value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
+    """Accept an integer, NumPy's included (not a bool); return an int."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
         raise PydanticCustomError(
             "int_type", "must be an integer, got {kind} {value}",
             {"kind": type(value).__name__, "value": repr(value)},
         )
-    return value
+    return int(value)
 
 
 def _string(value: Any) -> str:
@@ -61,12 +66,14 @@ def _broadcaster(names: tuple[str, ...], kind: str):
     expected = f"must be one number or a list of {n} numbers [{', '.join(names)}]"
 
     def validate(value: Any) -> Any:
+        if isinstance(value, np.ndarray) and value.ndim == 1:
+            value = value.tolist()
         if isinstance(value, (list, tuple)):
             if len(value) != n:
                 raise PydanticCustomError(f"{kind}_length", expected + "; got a list of {n}",
                                           {"n": len(value)})
             return tuple(value)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
             raise PydanticCustomError(f"{kind}_type", expected + ", got {kind} {value}",
                                       {"kind": type(value).__name__, "value": repr(value)})
         return (value,) * n

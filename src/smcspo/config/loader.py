@@ -126,12 +126,21 @@ def validate_raw(user: Mapping[str, Any], file: str = "<dict>",
                  base_dir: str | Path | None = None,
                  overrides: Mapping[str, object] | None = None) -> Scenario:
     """Validate a scenario given as a parsed (unmerged) dict; see :func:`load_scenario`."""
+    if not isinstance(user, Mapping):
+        raise TypeError(f"a scenario must be a mapping of its keys, got {type(user).__name__}")
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise TypeError("overrides: expected a mapping of dotted keys to values, e.g. "
+                        f"{{'mismatch.slave_inertia': 1.5}}, got {type(overrides).__name__}")
     check_keys(Scenario, user, file)
     user = copy.deepcopy(dict(user))
-    name = user.get("preset", "paper")
+    # the preset is chosen before anything merges, so an override of it is taken here
+    name, where = user.get("preset", "paper"), file
+    if overrides and "preset" in overrides:
+        name, where = overrides["preset"], OVERRIDE_FILE
+        user["preset"] = name
     if not isinstance(name, str) or name not in PRESETS:
-        raise ScenarioError(file, "preset", f"unknown preset {name!r}; allowed: "
-                                            + ", ".join(repr(p) for p in PRESETS))
+        raise ScenarioError(where, "preset", f"unknown preset {name!r}; allowed: "
+                                             + ", ".join(repr(p) for p in PRESETS))
     merged = merge_preset(_preset(name), user)
     override_keys = apply_overrides(merged, overrides or {})
 

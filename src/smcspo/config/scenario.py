@@ -98,6 +98,10 @@ class Scenario(Section):
         def fail(key: str, message: str) -> None:
             raise ScenarioError(file, key, message)
 
+        if round(self.duration_s * self.control_rate_hz) < 1:
+            fail("duration_s", f"{self.duration_s:g} s is less than one control period "
+                               f"({1.0 / self.control_rate_hz:g} s at control_rate_hz = "
+                               f"{self.control_rate_hz:g})")
         lo, hi = self.slave.min_deg, self.slave.max_deg
         for j, name in enumerate(JOINTS):
             if not lo[j] < hi[j]:

@@ -26,15 +26,16 @@ def parse_sets(items: list[str] | None) -> dict[str, object]:
 
 def _simulate(args: argparse.Namespace) -> int:
     from smcspo.config import load_scenario
-    from smcspo.io import default_out, write_run
+    from smcspo.io import OutputFolder, default_out, write_run
     from smcspo.sim.engine import simulate
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
     out = Path(args.out) if args.out else default_out("runs", sc.name)
-    print(f"simulating {sc.name!r}: {sc.duration_s:g} s at {sc.control_rate_hz:g} Hz ...",
-          file=sys.stderr)
-    result = simulate(sc)
-    write_run(result, out, csv=args.csv, figures=not args.no_figures)
+    with OutputFolder(out) as tmp:  # checked and locked before the run
+        print(f"simulating {sc.name!r}: {sc.duration_s:g} s at {sc.control_rate_hz:g} Hz ...",
+              file=sys.stderr)
+        result = simulate(sc)
+        write_run(result, tmp, csv=args.csv, figures=not args.no_figures)
     s = result.summary()
     for joint in ("base", "link2", "end_effector"):
         m = s[joint]

@@ -107,8 +107,9 @@ class Stepper:
     angles [rad], which the stations then see in place of the simulated sensors' (the
     world is still simulated and advanced).
 
-    Public state, updated in place (replace values with ``a[...] = ...``, not the
-    arrays): ``x`` (world, :mod:`smcspo.world.params`), ``master_state`` and
+    Public state, updated in place (assigning ``x`` copies into it; replace the other
+    arrays' values with ``a[...] = ...``): ``x`` (world, :mod:`smcspo.world.params`),
+    ``master_state`` and
     ``slave_state`` (one-element ``MASTER_STATE``, ``SLAVE_STATE`` record arrays), the
     channel ``channel`` and the period's signals ``signals`` (``PERIOD_SIGNALS``).
     Past the scenario's duration the sensor noise draws start again from the first
@@ -120,14 +121,14 @@ class Stepper:
         self.compiled: Compiled = compile_scenario(self.scenario)
         compiled = self.compiled
         s = _RunState(compiled)
-        self.x = s.x
+        self._x = s.x
         self.master_state = s.master
         self.slave_state = s.slave
         self.channel = s.channel
         self.signals = s.io
         self._integ = s.integ
         self.k = 0
-        self._stage, self._work = period_scratch(compiled.nsub, self.x.shape[0])
+        self._stage, self._work = period_scratch(compiled.nsub, self._x.shape[0])
         self.row = np.empty((log_rows(compiled), N_JOINTS))
         self._measured = self.signals["y_m"][0], self.signals["y_s"][0]
         # the kernel's arguments, bound once: every array is updated in place, so the
@@ -137,6 +138,20 @@ class Stepper:
         self._step = entry_point(step_period, (
             *self._head, 0.0, compiled.dt, compiled.nsub, compiled.tol,
             compiled.world.noise[0], False, *self._tail))
+
+    @property
+    def x(self) -> np.ndarray:
+        """The world state (:mod:`smcspo.world.params`), the array the kernel updates.
+        Assigning to it copies the new values in (same shape), so that the next step
+        starts from them."""
+        return self._x
+
+    @x.setter
+    def x(self, value) -> None:
+        value = np.asarray(value, dtype=np.float64)
+        if value.shape != self._x.shape:
+            raise ValueError(f"x: expected shape {self._x.shape}, got {value.shape}")
+        self._x[...] = value
 
     @property
     def plant_steps(self) -> tuple[int, int] | None:

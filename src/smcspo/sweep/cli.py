@@ -15,6 +15,7 @@ def _sweep(args: argparse.Namespace) -> int:
     spec = load_spec(args.sweep)
     out = Path(args.out) if args.out else default_out("sweeps", spec.name)
     sw = Sweep(spec, out=out, workers=args.workers, scheduler=args.scheduler,
+               restart=args.restart,
                progress=not args.quiet)
     if sw.workers_asked is not None and not args.scheduler:
         print(f"smcspo: warning: --workers {sw.workers_asked} is more than this machine's "
@@ -51,6 +52,8 @@ def add_cli(sub) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask cluster, e.g. tcp://host:8786 (needs smcspo[dask])")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--restart", action="store_true",
+                   help="start afresh: remove the rows an earlier sweep left in the folder")
     p.set_defaults(handler=_sweep)
     q = sub.add_parser("sweeps", help="list the built-in example sweeps")
     q.set_defaults(handler=_sweeps)

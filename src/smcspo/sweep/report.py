@@ -144,7 +144,7 @@ def write_report(table: pd.DataFrame, spec: SweepSpec, out: Path,
                  stats: Mapping[str, Any] | None = None, figures: bool = True) -> list[Path]:
     """Write ``summary.json`` and ``figures/histograms.png``, ``figures/vs_<field>.png``."""
     out = Path(out)
-    written = [write_json(out / "summary.json", _finite(summarize_sweep(table, spec, stats)))]
+    written = [write_json(out / "summary.json", summarize_sweep(table, spec, stats))]
     if not figures or not len(table):
         return written
     metrics = figure_metrics(table)
@@ -157,16 +157,3 @@ def write_report(table: pd.DataFrame, spec: SweepSpec, out: Path,
             written.append(write_figure(out / "figures" / f"vs_{name}.png",
                                         versus(table, spec, field, metrics)))
     return written
-
-
-def _finite(obj: Any) -> Any:
-    """JSON-safe: NaN and inf as null."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    if isinstance(obj, np.generic):
-        return _finite(obj.item())
-    return obj

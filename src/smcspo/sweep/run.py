@@ -70,7 +70,7 @@ class Sweep:
 
     def __init__(self, spec: SweepSpec | str | Path | Mapping[str, Any], *,
                  out: str | Path | None = None, workers: int | None = None,
-                 scheduler: Any = None, progress: bool = False):
+                 scheduler: Any = None, progress: bool = False, restart: bool = False):
         if isinstance(spec, SweepSpec):
             self.spec = spec
         elif isinstance(spec, Mapping):
@@ -78,6 +78,8 @@ class Sweep:
         else:
             self.spec = load_spec(spec)
         self.out = None if out is None else Path(out)
+        #: start afresh: remove what an earlier sweep left in ``out`` (:meth:`_prepare_out`)
+        self.restart = restart
         cores = os.cpu_count() or 1
         if workers is None:
             workers = cores
@@ -89,7 +91,9 @@ class Sweep:
         #: cores only share them and add start-up), else None
         self.workers_asked = int(workers) if workers > cores else None
         self.workers = min(int(workers), cores)
-        self.scheduler = scheduler
+        self.scheduler = (check_scheduler_address(scheduler) if isinstance(scheduler, str)
+                          or (scheduler is not None and not hasattr(scheduler, "submit"))
+                          else scheduler)
         self.progress = progress
         self.stats: dict[str, Any] = {}
         self._check()
@@ -198,29 +202,70 @@ class Sweep:
         # about 8 tasks per worker: balance the load, flush often, amortise overhead
         return max(1, min(MAX_CHUNK, math.ceil(n / (8 * self.workers))))
 
+    def fingerprint(self) -> str:
+        """A hash of everything that decides the rows: the sweep spec, the resolved base
+        scenario (its content, not its name) and the package's version."""
+        import hashlib
+        import json
+
+        import smcspo
+
+        blob = json.dumps({"spec": self.spec.fingerprint(), "base": self.base.to_dict(),
+                           "version": smcspo.__version__}, sort_keys=True, default=str)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
     def _prepare_out(self) -> pd.DataFrame:
-        """Create or check the output folder; return the rows already done there."""
+        """Create or check the output folder; return the rows already done there.
+
+        A folder is resumed only by the same sweep (:meth:`fingerprint`); rows without a
+        ``sweep.json``, a corrupt ``sweep.json`` or ``runs.parquet`` are refused (start
+        afresh with ``restart``); a corrupt part is removed and its runs done again."""
+        import json
+        import shutil
+
         if self.out is None:
             return pd.DataFrame()
         spec = self.spec
         meta_path = self.out / "sweep.json"
-        fp = spec.fingerprint()
+        afresh = "; run it again with --restart to start afresh (the folder's rows are lost)"
+        if self.restart:
+            for name in ("sweep.json", "runs.parquet", "summary.json"):
+                (self.out / name).unlink(missing_ok=True)
+            for name in (PARTS, "figures"):
+                shutil.rmtree(self.out / name, ignore_errors=True)
+        fp = self.fingerprint()
+        has_rows = ((self.out / "runs.parquet").is_file()
+                    or any((self.out / PARTS).glob("part-*.parquet")))
         if meta_path.is_file():
-            import json
-
-            old = json.loads(meta_path.read_text()).get("fingerprint")
+            try:
+                old = json.loads(meta_path.read_text()).get("fingerprint")
+            except (ValueError, AttributeError, OSError):
+                raise ScenarioError(spec.file, "", f"{meta_path} is not a sweep's record "
+                                    "(corrupt or foreign)" + afresh) from None
             if old != fp:
                 raise ScenarioError(spec.file, "", f"{self.out} holds the rows of a different "
-                                    "sweep (other base, seed, runs, [set] or [vary]); give "
-                                    "another --out or remove that folder")
+                                    "sweep (other base scenario content, seed, runs, [set], "
+                                    "[vary] or smcspo version)" + afresh)
+        elif has_rows:
+            raise ScenarioError(spec.file, "", f"{self.out} holds sweep rows but no "
+                                "sweep.json to say which sweep they belong to" + afresh)
         else:
             write_json(meta_path, {"name": spec.name, "file": spec.file, "base": spec.base,
                                    "fingerprint": fp, "n_runs": spec.n_runs})
         frames = []
         if (self.out / "runs.parquet").is_file():
-            frames.append(pd.read_parquet(self.out / "runs.parquet"))
+            try:
+                frames.append(pd.read_parquet(self.out / "runs.parquet"))
+            except Exception:  # noqa: BLE001 - pyarrow raises several kinds on a bad file
+                raise ScenarioError(spec.file, "", f"{self.out / 'runs.parquet'} cannot be "
+                                    "read" + afresh) from None
         for p in sorted((self.out / PARTS).glob("part-*.parquet")):
-            frames.append(pd.read_parquet(p))
+            try:
+                frames.append(pd.read_parquet(p))
+            except Exception:  # noqa: BLE001 - a torn part: its runs are done again
+                print(f"smcspo: warning: {p} cannot be read; its runs are done again",
+                      file=sys.stderr)
+                p.unlink(missing_ok=True)
         if not frames:
             return pd.DataFrame()
         df = pd.concat(frames, ignore_index=True).drop_duplicates("run_id", keep="first")
@@ -242,8 +287,10 @@ def _chunks(items: Sequence, size: int) -> Iterable[list]:
 
 
 def _run_local(workers: int, args: tuple, chunks: list[list], sink) -> None:
-    """Chunks on a process pool, each worker warmed once (Numba's cache loaded)."""
-    with ProcessPoolExecutor(max_workers=workers, initializer=warm_up) as pool:
+    """Chunks on a process pool, each worker warmed once (Numba's cache loaded) and bound
+    to this process's life (:func:`smcspo.sweep.worker.exit_with_parent`)."""
+    with ProcessPoolExecutor(max_workers=workers, initializer=warm_up,
+                             initargs=(os.getpid(),)) as pool:
         pending = {pool.submit(run_chunk, *args, c) for c in chunks}
         try:
             while pending:
@@ -257,6 +304,31 @@ def _run_local(workers: int, args: tuple, chunks: list[list], sink) -> None:
             raise
 
 
+#: Schemes of a Dask scheduler address the sweep accepts.
+SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ws", "wss")
+#: How long the sweep waits for a scheduler to answer [s].
+SCHEDULER_TIMEOUT_S = 10.0
+
+
+def check_scheduler_address(address: Any) -> str:
+    """A Dask scheduler address ``scheme://host:port``, checked before anything runs."""
+    from urllib.parse import urlsplit
+
+    allowed = (f"an address {'|'.join(SCHEDULER_SCHEMES)}://HOST:PORT, e.g. "
+               "tcp://127.0.0.1:8786")
+    if not isinstance(address, str) or not address.strip():
+        raise ScenarioError("<--scheduler>", "scheduler", f"must be {allowed}, got {address!r}")
+    try:
+        parts = urlsplit(address.strip())
+        port = parts.port
+    except ValueError:
+        port = parts = None
+    if (parts is None or parts.scheme not in SCHEDULER_SCHEMES
+            or (parts.scheme != "inproc" and (not parts.hostname or port is None))):
+        raise ScenarioError("<--scheduler>", "scheduler", f"must be {allowed}, got {address!r}")
+    return address.strip()
+
+
 def _run_dask(scheduler: Any, args: tuple, chunks: list[list], sink) -> None:
     try:
         from distributed import Client, as_completed
@@ -264,7 +336,15 @@ def _run_dask(scheduler: Any, args: tuple, chunks: list[list], sink) -> None:
         raise ScenarioError("<--scheduler>", "scheduler", "the Dask path needs the 'dask' "
                             "extra: pip install 'smcspo[dask]'") from None
     own = not isinstance(scheduler, Client)
-    client = Client(scheduler) if own else scheduler
+    if own:
+        try:
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
+        except (OSError, TimeoutError) as exc:
+            raise ScenarioError("<--scheduler>", "scheduler",
+                                f"no Dask scheduler answered at {scheduler} within "
+                                f"{SCHEDULER_TIMEOUT_S:g} s ({type(exc).__name__})") from None
+    else:
+        client = scheduler
     try:
         futures = [client.submit(run_chunk, *args, c, pure=False) for c in chunks]
         try:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import time
 from typing import Any, Mapping, Sequence
 
 from smcspo.config import validate_raw
@@ -93,8 +95,41 @@ def run_chunk(raw: Mapping[str, Any], source: str, base_dir: str | None,
     return rows
 
 
-def warm_up() -> None:
-    """Load (or compile) the Numba kernels in this process: a 2-period run."""
+#: How often a worker checks that the sweep that started it is still there [s].
+PARENT_POLL_S = 1.0
+
+
+def exit_with_parent(parent_pid: int) -> None:
+    """End this worker process when the sweep that started it dies (kill -9 included):
+    the kernel's parent-death signal where Linux offers it, and a watchdog thread on the
+    parent's pid everywhere (a worker re-parented to init sees another parent)."""
+    import signal
+    import threading
+
+    try:
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
+    except (OSError, AttributeError):
+        pass  # not Linux: the watchdog below does it
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(PARENT_POLL_S)
+
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    threading.Thread(target=watch, name="smcspo-parent-watchdog", daemon=True).start()
+
+
+def warm_up(parent_pid: int | None = None) -> None:
+    """Load (or compile) the Numba kernels in this process: a 2-period run. With
+    ``parent_pid``, the worker also ends when that process dies (:func:`exit_with_parent`)."""
+    if parent_pid is not None:
+        exit_with_parent(parent_pid)
     from smcspo.config import load_scenario
     from smcspo.sim.engine import simulate
 

@@ -100,7 +100,7 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     # channel master -> slave
     deliver_to_slave(ch)
     # log at t: the world's true signals and what the stations saw and did
-    log_period(Pw, cyl, obstacles, stage, x, ch, io, log_row)
+    log_period(Pw, obstacles, stage, x, ch, io, log_row)
     # slave station
     slave_step(Ps, ss, io.y_s, ch.slave_received, t, dt, io.commands, ch.slave_sent, io.slave)
     log_slave(io, log_row)
@@ -118,7 +118,7 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
-def log_period(Pw, cyl, obstacles, stage, x, ch, io, log_row):
+def log_period(Pw, obstacles, stage, x, ch, io, log_row):
     """The log row's signals at the period's start that precede the slave's step: the
     true angles and torques, the master's command and estimates, and the reaction-torque
     estimate the master reflected."""

@@ -14,44 +14,9 @@ from smcspo.world.inputs import world_inputs
 from smcspo.world.integrators.exact import exact_step_matrices
 from smcspo.world.params import X_TH_M
 
-EE_MOVE = """
-name = "ee"
-duration_s = {T}
-[[operator.moves]]
-joint = "end_effector"
-times_s = [0.0, 14.0, 28.0]
-angles_deg = [0.0, 81.0, 0.0]
-"""
-
-#: The slave pushes into an object at 30 deg and holds: the operator leans 5 deg past it.
-CONTACT = """
-name = "contact"
-duration_s = 12.0
-[impedance]
-damping = 300.0
-force_scale = {kf}
-[[operator.moves]]
-joint = "link2"
-times_s = [0.0, 1.0, 5.0]
-angles_deg = [20.0, 20.0, 35.0]
-[[environment.obstacles]]
-joint = "link2"
-position_deg = 30.0
-side = "above"
-stiffness = 2.0e4
-damping = 500.0
-"""
-
-
-def _damped(th0, zeta_w, wd):
-    """Free response from rest of ``th'' + 2 zeta_w th' + (zeta_w^2 + wd^2) th = 0``."""
-    return lambda t: th0 * math.exp(-zeta_w * t) * (math.cos(wd * t) + zeta_w / wd * math.sin(wd * t))
-
-
-def _hold_still():
-    """Knot tables of an operator whose intention stays at 0 on every joint."""
-    return np.zeros((3, 1)), np.zeros((3, 1)), np.ones(3, np.int64), np.zeros(3, np.int64)
-
+from helpers import CONTACT, EE_MOVE
+from helpers import damped as _damped
+from helpers import hold_still as _hold_still
 
 def test_exact_world_steps_the_hand_held_master_exactly():
     """The master held by the hand spring, u = 0, is a damped oscillator,

@@ -13,22 +13,11 @@ from smcspo.control.dob import dob_estimate, dob_update
 from smcspo.control.params import DOB_PARAMS, EST_DOB, EST_SPO
 from smcspo.errors import ScenarioError
 
-CONTACT = """
-name = "contact"
-duration_s = 12.0
-[impedance]
-damping = 300.0
-force_scale = 0.1
-[[operator.moves]]
-joint = "link2"
-times_s = [0.0, 1.0, 5.0]
-angles_deg = [20.0, 20.0, 35.0]
-[[environment.obstacles]]
-joint = "link2"
-position_deg = 30.0
-side = "above"
-stiffness = 2.0e4
-damping = 500.0
+from helpers import CONTACT as HELD_CONTACT
+from helpers import rk4_step
+
+#: A held contact (:data:`helpers.CONTACT`) with both stations' estimators the DOB.
+CONTACT = HELD_CONTACT.format(kf=0.1) + """
 [estimator.slave]
 kind = "dob"
 bandwidth = 20.0
@@ -54,14 +43,11 @@ def dob_on_a_plant(d_fn, J=2.0, B=3.0, g=15.0, dt=1e-3, T=3.0, sub=20):
         u = -10.0 * x[1]
         out[:, k] = t, d_fn(t), dob_estimate(dp, z[0], x[1])
         dob_update(dp, z, 0, x[1], u)
-        for i in range(sub):  # RK4 of the plant, u held
-            f = lambda tt, s: np.array([s[1], (u + d_fn(tt) - B * s[1]) / J])
-            ti = t + i * h
-            s1 = f(ti, x)
-            s2 = f(ti + h / 2, x + h / 2 * s1)
-            s3 = f(ti + h / 2, x + h / 2 * s2)
-            s4 = f(ti + h, x + h * s3)
-            x = x + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
+        def f(tt, s, u=u):
+            return np.array([s[1], (u + d_fn(tt) - B * s[1]) / J])
+
+        for i in range(sub):  # the plant, u held
+            x = rk4_step(f, t + i * h, x, h)
     return out
 
 

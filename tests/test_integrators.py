@@ -17,25 +17,9 @@ from smcspo.world.inputs import world_inputs
 from smcspo.world.integrators.dopri5 import DP5_A, DP5_C, DP5_E
 from smcspo.world.integrators.exact import exact_step, exact_step_matrices
 
-EE_MOVE = """
-name = "ee"
-duration_s = {T}
-[[operator.moves]]
-joint = "end_effector"
-times_s = [0.0, 2.0, 6.0]
-angles_deg = [0.0, 0.0, 60.0]
-"""
-
-
-def _damped(th0, zeta_w, wd):
-    """Free response from rest of ``th'' + 2 zeta_w th' + (zeta_w^2 + wd^2) th = 0``."""
-    return lambda t: th0 * math.exp(-zeta_w * t) * (math.cos(wd * t) + zeta_w / wd * math.sin(wd * t))
-
-
-def _hold_still():
-    """Knot tables of an operator whose intention stays at 0 on every joint."""
-    return np.zeros((3, 1)), np.zeros((3, 1)), np.ones(3, np.int64), np.zeros(3, np.int64)
-
+from helpers import EE_MOVE
+from helpers import damped as _damped
+from helpers import hold_still as _hold_still
 
 def test_exact_step_is_fourth_order_for_a_smooth_input():
     """For an input that is not quadratic over a period (a sine), the exact step's error

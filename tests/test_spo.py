@@ -9,6 +9,8 @@ from smcspo.control.params import SPO_PARAMS
 from smcspo.control.spo import psi_hat, spo_reset, spo_update
 from smcspo.gains import design_gains
 
+from helpers import rk4_step
+
 
 def run_open_loop(J, B, psi_fn, lam=13.0, eps0_deg=1.0, T=6.0, dt=1e-3, sub=10):
     """Plant ``x'' = -(B/J) x' + psi(t)`` (u = 0), integrated finely; SPO at ``dt``."""
@@ -30,13 +32,8 @@ def run_open_loop(J, B, psi_fn, lam=13.0, eps0_deg=1.0, T=6.0, dt=1e-3, sub=10):
         t = k * dt
         t_log[k], psi_log[k], est_log[k] = t, psi_fn(t), psi_hat(a3, xhat[1], xhat[2])
         y = x[0]
-        for i in range(sub):  # RK4 of the plant
-            ti = t + i * h
-            s1 = f(ti, x)
-            s2 = f(ti + h / 2, x + h / 2 * s1)
-            s3 = f(ti + h / 2, x + h / 2 * s2)
-            s4 = f(ti + h, x + h * s3)
-            x = x + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
+        for i in range(sub):  # the plant
+            x = rk4_step(f, t + i * h, x, h)
         spo_update(sp, xhat, y, 0.0, dt)
     return t_log, psi_log, est_log
 

@@ -125,6 +125,12 @@ class ValveParams:
     #: (:func:`calibrated_joint`). Null P->T leakage is c_leak * dp.
     c_leak: float = 1.0e-12
 
+    @property
+    def k_orifice(self) -> float:
+        """Land flow coefficient ``q_rated / sqrt(dp_rated)`` [m^3/(s Pa^0.5)]: A1-A2's
+        ``Cd w sqrt(2/rho)`` at full opening."""
+        return self.q_rated / math.sqrt(self.dp_rated)
+
 
 @dataclass(frozen=True)
 class CylinderParams:
@@ -322,7 +328,7 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
         r = cyl[k]
         r["q_rated"], r["dp_rated"], r["dp0"], r["c_leak"] = (
             v.q_rated, v.dp_rated, v.dp0, v.c_leak)
-        r["k_orifice"] = v.q_rated / math.sqrt(v.dp_rated)
+        r["k_orifice"] = v.k_orifice
         r["w_v"], r["zeta_v"] = 2.0 * math.pi * v.f_n, v.zeta
         r["xv_bias"], r["u_max"] = v.xv_bias, v.u_max
         r["A1"], r["A2"], r["stroke"] = cy.A1, cy.A2, cy.stroke

@@ -10,7 +10,6 @@ read here: what the controllers believe, never the simulated plant's state.
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -206,7 +205,7 @@ def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
         rec["cmd_offset"] = hp.null_adjust_volts(m, name) if itf_cfg.null_adjust else 0.0
         if itf_cfg.arm_compensation:
             rec["arm_ref"] = moment_arm(g.a, g.b, g.phi0, hp.mid_stroke_angle(jp))
-        rec["k_orifice"] = v.q_rated / math.sqrt(v.dp_rated)
+        rec["k_orifice"] = v.k_orifice
         rec["c_leak"] = v.c_leak
         rec["u_max"] = v.u_max
         rec["A1"], rec["A2"] = cy.A1, cy.A2

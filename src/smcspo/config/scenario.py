@@ -22,6 +22,7 @@ from typing import Annotated, Any, ClassVar, Literal, Optional
 
 from pydantic import Field, ValidationInfo, model_validator
 
+from smcspo.config.channel import DIRECTIONS, ChannelConfig
 from smcspo.config.control import (
     ControllerConfig, EstimatorsConfig, ImpedanceConfig, ObserversConfig, resolve_observer,
 )
@@ -77,6 +78,8 @@ class Scenario(Section):
     disturbances: tuple[Disturbance, ...] = ()
     hydraulic: Optional[HydraulicConfig] = None
     """Physical slave parameters; filled with defaults when ``slave.model = "hydraulic"``."""
+    channel: Optional[ChannelConfig] = None
+    """The network between the stations; none: an ideal channel (no delay, no loss)."""
 
     source_file: str = "<unknown>"
     raw: dict[str, Any] = Field(default_factory=dict, repr=False)
@@ -86,6 +89,8 @@ class Scenario(Section):
         exclude = set() if include_raw else {"raw"}
         if self.hydraulic is None:
             exclude.add("hydraulic")
+        if self.channel is None:
+            exclude.add("channel")
         return self.model_dump(mode="json", exclude=exclude or None)
 
     def model_copy(self, *, update: Mapping[str, Any] | None = None,
@@ -213,7 +218,43 @@ class Scenario(Section):
             if d.end_s is not None and not d.end_s > d.start_s:
                 fail(f"{key}.end_s", f"must be > start_s ({d.start_s:g}), got {d.end_s:g}")
         self._check_hydraulic(fail)
+        self._check_channel(fail)
         return self
+
+    def _check_channel(self, fail: Any) -> None:
+        """Delays in whole control periods, loss bursts of at least a period that the
+        Gilbert-Elliott chain can realise, the wave impedance with wave variables only."""
+        ch = self.channel
+        if ch is None:
+            return
+        dt = 1.0 / self.control_rate_hz
+        for direction in DIRECTIONS:
+            link = ch.link(direction)
+            over = getattr(ch, direction)
+
+            def key(name: str) -> str:
+                return (f"channel.{direction}.{name}" if getattr(over, name) is not None
+                        else f"channel.{name}")
+
+            n = link.delay_s / dt
+            if abs(n - round(n)) > 1e-6:
+                lo, hi = math.floor(n) * dt, math.ceil(n) * dt
+                fail(key("delay_s"), f"{link.delay_s:g} s is {n:.4g} control periods of "
+                                     f"{dt:g} s; the delay is realised in whole periods: "
+                                     f"give {lo:.6g} or {hi:.6g}")
+            b = link.loss_burst_s
+            if b > 0.0:
+                if b < dt:
+                    fail(key("loss_burst_s"), f"{b:g} s is shorter than one control period "
+                                              f"({dt:g} s); give 0 for independent losses")
+                if link.loss > 0.0 and link.loss / (1.0 - link.loss) * dt / b > 1.0:
+                    fail(key("loss_burst_s"), f"{b:g} s is too short for loss = "
+                                              f"{link.loss:g}: bursts that short cannot "
+                                              f"make that share; give at least "
+                                              f"{link.loss / (1.0 - link.loss) * dt:.3g} s")
+        if ch.wave_impedance is not None and ch.passivity != "wave":
+            fail("channel.wave_impedance", 'only used with channel.passivity = "wave" '
+                                           f"(passivity is {ch.passivity!r})")
 
     def _check_hydraulic(self, fail: Any) -> None:
         """The ``[hydraulic]`` sections belong to ``slave.model = "hydraulic"``: default

@@ -11,10 +11,13 @@ it holds:
 - :mod:`smcspo.config.control`: ``[impedance]``, ``[observer.*]``, ``[estimator.*]``, ``[controller]``
   and ``[controller.pid]``;
 - :mod:`smcspo.config.hydraulic`: the ``[hydraulic.*]`` sections of the physical slave;
+- :mod:`smcspo.config.channel`: ``[channel]`` and its ``[channel.to_slave]``,
+  ``[channel.to_master]``, the network between the stations;
 - :mod:`smcspo.config.scenario`: the :class:`Scenario` that holds them, with the checks
   that span sections.
 """
 
+from smcspo.config.channel import ChannelConfig, LinkConfig
 from smcspo.config.control import (
     OBSERVER_DESIGN_KEYS,
     OBSERVER_FORMS,
@@ -65,6 +68,7 @@ __all__ = [
     "OBSERVER_DESIGN_KEYS",
     "OBSERVER_FORMS",
     "BaseDriveConfig",
+    "ChannelConfig",
     "ControllerConfig",
     "EstimatorConfig",
     "EstimatorsConfig",
@@ -76,6 +80,7 @@ __all__ = [
     "InterfaceConfig",
     "InterfaceModelConfig",
     "JointName",
+    "LinkConfig",
     "LinkageConfig",
     "LinksConfig",
     "MasterConfig",

@@ -1,24 +1,113 @@
-"""The channel between the stations.
+"""The channel between the stations: delay, jitter, loss, and the passivity of the
+two-port.
 
-Each direction carries the last message its station sent; the receiving station sees
-the message the channel delivered. Today's channel has zero delay in the same process:
-a message sent in period ``k`` is seen in period ``k`` by the slave and in period
-``k + 1`` by the master (it was sent after the master's step). Later channels (delay,
-loss, passivity) replace :func:`deliver_to_slave` and :func:`deliver_to_master`.
+**Ideal channel** (no ``[channel]`` section): each direction carries the last message
+its station sent; a message sent in period ``k`` is seen in period ``k`` by the slave and
+in period ``k + 1`` by the master (it was sent after the master's step):
+:func:`deliver_to_slave`, :func:`deliver_to_master`.
+
+**Network** (a ``[channel]`` section, :mod:`smcspo.config.channel`): a message sent in
+period ``k`` with a delay of ``d_k`` whole periods (``delay_s`` plus its jitter draw)
+arrives in period ``k + d_k``, or never (lost). It waits in a ring of slots indexed by its
+arrival period (one slot per period of the longest delay: two messages in the ring never
+share a slot unless they arrive in the same period, when the newer one wins). On
+arrival the receiver keeps it only if its sequence number is above that of the message
+it holds, so stale and reordered messages are discarded and the receiver holds the last
+good message through losses. The slave sees what arrived by its period, the master what
+arrived by the end of the slave's (with no delay: today's ideal channel, and so the
+same numbers). The delays and losses of every period are drawn before the run from the
+scenario's seed (:func:`compile_link`), so a run is exact and deterministic.
+
+**Power variables.** The architecture is position-force: the master sends its state, of
+which the velocity ``v_m = xhat2_m`` [rad/s] (the master SPO's rate at the period's start)
+is the port's flow; the slave returns ``f = tau_e_hat`` [N m], the reaction the
+environment opposes to positive motion (eq. 36-37), which the master reflects (eq. 40).
+On each joint the channel is the two-port between
+
+    master port:  v_m, and f_m, the tau_e_hat the master station is given (after any
+                  passivity controller)
+    slave port:   v_s, the rate the slave station is given, and f_s, the tau_e_hat the
+                  slave last sent
+
+with the powers *into the channel* ``P_m = f_m v_m`` (the master pushing against the
+reflected reaction) and ``P_s = -f_s v_s`` (the channel driving the slave against its
+load). Over period ``n`` (length ``dt``) each port splits its energy into what entered
+and what left,
+
+    E_in_m(n) = sum_k max(P_m(k), 0) dt,        E_out_m(n) = sum_k max(-P_m(k), 0) dt,
+
+likewise ``E_in_s``, ``E_out_s``, and the channel is passive when the energy it holds,
+
+    E(n) = E_in_m(n) + E_in_s(n) - E_out_m(n) - E_out_s(n) >= 0,               (P)
+
+never goes negative (logged as ``energy`` [J] per joint). With no delay ``f_m v_m`` and
+``f_s v_s`` cancel up to the one-period offset; with delay the channel can generate
+energy, which is what makes a delayed force-reflecting loop unstable in hard contact.
+
+**TDPA** (``passivity = "tdpa"``): a passivity observer and controller on each port, the
+two-port network of Artigas et al. (2010) after Ryu and Hannaford (2002). Each side
+sends its ``E_in`` with its messages; each side's observer compares what left at its
+own port with what entered at the other, as received (delayed, held through losses):
+
+    W_m(n) = E_in_s(n - d_sm) - E_out_m(n),    W_s(n) = E_in_m(n - d_ms) - E_out_s(n).
+
+When a period's output would make ``W`` negative, its controller lowers the output to
+what ``W`` allows: at the master (an impedance port: flow in, effort out) a variable
+damping on the force, ``f_m = f + alpha v_m`` with ``alpha`` such that ``W_m = 0``; at the
+slave (an admittance port: effort in, flow out) a variable damping on the rate,
+``v_s = v + beta f_s``, likewise; both only move the output towards zero, never past it.
+The slave's reference position is offset by the integral of the rate taken away
+(``drift``): the position drift known of TDPA. Since ``E_in`` only grows, the received
+values are at most the current ones and (P) follows from ``W_m, W_s >= 0``, through any
+delay, jitter or loss. ``dissipated`` [J] logs the energy the controllers took.
+
+**Wave variables** (``passivity = "wave"``; Niemeyer and Slotine 1991), with the wave
+impedance ``b`` [N m s/rad] per joint: the master sends ``u = sqrt(2b) v_m - w`` and is
+given ``f_m = b v_m - sqrt(2b) w`` from the wave ``w`` it received; the slave, from the
+``u`` it received, is given the rate ``v_s = (sqrt(2b) u - f_s) / b`` (its position the
+integral of ``v_s``) and sends back ``w = u - sqrt(2/b) f_s``. Each port's power is half
+the difference of the squared waves (``f_m v_m = (u^2 - w^2)/2``), so a constant delay
+stores energy and generates none; with no delay the pair is the identity (``v_s = v_m``,
+``f_m = f_s``). Jitter and losses (a held wave repeated) void that guarantee; TDPA keeps
+it. The slave position then follows the integrated wave rate, not the master's position:
+it drifts by what the waves lose.
+
+References
+----------
+Ryu, J.-H., Kwon, D.-S., Hannaford, B. (2004), Stable teleoperation with time-domain
+passivity control, IEEE Trans. Robot. Autom. 20(2). Ryu and Hannaford (2002), Time domain
+passivity control of haptic interfaces, IEEE Trans. Robot. Autom. 18(1).
+Artigas, J., Ryu, J.-H., Preusche, C. (2010), Time domain passivity control for
+position-position teleoperation architectures, Presence 19(5).
+Niemeyer, G., Slotine, J.-J. E. (1991), Stable adaptive teleoperation, IEEE J. Oceanic
+Eng. 16(1).
 """
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
+import numpy as np
 from numba import njit
 
+from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.paper import N_JOINTS
+from smcspo.sim.params import (
+    LINK_PARAMS, LINK_STATE, N_LOG_CHANNEL, PASSIVITY_NONE, PASSIVITY_TDPA, PASSIVITY_WAVE,
+    TO_MASTER_SLOT, TO_SLAVE_SLOT,
+)
+
+#: The scheme names of ``channel.passivity``.
+PASSIVITY = {"none": PASSIVITY_NONE, "tdpa": PASSIVITY_TDPA, "wave": PASSIVITY_WAVE}
+#: The first word of the channel's random streams' spawn key (the sensors draw from
+#: ``default_rng(seed)`` itself): ``SeedSequence(seed, spawn_key=(13, direction))``.
+STREAM = 13
 
 
 @njit(cache=True, inline="always")
-def deliver_to_slave(ch):
-    """The master's message of this period, as the slave station sees it."""
-    src = ch.master_sent
-    dst = ch.slave_received
+def copy_master_message(src, dst):
+    """``dst = src`` for ``MASTER_MESSAGE`` records."""
     dst.t_sent = src.t_sent
     dst.seq = src.seq
     for j in range(N_JOINTS):
@@ -29,10 +118,8 @@ def deliver_to_slave(ch):
 
 
 @njit(cache=True, inline="always")
-def deliver_to_master(ch):
-    """The slave's message of this period, as the master station sees it next period."""
-    src = ch.slave_sent
-    dst = ch.master_received
+def copy_slave_message(src, dst):
+    """``dst = src`` for ``SLAVE_MESSAGE`` records."""
     dst.t_sent = src.t_sent
     dst.seq = src.seq
     dst.status = src.status
@@ -40,3 +127,264 @@ def deliver_to_master(ch):
         dst.tau_e_hat[j] = src.tau_e_hat[j]
         dst.xhat1_s[j] = src.xhat1_s[j]
         dst.xhat2_s[j] = src.xhat2_s[j]
+
+
+@njit(cache=True, inline="always")
+def deliver_to_slave(ch):
+    """The master's message of this period, as the slave station sees it (ideal channel)."""
+    copy_master_message(ch.master_sent, ch.slave_received)
+
+
+@njit(cache=True, inline="always")
+def deliver_to_master(ch):
+    """The slave's message of this period, as the master station sees it next period
+    (ideal channel)."""
+    copy_slave_message(ch.slave_sent, ch.master_received)
+
+
+# ------------------------------------------------------------------ the network
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def link_to_slave(link, ch, dt):
+    """Master -> slave in period ``k``, after the master's step: the master's message
+    goes into the ring (unless lost), the message arriving in ``k`` replaces the held one
+    if newer, and the slave's port (:func:`slave_port`) makes ``ch.slave_received``."""
+    lp, ls, ring, _, sched, _ = link
+    s = ls[0]
+    k = s.k
+    R = ring.shape[0]
+    d = sched[k % sched.shape[0]]
+    if d >= 0:
+        slot = ring[(k + d) % R]
+        slot.arrive = k + d
+        copy_master_message(ch.master_sent, slot.msg)
+        for j in range(N_JOINTS):
+            slot.x[j] = s.out_m[j]
+    slot = ring[k % R]
+    held = s.held_ms
+    if slot.arrive == k and slot.msg.seq > held.msg.seq:
+        copy_master_message(slot.msg, held.msg)
+        for j in range(N_JOINTS):
+            held.x[j] = slot.x[j]
+    slave_port(lp[0], s, ch, dt)
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def link_to_master(link, ch, obs_m, dt):
+    """Slave -> master at the end of period ``k``, after the slave's step: as
+    :func:`link_to_slave`, then the master's port (:func:`master_port`) makes
+    ``ch.master_received`` for period ``k + 1``; the period count advances."""
+    lp, ls, _, ring, _, sched = link
+    s = ls[0]
+    k = s.k
+    R = ring.shape[0]
+    d = sched[k % sched.shape[0]]
+    if d >= 0:
+        slot = ring[(k + d) % R]
+        slot.arrive = k + d
+        copy_slave_message(ch.slave_sent, slot.msg)
+        for j in range(N_JOINTS):
+            slot.x[j] = s.out_s[j]
+    slot = ring[k % R]
+    held = s.held_sm
+    if slot.arrive == k and slot.msg.seq > held.msg.seq:
+        copy_slave_message(slot.msg, held.msg)
+        for j in range(N_JOINTS):
+            held.x[j] = slot.x[j]
+    master_port(lp[0], s, ch, obs_m, dt)
+    s.k = k + 1
+
+
+@njit(cache=True, inline="always")
+def port_energy(s_in, s_out, j, power, dt):
+    """Add a period's ``power`` into the channel [W] to a port's entered (``s_in``) or
+    left (``s_out``) energy of joint ``j``."""
+    if power > 0.0:
+        s_in[j] += power * dt
+    else:
+        s_out[j] -= power * dt
+
+
+@njit(cache=True, inline="always")
+def wave_master(b, v_m, w):
+    """The master's side of the wave transform: ``(f_m, u)``, the force given to the
+    master [N m] and the wave it sends, from its rate ``v_m`` and the received wave ``w``."""
+    r = math.sqrt(2.0 * b)
+    return b * v_m - r * w, r * v_m - w
+
+
+@njit(cache=True, inline="always")
+def wave_slave(b, u, f_s):
+    """The slave's side of the wave transform: ``(v_s, w)``, the rate given to the slave
+    [rad/s] and the wave it returns, from the received wave ``u`` and its force ``f_s``."""
+    return (math.sqrt(2.0 * b) * u - f_s) / b, u - math.sqrt(2.0 / b) * f_s
+
+
+@njit(cache=True, inline="always")
+def slave_port(p, s, ch, dt):
+    """The slave station's input from the held master message, by the passivity scheme
+    (module docstring): the rate and position it is given, the port's energy."""
+    src = s.held_ms.msg
+    dst = ch.slave_received
+    for j in range(N_JOINTS):
+        f = ch.slave_sent.tau_e_hat[j]
+        if p.passivity == PASSIVITY_WAVE:
+            v, w = wave_slave(p.b[j], s.held_ms.x[j], f)
+            s.out_s[j] = w
+            dst.xhat2_m_dot[j] = (v - dst.xhat2_m[j]) / dt
+            dst.xhat1_m[j] = s.x_sd[j]
+            dst.xhat2_m[j] = v
+            dst.xhat1_m_dot[j] = v
+            s.x_sd[j] += dt * v
+        else:
+            v = src.xhat2_m[j]
+            dv = 0.0
+            if p.passivity == PASSIVITY_TDPA:
+                out = f * v * dt  # energy the channel would give the slave
+                avail = s.held_ms.x[j] - s.e_out_s[j]  # W_s before this period
+                if out > 0.0 and out > avail:
+                    v_new = max(avail, 0.0) / (f * dt)
+                    dv = v_new - v
+                    s.dissipated[j] += out - f * v_new * dt
+                    v = v_new
+            dst.xhat1_m[j] = src.xhat1_m[j] + s.drift[j]
+            dst.xhat2_m[j] = v
+            dst.xhat1_m_dot[j] = src.xhat1_m_dot[j] + dv
+            dst.xhat2_m_dot[j] = src.xhat2_m_dot[j]
+            s.drift[j] += dv * dt
+        port_energy(s.e_in_s, s.e_out_s, j, -f * v, dt)
+        if p.passivity == PASSIVITY_TDPA:
+            s.out_s[j] = s.e_in_s[j]
+    dst.t_sent = src.t_sent
+    dst.seq = src.seq
+
+
+@njit(cache=True, inline="always")
+def master_port(p, s, ch, obs_m, dt):
+    """The master station's input for the next period from the held slave message, by
+    the passivity scheme: the reaction torque it reflects, the port's energy. The port's
+    rate is the master SPO's rate estimate at the next period's start (``obs_m[j, 1]``),
+    the ``xhat2_m`` the master sends then."""
+    copy_slave_message(s.held_sm.msg, ch.master_received)
+    dst = ch.master_received
+    for j in range(N_JOINTS):
+        v = obs_m[j, 1]
+        if p.passivity == PASSIVITY_WAVE:
+            f, u = wave_master(p.b[j], v, s.held_sm.x[j])
+            s.out_m[j] = u
+        else:
+            f = dst.tau_e_hat[j]
+            if p.passivity == PASSIVITY_TDPA:
+                out = -f * v * dt  # energy the channel would give the master
+                avail = s.held_sm.x[j] - s.e_out_m[j]  # W_m before this period
+                if out > 0.0 and out > avail:
+                    f_new = -max(avail, 0.0) / (v * dt)
+                    s.dissipated[j] += out + f_new * v * dt
+                    f = f_new
+        dst.tau_e_hat[j] = f
+        port_energy(s.e_in_m, s.e_out_m, j, f * v, dt)
+        if p.passivity == PASSIVITY_TDPA:
+            s.out_m[j] = s.e_in_m[j]
+
+
+@njit(cache=True, inline="always")
+def log_channel(link, log_row):
+    """The channel's log rows (the last ``N_LOG_CHANNEL``): its energy (P) and the energy
+    dissipated, per joint [J]."""
+    s = link[1][0]
+    r = log_row.shape[0] - N_LOG_CHANNEL
+    for j in range(N_JOINTS):
+        log_row[r, j] = s.e_in_m[j] + s.e_in_s[j] - s.e_out_m[j] - s.e_out_s[j]
+        log_row[r + 1, j] = s.dissipated[j]
+
+
+# ------------------------------------------------------------------ compile
+
+
+class Link(NamedTuple):
+    """A non-ideal channel as the kernel takes it (``link``, the tuple itself): its
+    constants, its state and the two rings (the initial ones: a run copies them,
+    :meth:`fresh`), and per direction the delay of each period's message in periods
+    (-1: lost; one entry when every period's is the same)."""
+
+    params: np.ndarray  # (1,) LINK_PARAMS, read-only
+    state: np.ndarray  # (1,) LINK_STATE
+    ring_to_slave: np.ndarray  # (R_ms,) TO_SLAVE_SLOT
+    ring_to_master: np.ndarray  # (R_sm,) TO_MASTER_SLOT
+    sched_to_slave: np.ndarray  # (n,) or (1,) int64
+    sched_to_master: np.ndarray
+
+    def fresh(self) -> "Link":
+        """A copy with its own state and rings (the schedules are constants)."""
+        return self._replace(state=self.state.copy(), ring_to_slave=self.ring_to_slave.copy(),
+                             ring_to_master=self.ring_to_master.copy())
+
+
+def schedule(link, dt: float, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Each period's delay in whole periods (-1: lost) of one direction
+    (:class:`smcspo.config.channel.Link`) over ``n`` periods: ``delay_s`` plus a draw
+    uniform on ``[0, jitter_s]``, rounded to the nearest period; losses Bernoulli, or by
+    the Gilbert-Elliott chain when ``loss_burst_s > 0`` (leaving the bad state with
+    probability ``dt / loss_burst_s`` a period, entering it with ``loss / (1 - loss)``
+    times that, so that its stationary share is ``loss``; the chain starts in its
+    stationary distribution). One entry when neither jitter nor loss vary it."""
+    d = int(round(link.delay_s / dt))
+    if link.jitter_s == 0.0 and link.loss == 0.0:
+        return np.array([d], np.int64)
+    sched = np.full(n, d, np.int64)
+    if link.jitter_s > 0.0:
+        sched += np.rint(rng.random(n) * (link.jitter_s / dt)).astype(np.int64)
+    if link.loss > 0.0:
+        if link.loss_burst_s == 0.0:
+            lost = rng.random(n) < link.loss
+        else:
+            p_bg = dt / link.loss_burst_s
+            p_gb = link.loss / (1.0 - link.loss) * p_bg
+            lost = np.zeros(n, bool)
+            k, bad = 0, bool(rng.random() < link.loss)
+            while k < n:
+                m = int(rng.geometric(p_bg if bad else p_gb))
+                if bad:
+                    lost[k:k + m] = True
+                k, bad = k + m, not bad
+        sched[lost] = -1
+    return sched
+
+
+def compile_link(sc, start: np.ndarray, n_steps: int) -> Link | None:
+    """The scenario's channel (None: ideal) with its state at rest: the slave holds a
+    master message at rest on ``start`` [rad] (what it follows until the first arrives),
+    the wave variables' slave position starts there. The held slave message is the
+    slave's first (:class:`smcspo.sim.engine._RunState` fills it in)."""
+    ch = sc.channel
+    if ch is None:
+        return None
+    dt = sc.dt_s
+    params = np.zeros(1, LINK_PARAMS)
+    params["passivity"] = PASSIVITY[ch.passivity]
+    params["b"] = ch.wave_impedance if ch.wave_impedance is not None else sc.impedance.damping
+    params.flags.writeable = False
+    scheds = []
+    for i, direction in enumerate(("to_slave", "to_master")):
+        rng = np.random.default_rng(np.random.SeedSequence(sc.seed, spawn_key=(STREAM, i)))
+        scheds.append(schedule(ch.link(direction), dt, n_steps, rng))
+    rings = [np.zeros(int(max(s.max(), 0)) + 1, dtype) for s, dtype in
+             zip(scheds, (TO_SLAVE_SLOT, TO_MASTER_SLOT))]
+    for r in rings:
+        r["arrive"] = -1
+    state = np.zeros(1, LINK_STATE)
+    state["held_ms"]["msg"]["xhat1_m"] = start
+    state["x_sd"] = start
+    return Link(params, state, rings[0], rings[1], scheds[0], scheds[1])
+
+
+def link_bytes(sc) -> int:
+    """What :func:`compile_link`'s schedules take [bytes] (8 per period and direction
+    whose delays or losses vary)."""
+    ch = sc.channel
+    if ch is None:
+        return 0
+    n = int(round(sc.duration_s * sc.control_rate_hz))
+    return sum(8 * n for d in ("to_slave", "to_master")
+               if ch.link(d).jitter_s > 0.0 or ch.link(d).loss > 0.0)

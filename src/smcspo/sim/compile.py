@@ -12,6 +12,7 @@ import numpy as np
 from smcspo.control.compile import (
     master_params, master_state, slave_params, slave_state, start_angles,
 )
+from smcspo.sim.channel import Link, compile_link
 from smcspo.sim.params import SLAVE_HYDRAULIC, SLAVE_IDENTIFIED
 from smcspo.world.compile import World, compile_world
 
@@ -33,6 +34,8 @@ class Compiled(NamedTuple):
     n_steps: int
     #: SLAVE_IDENTIFIED or SLAVE_HYDRAULIC
     slave_model: int = SLAVE_IDENTIFIED
+    #: the non-ideal channel (:func:`smcspo.sim.channel.compile_link`), None if ideal
+    link: Link | None = None
 
 
 def compile_scenario(sc) -> Compiled:
@@ -46,7 +49,8 @@ def compile_scenario(sc) -> Compiled:
     Pm, Ps = master_params(sc), slave_params(sc)
     sm, ss = master_state(Pm, start), slave_state(Ps, start)
     hydraulic = sc.slave.model == "hydraulic"
+    n_steps = int(round(sc.duration_s * sc.control_rate_hz))
     return Compiled(world, Pm, Ps, sm, ss, 1.0 / sc.control_rate_hz, int(sc.plant_substeps),
                     float(sc.plant_tolerance) if hydraulic and sc.plant_integrator == "adaptive"
-                    else 0.0, int(round(sc.duration_s * sc.control_rate_hz)),
-                    SLAVE_HYDRAULIC if hydraulic else SLAVE_IDENTIFIED)
+                    else 0.0, n_steps, SLAVE_HYDRAULIC if hydraulic else SLAVE_IDENTIFIED,
+                    compile_link(sc, start, n_steps))

@@ -23,8 +23,10 @@ from smcspo.control.slave import first_message
 from smcspo.sim.compile import Compiled, compile_scenario
 from smcspo.sim.loop import period_buffers, period_scratch, run, step_period
 from smcspo.paper import CYLINDER_JOINTS, JOINTS, N_JOINTS
+from smcspo.sim.channel import link_bytes
 from smcspo.sim.params import (
-    HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG, N_LOG_HYDRAULIC, SLAVE_HYDRAULIC,
+    CHANNEL_LOG_SIGNALS, HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG, N_LOG_CHANNEL,
+    N_LOG_HYDRAULIC, SLAVE_HYDRAULIC,
     SLOT_HYDRAULIC, SLOT_MASTER_OBSERVER, SLOT_SLAVE_OBSERVER, STATE_SIGNALS,
 )
 from smcspo.world.hydraulics import Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV
@@ -35,8 +37,17 @@ from smcspo.world.params import (
 
 def log_rows(compiled: Compiled) -> int:
     """Rows of the log per period: the hydraulic slave logs its pressures, spools and
-    valve commands too."""
-    return N_LOG_HYDRAULIC if compiled.slave_model == SLAVE_HYDRAULIC else N_LOG
+    valve commands too, a non-ideal channel its energies last."""
+    return ((N_LOG_HYDRAULIC if compiled.slave_model == SLAVE_HYDRAULIC else N_LOG)
+            + (N_LOG_CHANNEL if compiled.link is not None else 0))
+
+
+def signal_names(hydraulic: bool, channel: bool) -> tuple[str, ...]:
+    """The names of a log's rows: :data:`smcspo.sim.params.LOG_SIGNALS`, then
+    ``HYDRAULIC_LOG_SIGNALS`` on the hydraulic slave, then ``CHANNEL_LOG_SIGNALS`` with
+    a ``[channel]`` section."""
+    return (LOG_SIGNALS + (HYDRAULIC_LOG_SIGNALS if hydraulic else ())
+            + (CHANNEL_LOG_SIGNALS if channel else ()))
 
 
 @dataclass(frozen=True)
@@ -88,7 +99,9 @@ def row_is_finite(row: np.ndarray) -> bool:
     hydraulic rows give the base (it has no cylinder) aside."""
     if not np.isfinite(row[:N_LOG]).all():
         return False
-    return bool(np.isfinite(row[N_LOG:, 1:]).all())
+    hyd = row.shape[0] in (N_LOG_HYDRAULIC, N_LOG_HYDRAULIC + N_LOG_CHANNEL)
+    end = N_LOG_HYDRAULIC if hyd else N_LOG
+    return bool(np.isfinite(row[N_LOG:end, 1:]).all() and np.isfinite(row[end:]).all())
 
 
 def diagnose(status: int, time_s: float, row: np.ndarray, x: np.ndarray,
@@ -110,7 +123,7 @@ def diagnose(status: int, time_s: float, row: np.ndarray, x: np.ndarray,
             bad = ~np.isfinite(row[LOG_SIGNALS.index(name)])
             if bad.any():
                 return Divergence(time_s, JOINTS[int(np.argmax(bad))], name, True)
-    if row.shape[0] > N_LOG:
+    if x.shape[0] > N_X:  # the hydraulic slave's rows
         for name in HYDRAULIC_LOG_SIGNALS:
             bad = ~np.isfinite(row[N_LOG + HYDRAULIC_LOG_SIGNALS.index(name), 1:])
             if bad.any():
@@ -138,13 +151,17 @@ _F8 = 8
 
 def run_bytes(sc) -> dict[str, int]:
     """What :func:`simulate` allocates for a scenario's arrays, by part [bytes], before
-    anything is allocated: the log (``N_LOG`` or ``N_LOG_HYDRAULIC`` signals x 3 joints
-    per period) and the sensors' noise draws (6 per period when the sensors are noisy).
+    anything is allocated: the log (``N_LOG`` or ``N_LOG_HYDRAULIC`` signals, and
+    ``N_LOG_CHANNEL`` with a ``[channel]``, x 3 joints per period), the sensors' noise
+    draws (6 per period when the sensors are noisy) and the channel's delays and losses
+    (:func:`smcspo.sim.channel.link_bytes`).
     ``Result.to_pandas()``/``columns()`` need about as much again as the log."""
     n = int(round(sc.duration_s * sc.control_rate_hz))
-    rows = N_LOG_HYDRAULIC if sc.slave.model == "hydraulic" else N_LOG
+    rows = ((N_LOG_HYDRAULIC if sc.slave.model == "hydraulic" else N_LOG)
+            + (N_LOG_CHANNEL if sc.channel is not None else 0))
     noisy = any(v > 0.0 for v in sc.sensors.noise_std_deg)
-    return {"log": n * rows * N_JOINTS * _F8, "noise": n * 2 * N_JOINTS * _F8 if noisy else 0}
+    return {"log": n * rows * N_JOINTS * _F8, "noise": n * 2 * N_JOINTS * _F8 if noisy else 0,
+            "channel": link_bytes(sc)}
 
 
 def available_memory() -> int | None:
@@ -192,7 +209,8 @@ def check_memory(sc, need: int, *, what: str, available: int | None = None) -> N
 class _RunState:
     """The mutable arrays of one run, fresh copies of a :class:`Compiled`'s initial
     state: world ``x`` and ``integ``, the stations' states, the channel (holding the
-    slave's first message) and the period's signals."""
+    slave's first message; a non-ideal one's ``link`` holding it and the master's at
+    rest) and the period's signals."""
 
     def __init__(self, compiled: Compiled):
         w = compiled.world
@@ -203,6 +221,14 @@ class _RunState:
         self.io, self.channel = period_buffers()
         first_message(compiled.slave, self.slave, self.io["commands"], 0.0,
                       self.channel["master_received"])
+        self.link = None
+        if compiled.link is not None:
+            self.link = compiled.link.fresh()
+            ch, held = self.channel, self.link.state
+            held["held_sm"]["msg"] = ch["master_received"]
+            ch["slave_sent"] = ch["master_received"]  # the force at the slave's port
+            ch["slave_received"] = held["held_ms"]["msg"]
+            self.link = tuple(self.link)
 
     def diverged(self, status: int, done: int, dt: float,
                  last_row: np.ndarray) -> tuple[Divergence, int]:
@@ -218,12 +244,14 @@ class _RunState:
         w = compiled.world
         return (w.P, w.cyl, w.sup, w.knot_t, w.knot_q, w.knot_n, w.knot_kind, w.obstacles,
                 w.disturbances, compiled.master, compiled.slave, self.x, self.integ, self.master,
-                self.slave, self.channel)
+                self.slave, self.channel, self.link)
 
 
 def _kind(kernel: str, compiled: Compiled) -> str:
-    """The key of a kernel's compile-time estimate: its name and the slave model."""
-    return f"{kernel}:{'hydraulic' if compiled.slave_model == SLAVE_HYDRAULIC else 'identified'}"
+    """The key of a kernel's compile-time estimate: its name, the slave model, and
+    whether the channel is non-ideal."""
+    model = "hydraulic" if compiled.slave_model == SLAVE_HYDRAULIC else "identified"
+    return f"{kernel}:{model}" + (":channel" if compiled.link is not None else "")
 
 
 def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | None = None,
@@ -369,11 +397,9 @@ class Stepper:
 
     @property
     def signal_names(self) -> tuple[str, ...]:
-        """The names of :meth:`step`'s rows: :data:`smcspo.sim.params.LOG_SIGNALS`, then
-        ``HYDRAULIC_LOG_SIGNALS`` on the hydraulic slave."""
-        if self.row.shape[0] == N_LOG_HYDRAULIC:
-            return LOG_SIGNALS + HYDRAULIC_LOG_SIGNALS
-        return LOG_SIGNALS
+        """The names of :meth:`step`'s rows (:func:`signal_names`)."""
+        return signal_names(self.compiled.slave_model == SLAVE_HYDRAULIC,
+                            self.compiled.link is not None)
 
     def step_named(self, y=None) -> dict[str, np.ndarray]:
         """:meth:`step`, its signals by name: ``{"theta_m": (3,) array, ...}``, one value

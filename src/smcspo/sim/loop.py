@@ -2,7 +2,7 @@
 
     sensors         the world's angles, measured (noise, quantisation)
     master station  master SPO, impedance control (eq. 40-41) -> u_m, message
-    channel         master -> slave
+    channel         master -> slave (ideal, or delay, loss and passivity: sim.channel)
     slave station   reference, SMCSPO (eq. 26, 47) or PID, actuator interface,
                     slave SPO, tau_e_hat (eq. 36-37) -> commands, message
     channel         slave -> master (seen in the next period)
@@ -24,7 +24,9 @@ from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.control.master import master_step
 from smcspo.control.slave import slave_step
 from smcspo.control.state import flush_tiny
-from smcspo.sim.channel import deliver_to_master, deliver_to_slave
+from smcspo.sim.channel import (
+    deliver_to_master, deliver_to_slave, link_to_master, link_to_slave, log_channel,
+)
 from smcspo.sim.params import (
     L_P1, L_P2, L_PERT_M, L_PERT_S, L_SPOOL, L_TAU_CONTACT, L_TAU_DIST, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT,
     L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_LOG, PERIOD_SIGNALS, CHANNEL,
@@ -42,8 +44,8 @@ from smcspo.world.sensors import sense_angles
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
 def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                   disturbances, Pm, Ps, x, integ, sm, ss, ch, t, dt, nsub, tol, draws,
-                   measured, stage, work, io, log_row):
+                   disturbances, Pm, Ps, x, integ, sm, ss, ch, link, t, dt, nsub, tol,
+                   draws, measured, stage, work, io, log_row):
     """Run one control period ``[t, t + dt)`` in place and return a status.
 
     Inlined (Numba level) into :func:`run_periods`, as are the stations and the world's
@@ -68,6 +70,9 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         integrator's state (:data:`smcspo.world.params.I_H` ...).
     sm, ss : ``MASTER_STATE``, ``SLAVE_STATE`` records; ch : ``CHANNEL`` record
         The stations' states and the channel (:data:`smcspo.sim.params.CHANNEL`).
+    link : tuple or None
+        A non-ideal channel (:class:`smcspo.sim.channel.Link`: delays, losses,
+        passivity); ``None`` is the ideal channel and prunes its branches.
     t, dt : float
         Start of the period and its length [s]; ``nsub``: the world's RK4 substeps where
         it takes them; ``tol``: the hydraulic slave's adaptive-step tolerance, 0 for
@@ -83,7 +88,8 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         The period's measurements, commands and the stations' reports.
     log_row : (N_LOG, 3) or (N_LOG_HYDRAULIC, 3) float array
         Receives the logged signals at ``t`` (:data:`smcspo.sim.params.LOG_SIGNALS`,
-        then, if it has the rows, ``HYDRAULIC_LOG_SIGNALS``).
+        then, if it has the rows, ``HYDRAULIC_LOG_SIGNALS``; with a ``link``, its last
+        rows ``CHANNEL_LOG_SIGNALS`` at the period's end).
 
     Returns
     -------
@@ -98,14 +104,21 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     # master station, on its measurement and the slave's last message
     master_step(Pm, sm, io.y_m, ch.master_received, t, dt, io.u_m, ch.master_sent, io.master)
     # channel master -> slave
-    deliver_to_slave(ch)
+    if link is None:
+        deliver_to_slave(ch)
+    else:
+        link_to_slave(link, ch, dt)
     # log at t: the world's true signals and what the stations saw and did
     log_period(Pw, obstacles, stage, x, ch, io, log_row)
     # slave station
     slave_step(Ps, ss, io.y_s, ch.slave_received, t, dt, io.commands, ch.slave_sent, io.slave)
     log_slave(io, log_row)
     # channel slave -> master
-    deliver_to_master(ch)
+    if link is None:
+        deliver_to_master(ch)
+    else:
+        link_to_master(link, ch, sm.obs, dt)
+        log_channel(link, log_row)
     # world: operator, plants and environment over the period, commands held
     if cyl is None:
         integrate_world(Pw, obstacles, disturbances, stage, x, io.u_m, io.commands.actuator,
@@ -211,26 +224,27 @@ def period_buffers() -> tuple[np.ndarray, np.ndarray]:
 
 @njit(cache=True)
 def run(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances, Pm, Ps,
-        x, integ, sm, ss, ch, dt, nsub, tol, n_steps, noise, log, io):
+        x, integ, sm, ss, ch, link, dt, nsub, tol, n_steps, noise, log, io):
     """Run ``n_steps`` control periods from ``t = 0``, logging each into ``log[k]``.
 
     ``sm``, ``ss``, ``ch``, ``io``: one-element record arrays (the stations' states, the
-    channel, the period's signals). ``noise`` holds the standard normal sensor draws, one
-    row of six per period (a single row is reused when the sensors are noise-free).
+    channel, the period's signals); ``link``: the non-ideal channel or None. ``noise``
+    holds the standard normal sensor draws, one row of six per period (a single row is
+    reused when the sensors are noise-free).
     ``log`` has ``N_LOG`` rows per period, or ``N_LOG_HYDRAULIC`` to log the hydraulic
     signals too. Returns ``(steps_done, status)``: on divergence ``steps_done`` counts
     the periods logged, the last one included.
     """
     stage, work = period_scratch(nsub, x.shape[0])
     return run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                       disturbances, Pm, Ps, x, integ, sm, ss, ch, dt, nsub, tol, n_steps,
-                       noise, log, stage, work, io, 0)
+                       disturbances, Pm, Ps, x, integ, sm, ss, ch, link, dt, nsub, tol,
+                       n_steps, noise, log, stage, work, io, 0)
 
 
 @njit(cache=True, **NO_REFCOUNT)
 def run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                Pm, Ps, x, integ, sm, ss, ch, dt, nsub, tol, n_steps, noise, log, stage, work,
-                io, k0):
+                Pm, Ps, x, integ, sm, ss, ch, link, dt, nsub, tol, n_steps, noise, log, stage,
+                work, io, k0):
     """The loop of :func:`run` on its scratch arrays (no reference counting: the row
     views ``noise[k]``, ``log[k]`` of every period are free), for the periods ``k0`` to
     ``k0 + n_steps - 1``: it continues from the state it is given, so a long run is
@@ -239,7 +253,7 @@ def run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, dist
     nz = noise.shape[0]
     for k in range(n_steps):
         status = control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                                disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0],
+                                disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0], link,
                                 (k0 + k) * dt, dt, nsub, tol, noise[k % nz], False, stage,
                                 work, io[0], log[k])
         if status != 0:
@@ -249,10 +263,10 @@ def run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, dist
 
 @njit(cache=True, **NO_REFCOUNT)
 def step_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
-                Pm, Ps, x, integ, sm, ss, ch, t, dt, nsub, tol, draws, measured, stage, work,
-                io, log_row):
+                Pm, Ps, x, integ, sm, ss, ch, link, t, dt, nsub, tol, draws, measured, stage,
+                work, io, log_row):
     """:func:`control_period` on one-element arrays of its records: the entry point of
     :class:`smcspo.sim.engine.Stepper`."""
     return control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
-                          disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0], t, dt, nsub,
-                          tol, draws, measured, stage, work, io[0], log_row)
+                          disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0], link, t, dt,
+                          nsub, tol, draws, measured, stage, work, io[0], log_row)

@@ -33,6 +33,36 @@ CHANNEL = np.dtype([
     ("slave_sent", SLAVE_MESSAGE), ("master_received", SLAVE_MESSAGE),
 ])
 
+#: A message in flight on a non-ideal channel (:mod:`smcspo.sim.channel`): the message,
+#: the period it arrives in (-1: the slot is empty) and what the channel sends with it
+#: per joint (TDPA: the sender's input energy so far [J]; wave variables: the wave [N^0.5
+#: m^0.5 s^-0.5 rad^-0.5]).
+TO_SLAVE_SLOT = np.dtype([("msg", MASTER_MESSAGE), ("arrive", "i8"), ("x", "f8", (N_JOINTS,))])
+TO_MASTER_SLOT = np.dtype([("msg", SLAVE_MESSAGE), ("arrive", "i8"), ("x", "f8", (N_JOINTS,))])
+
+#: Passivity schemes of the channel (``LINK_PARAMS.passivity``).
+PASSIVITY_NONE = 0
+PASSIVITY_TDPA = 1
+PASSIVITY_WAVE = 2
+
+#: The non-ideal channel's constants: the passivity scheme and the wave impedance ``b``
+#: [N m s/rad] per joint.
+LINK_PARAMS = np.dtype([("passivity", "i8"), ("b", "f8", (N_JOINTS,))])
+
+#: The non-ideal channel's state: the period count ``k``; each receiver's held message
+#: (the newest received); per joint the energies that entered and left the channel at
+#: the master's and the slave's port so far [J], the energy the passivity controllers
+#: dissipated [J], the slave reference's offset from the master's position that the
+#: slave-side passivity controller made [rad], the slave's position integrated from the
+#: wave variables [rad], and what each side sends next with its message (``x`` of a slot).
+LINK_STATE = np.dtype([
+    ("k", "i8"), ("held_ms", TO_SLAVE_SLOT), ("held_sm", TO_MASTER_SLOT),
+    ("e_in_m", "f8", (N_JOINTS,)), ("e_out_m", "f8", (N_JOINTS,)),
+    ("e_in_s", "f8", (N_JOINTS,)), ("e_out_s", "f8", (N_JOINTS,)),
+    ("dissipated", "f8", (N_JOINTS,)), ("drift", "f8", (N_JOINTS,)),
+    ("x_sd", "f8", (N_JOINTS,)), ("out_m", "f8", (N_JOINTS,)), ("out_s", "f8", (N_JOINTS,)),
+])
+
 #: Signals logged per control period, in this order; each has one value per joint.
 LOG_SIGNALS = (
     "theta_m", "theta_s", "tau_h", "tau_h_hat", "tau_e", "tau_e_hat",
@@ -48,6 +78,13 @@ N_LOG = len(LOG_SIGNALS)
 HYDRAULIC_LOG_SIGNALS = ("p1", "p2", "spool", "valve_V")
 N_LOG_HYDRAULIC = N_LOG + len(HYDRAULIC_LOG_SIGNALS)
 L_P1, L_P2, L_SPOOL, L_VALVE_V = range(N_LOG, N_LOG_HYDRAULIC)
+
+#: Extra signals logged when the scenario has a ``[channel]`` section, after all the
+#: others (the last ``N_LOG_CHANNEL`` rows), at the period's end [J]: the energy in the
+#: channel (what entered at both ports less what left, :mod:`smcspo.sim.channel`) and
+#: the energy its passivity controllers dissipated, both since the start.
+CHANNEL_LOG_SIGNALS = ("energy", "dissipated")
+N_LOG_CHANNEL = len(CHANNEL_LOG_SIGNALS)
 
 #: Divergence status of a period: 0, or ``1 + 3 * slot + joint`` for the first state
 #: found non-finite or out of its physical bounds, ``slot`` indexing these names (the

@@ -8,7 +8,10 @@ from typing import Any
 import numpy as np
 
 from smcspo.paper import CYLINDER_JOINTS, JOINTS
-from smcspo.sim.params import HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG
+from smcspo.sim.params import (
+    CHANNEL_LOG_SIGNALS, HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG, N_LOG_CHANNEL,
+    N_LOG_HYDRAULIC,
+)
 from smcspo.units import DEG
 
 
@@ -41,6 +44,13 @@ HYDRAULIC_COLUMNS = (
     ("valve_V", "valve_V", 1.0),
 )
 
+#: Extra columns of a run with a ``[channel]`` section, every joint: the energy in the
+#: channel and the energy its passivity controllers dissipated [J] (:mod:`smcspo.sim.channel`).
+CHANNEL_COLUMNS = (
+    ("energy", "energy_J", 1.0),
+    ("dissipated", "dissipated_J", 1.0),
+)
+
 
 #: A column stem's name in SI units (``Result.columns(units="si")``): radians, pascals.
 _SI_STEM = {"_deg": "_rad", "_bar": "_Pa"}
@@ -64,8 +74,9 @@ class Result:
     time : (n,) array
         Start of each control period [s].
     log : (n, N_LOG, 3) array, or (n, N_LOG_HYDRAULIC, 3) on the hydraulic slave
-        Signals per period and joint in internal units (rad, N*m, Pa), in the order of
-        :data:`smcspo.sim.params.LOG_SIGNALS` then ``HYDRAULIC_LOG_SIGNALS``.
+        Signals per period and joint in internal units (rad, N*m, Pa, J), in the order of
+        :data:`smcspo.sim.params.LOG_SIGNALS` then ``HYDRAULIC_LOG_SIGNALS``; with a
+        ``[channel]`` section ``N_LOG_CHANNEL`` rows more, ``CHANNEL_LOG_SIGNALS``, last.
     wall_time_s : float
         Wall time of the simulation kernel (the run alone, its compile apart).
     divergence : Divergence or None
@@ -99,12 +110,21 @@ class Result:
             if not self.hydraulic:
                 raise KeyError(f"{name!r} is logged on the hydraulic slave only")
             return self.log[:, N_LOG + HYDRAULIC_LOG_SIGNALS.index(name), j]
+        if name in CHANNEL_LOG_SIGNALS:
+            if not self.channel:
+                raise KeyError(f"{name!r} is logged with a [channel] section only")
+            return self.log[:, self.log.shape[1] - N_LOG_CHANNEL + CHANNEL_LOG_SIGNALS.index(name), j]
         return self.log[:, LOG_SIGNALS.index(name), j]
 
     @property
     def hydraulic(self) -> bool:
         """Whether the run logged the hydraulic slave's signals."""
-        return self.log.shape[1] > N_LOG
+        return self.log.shape[1] in (N_LOG_HYDRAULIC, N_LOG_HYDRAULIC + N_LOG_CHANNEL)
+
+    @property
+    def channel(self) -> bool:
+        """Whether the run logged a non-ideal channel's energies (``[channel]``)."""
+        return self.log.shape[1] in (N_LOG + N_LOG_CHANNEL, N_LOG_HYDRAULIC + N_LOG_CHANNEL)
 
     def columns(self, units: str = "deg") -> dict[str, np.ndarray]:
         """The log as named columns: ``t`` [s] and ``<stem>.<joint>``.
@@ -114,7 +134,8 @@ class Result:
         ``tau_e_Nm``, ``tau_e_hat_Nm``, ``perturbation_m_Nm``, ``perturbation_s_Nm``, and
         ``u_m``, ``u_s``: the master's motor torque and the slave controller's output,
         both N m); hydraulic runs add ``p1_bar``, ``p2_bar`` [bar abs], ``spool`` [-] and
-        ``valve_V`` [V] for ``link2`` and ``end_effector``. ``units="si"``: the same in
+        ``valve_V`` [V] for ``link2`` and ``end_effector``; runs with a ``[channel]`` add
+        ``energy_J`` and ``dissipated_J`` [J] for every joint. ``units="si"``: the same in
         radians and pascals, the stems named so (``theta_m_rad``, ``error_rad``,
         ``p1_Pa``).
         """
@@ -123,7 +144,8 @@ class Result:
         si = units == "si"
         out = {"t": self.time}
         for table, joints in ((COLUMNS, JOINTS),
-                              (HYDRAULIC_COLUMNS if self.hydraulic else (), CYLINDER_JOINTS)):
+                              (HYDRAULIC_COLUMNS if self.hydraulic else (), CYLINDER_JOINTS),
+                              (CHANNEL_COLUMNS if self.channel else (), JOINTS)):
             for name, stem, scale in table:
                 stem, scale = (_si(stem), 1.0) if si else (stem, scale)
                 for joint in joints:

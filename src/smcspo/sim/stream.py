@@ -39,6 +39,8 @@ from smcspo.sim.engine import (
     _kind,
     _RunState, Divergence, check_memory, log_rows, run_bytes, size_text,
 )
+from smcspo.control.compile import start_angles
+from smcspo.sim.channel import compile_link
 from smcspo.sim.loop import period_scratch, run_periods
 from smcspo.sim.params import SLAVE_HYDRAULIC
 from smcspo.world.params import I_ACCEPTED, I_REJECTED
@@ -131,7 +133,9 @@ def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
     out.mkdir(parents=True, exist_ok=True)
     check_disk(sc, out, csv=csv)
     full = compile_scenario(_short(sc))
-    compiled = full._replace(n_steps=int(round(sc.duration_s * sc.control_rate_hz)))
+    n_all = int(round(sc.duration_s * sc.control_rate_hz))
+    # the channel's delays and losses are drawn for the whole run
+    compiled = full._replace(n_steps=n_all, link=compile_link(sc, start_angles(sc), n_all))
     n, dt, rows = compiled.n_steps, compiled.dt, log_rows(compiled)
     chunk = min(chunk_periods, n)
     noisy = run_bytes(sc)["noise"] > 0

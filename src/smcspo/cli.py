@@ -37,6 +37,9 @@ _EXAMPLES = {
     "sweep": ("smcspo sweep robustness-smcspo-vs-pid        # a built-in sweep (see smcspo sweeps)",
               "smcspo sweep my-sweep.toml --out sweeps/mine --workers 2"),
     "sweeps": ("smcspo sweeps",),
+    "delay-margin": ("smcspo delay-margin paper/link2-contact --joint link2",
+                     "smcspo delay-margin paper/link2-contact --joint link2 "
+                     "--set channel.loss=0.1 --set 'channel.passivity=\"tdpa\"'"),
     "stability": ("smcspo stability paper/link2-contact --joint link2",
                   "smcspo stability my-contact.toml --json --set impedance.force_scale=0.01"),
 }
@@ -48,7 +51,7 @@ _DESCRIPTIONS = {
 
 def build_parser() -> argparse.ArgumentParser:
     from smcspo import __version__, gains, identify
-    from smcspo.analysis import stability
+    from smcspo.analysis import delay, stability
     from smcspo.config import cli as config_cli
     from smcspo.experiments import reproduce
     from smcspo.sim import cli as sim_cli
@@ -72,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_cli(sub)
     sweep_cli.add_cli(sub)
     stability.add_cli(sub)
+    delay.add_cli(sub)
     for name, lines in _EXAMPLES.items():
         p = sub.choices[name]
         if not p.epilog:

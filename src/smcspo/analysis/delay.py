@@ -1,0 +1,182 @@
+"""``delay_max_s``: the largest one-way delay at which a scenario stays stable in contact,
+found by bisection with simulated runs (issue 13).
+
+A run is the press of :func:`smcspo.analysis.stability_sim.press_scenario`: the joint
+starts just short of its object, the operator's intention moves past it and is then
+held, ideal sensors, the hydraulic slave on fixed RK4 steps; the scenario's
+``[channel]`` (loss, jitter, passivity; :mod:`smcspo.config.channel`) with its
+symmetric ``channel.delay_s`` set to the delay tried (per-direction delays are refused:
+they would override it). The run is **stable** (:func:`contact_verdict`) when its summary
+(:mod:`smcspo.analysis.summary`) shows no divergence, neither device pressed into an end
+stop, and no limit cycle in the final window with the operator still.
+
+Delays are realised in whole control periods, so the bisection runs on periods: it
+returns the largest delay found stable and the smallest found unstable, at most
+``resolution_s`` apart. It assumes one boundary (stable below, unstable above); a loop
+whose stability comes and goes with the delay is bracketed at one of its boundaries.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+from smcspo.errors import ScenarioError
+from smcspo.paper import JOINTS
+
+#: The press runs' length [s]: the press ends at 2.2 s, and the summary judges a limit
+#: cycle over the final 3 s with the operator still.
+DURATION_S = 8.0
+#: Bisection defaults [s]: the largest delay tried and the bracket's width.
+MAX_DELAY_S = 0.5
+RESOLUTION_S = 0.005
+
+
+def bisect_periods(stable: Callable[[int], bool], hi: int,
+                   resolution: int = 1) -> tuple[int | None, int | None]:
+    """The boundary of ``stable(n)`` on ``0 <= n <= hi`` periods by bisection:
+    ``(largest n found stable, smallest found unstable)``, at most ``resolution`` apart;
+    ``(None, 0)`` if 0 is unstable, ``(hi, None)`` if ``hi`` is stable."""
+    if not stable(0):
+        return None, 0
+    if stable(hi):
+        return hi, None
+    a, b = 0, hi
+    while b - a > max(resolution, 1):
+        m = (a + b) // 2
+        a, b = (m, b) if stable(m) else (a, m)
+    return a, b
+
+
+def contact_verdict(result) -> tuple[bool, str]:
+    """``(stable, why)`` of a run from its summary: diverged, an end stop, a limit
+    cycle, else stable."""
+    s = result.summary()
+    if s["diverged"]:
+        return False, str(result.divergence)
+    for joint in JOINTS:
+        for key, who in (("end_stop_s", "slave"), ("master_end_stop_s", "master")):
+            if s[joint][key]:
+                return False, f"{joint}: the {who} pressed into an end stop"
+    for joint in JOINTS:
+        if s[joint]["limit_cycle"]:
+            return False, (f"{joint}: limit cycle of {s[joint]['final_pp_deg']:.3g} deg at "
+                           f"{s[joint]['final_hz']:.3g} Hz")
+    return True, "settled"
+
+
+@dataclass(frozen=True)
+class DelayRun:
+    """One run of the bisection: the one-way delay [s], the verdict and why."""
+
+    delay_s: float
+    stable: bool
+    why: str
+
+
+@dataclass(frozen=True)
+class DelayMargin:
+    """The result of :func:`delay_margin`: ``delay_max_s`` (None: unstable with no
+    delay), ``unstable_s`` (the smallest delay found unstable; None: stable up to
+    ``max_delay_s``), and the runs made, in order."""
+
+    scenario: str
+    joint: str
+    delay_max_s: float | None
+    unstable_s: float | None
+    max_delay_s: float
+    runs: tuple[DelayRun, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "joint": self.joint,
+                "delay_max_s": self.delay_max_s, "unstable_s": self.unstable_s,
+                "max_delay_s": self.max_delay_s,
+                "runs": [vars(r) for r in self.runs]}
+
+    def __str__(self) -> str:
+        if self.delay_max_s is None:
+            return f"{self.scenario}, {self.joint}: unstable with no delay"
+        if self.unstable_s is None:
+            return (f"{self.scenario}, {self.joint}: stable up to the largest delay tried, "
+                    f"{1e3 * self.max_delay_s:g} ms one way")
+        return (f"{self.scenario}, {self.joint}: delay_max_s = {self.delay_max_s:.4g} s "
+                f"(stable at {1e3 * self.delay_max_s:g} ms, unstable at "
+                f"{1e3 * self.unstable_s:g} ms one way)")
+
+
+def delay_margin(scenario, joint: str, *, overrides: Mapping[str, Any] | None = None,
+                 max_delay_s: float = MAX_DELAY_S, resolution_s: float = RESOLUTION_S,
+                 duration_s: float = DURATION_S,
+                 progress: Callable[[str], None] | None = None) -> DelayMargin:
+    """The largest one-way delay at which ``joint``'s press in ``scenario`` (a
+    :class:`~smcspo.config.Scenario`, file or built-in name, with ``overrides``) stays
+    stable (module docstring), to ``resolution_s``, up to ``max_delay_s``.
+    ``progress`` is told of each run's verdict."""
+    from smcspo.analysis.stability_sim import press_scenario
+    from smcspo.sim.engine import simulate
+
+    for key, value in (("max_delay_s", max_delay_s), ("resolution_s", resolution_s)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ScenarioError(f"<--{key.replace('_', '-')}>", key,
+                                f"must be a finite number > 0, got {value!r}")
+    sc, _ = press_scenario(scenario, joint, overrides=overrides, duration_s=duration_s)
+    if sc.channel is not None:
+        for d in ("to_slave", "to_master"):
+            if getattr(sc.channel, d).delay_s is not None:
+                raise ScenarioError(sc.source_file, f"channel.{d}.delay_s",
+                                    "the delay margin sets channel.delay_s for both "
+                                    "directions; remove the per-direction delay")
+    dt = sc.dt_s
+    hi = int(math.floor(max_delay_s / dt + 1e-9))
+    runs: list[DelayRun] = []
+
+    def stable(n: int) -> bool:
+        raw = copy.deepcopy(sc.raw)
+        raw.setdefault("channel", {})["delay_s"] = n * dt
+        from smcspo.config import validate_raw
+
+        res = simulate(validate_raw(raw, file=sc.source_file))
+        ok, why = contact_verdict(res)
+        runs.append(DelayRun(n * dt, ok, why))
+        if progress is not None:
+            progress(f"  {1e3 * n * dt:7.1f} ms: {'stable' if ok else 'unstable'} ({why})")
+        return ok
+
+    a, b = bisect_periods(stable, hi, max(1, int(round(resolution_s / dt))))
+    return DelayMargin(sc.name, joint, None if a is None else a * dt,
+                       None if b is None else b * dt, hi * dt, tuple(runs))
+
+
+def add_cli(subparsers) -> None:
+    """``smcspo delay-margin SCENARIO --joint J``."""
+    from smcspo.config.cli import add_set_option
+
+    p = subparsers.add_parser(
+        "delay-margin", help="largest one-way delay that a scenario survives in contact",
+        description="Bisect the one-way channel delay (channel.delay_s, both directions) "
+                    "for the largest at which the joint's press on its object stays stable "
+                    "(no divergence, no end stop, no limit cycle; smcspo.analysis.delay). "
+                    "The scenario's [channel] (loss, jitter, passivity) is kept.")
+    p.add_argument("scenario", help="scenario file or built-in name")
+    p.add_argument("--joint", required=True, choices=JOINTS, help="the joint pressed")
+    add_set_option(p)
+    p.add_argument("--max-delay", type=float, default=MAX_DELAY_S, dest="max_delay_s",
+                   help=f"largest one-way delay tried [s] (default {MAX_DELAY_S:g})")
+    p.add_argument("--resolution", type=float, default=RESOLUTION_S, dest="resolution_s",
+                   help=f"width of the bracket [s] (default {RESOLUTION_S:g})")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(handler=_main)
+
+
+def _main(args) -> int:
+    import json
+
+    from smcspo.config.cli import parse_sets
+
+    m = delay_margin(args.scenario, args.joint, overrides=parse_sets(args.set),
+                     max_delay_s=args.max_delay_s, resolution_s=args.resolution_s,
+                     progress=None if args.json else print)
+    print(json.dumps(m.to_dict(), indent=2) if args.json else m)
+    return 0

@@ -175,6 +175,11 @@ def test_bisection_brackets_a_known_boundary():
     assert len(calls) <= 2 + math.ceil(math.log2(500))  # 0, 500, then halvings
     a, b = bisect_periods(stable, 500, 10)
     assert a <= 137 < b and b - a <= 10
+    # an unstable band the bare bisection steps over, found by the scan
+    band = lambda n: n < 150 or 250 <= n < 430  # noqa: E731
+    assert bisect_periods(band, 500, 1) == (429, 430)
+    assert bisect_periods(band, 500, 1, scan=50) == (149, 150)
+    assert bisect_periods(lambda n: True, 50, scan=20) == (50, None)
     assert bisect_periods(lambda n: True, 50) == (50, None)
     assert bisect_periods(lambda n: False, 50) == (None, 0)
 
@@ -182,7 +187,7 @@ def test_bisection_brackets_a_known_boundary():
 def test_delay_margin_brackets_the_delayed_contact():
     """The press of the 2nd link on its object without passivity: stable with no delay,
     unstable at 0.5 s one way; the bracket found is one whose ends' runs say so."""
-    m = delay_margin(SCENARIO, "link2", max_delay_s=0.5, resolution_s=0.05)
+    m = delay_margin(SCENARIO, "link2", max_delay_s=0.5, resolution_s=0.05, scan_s=0.25)
     assert m.delay_max_s is not None and m.unstable_s is not None
     assert 0 <= m.delay_max_s < m.unstable_s <= m.delay_max_s + 0.05 + 1e-12
     verdict = {r.delay_s: r.stable for r in m.runs}

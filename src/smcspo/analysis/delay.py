@@ -10,10 +10,15 @@ they would override it). The run is **stable** (:func:`contact_verdict`) when it
 (:mod:`smcspo.analysis.summary`) shows no divergence, neither device pressed into an end
 stop, and no limit cycle in the final window with the operator still.
 
-Delays are realised in whole control periods, so the bisection runs on periods: it
-returns the largest delay found stable and the smallest found unstable, at most
-``resolution_s`` apart. It assumes one boundary (stable below, unstable above); a loop
-whose stability comes and goes with the delay is bracketed at one of its boundaries.
+Delays are realised in whole control periods, so the search runs on periods. Stability
+need not be monotone in the delay (on the hydraulic slave without passivity, the press
+of paper/link2-contact with 10 % loss is unstable at 150 ms and stable again from 250 to
+429 ms), so a bare bisection could step over an unstable band. The search first scans a
+grid (every ``scan_s``, from 0 up) for the first delay found unstable, then bisects
+between it and the grid point before: ``delay_max_s`` is the largest delay found stable
+below which every delay tried was stable, and ``unstable_s`` the smallest found unstable,
+at most ``resolution_s`` apart. An unstable band narrower than ``scan_s`` can still be
+missed.
 """
 
 from __future__ import annotations
@@ -29,21 +34,34 @@ from smcspo.paper import JOINTS
 #: The press runs' length [s]: the press ends at 2.2 s, and the summary judges a limit
 #: cycle over the final 3 s with the operator still.
 DURATION_S = 8.0
-#: Bisection defaults [s]: the largest delay tried and the bracket's width.
+#: Search defaults [s]: the largest delay tried, the scan's step and the bracket's width.
 MAX_DELAY_S = 0.5
+SCAN_S = 0.05
 RESOLUTION_S = 0.005
 
 
-def bisect_periods(stable: Callable[[int], bool], hi: int,
-                   resolution: int = 1) -> tuple[int | None, int | None]:
-    """The boundary of ``stable(n)`` on ``0 <= n <= hi`` periods by bisection:
-    ``(largest n found stable, smallest found unstable)``, at most ``resolution`` apart;
-    ``(None, 0)`` if 0 is unstable, ``(hi, None)`` if ``hi`` is stable."""
+def bisect_periods(stable: Callable[[int], bool], hi: int, resolution: int = 1,
+                   scan: int | None = None) -> tuple[int | None, int | None]:
+    """The boundary of ``stable(n)`` on ``0 <= n <= hi`` periods: ``(largest n found
+    stable, smallest found unstable)``, at most ``resolution`` apart; ``(None, 0)`` if 0
+    is unstable, ``(hi, None)`` if every ``n`` tried up to ``hi`` is stable. With
+    ``scan``, the grid ``0, scan, 2 scan, ..., hi`` is tried first, from 0 up, and the
+    bisection made between the first unstable point and the one before; without, a
+    bisection on ``[0, hi]``."""
     if not stable(0):
         return None, 0
-    if stable(hi):
-        return hi, None
     a, b = 0, hi
+    if scan:
+        grid = list(range(scan, hi, scan)) + [hi]
+        for n in grid:
+            if not stable(n):
+                b = n
+                break
+            a = n
+        else:
+            return hi, None
+    elif stable(hi):
+        return hi, None
     while b - a > max(resolution, 1):
         m = (a + b) // 2
         a, b = (m, b) if stable(m) else (a, m)
@@ -108,15 +126,17 @@ class DelayMargin:
 
 def delay_margin(scenario, joint: str, *, overrides: Mapping[str, Any] | None = None,
                  max_delay_s: float = MAX_DELAY_S, resolution_s: float = RESOLUTION_S,
-                 duration_s: float = DURATION_S,
+                 scan_s: float = SCAN_S, duration_s: float = DURATION_S,
                  progress: Callable[[str], None] | None = None) -> DelayMargin:
     """The largest one-way delay at which ``joint``'s press in ``scenario`` (a
     :class:`~smcspo.config.Scenario`, file or built-in name, with ``overrides``) stays
-    stable (module docstring), to ``resolution_s``, up to ``max_delay_s``.
-    ``progress`` is told of each run's verdict."""
+    stable (module docstring), to ``resolution_s``, up to ``max_delay_s``, scanning every
+    ``scan_s`` first (0: a bare bisection). ``progress`` is told of each run's verdict."""
     from smcspo.analysis.stability_sim import press_scenario
     from smcspo.sim.engine import simulate
 
+    if not (isinstance(scan_s, (int, float)) and math.isfinite(scan_s) and scan_s >= 0):
+        raise ScenarioError("<--scan>", "scan_s", f"must be a finite number >= 0, got {scan_s!r}")
     for key, value in (("max_delay_s", max_delay_s), ("resolution_s", resolution_s)):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise ScenarioError(f"<--{key.replace('_', '-')}>", key,
@@ -144,7 +164,8 @@ def delay_margin(scenario, joint: str, *, overrides: Mapping[str, Any] | None = 
             progress(f"  {1e3 * n * dt:7.1f} ms: {'stable' if ok else 'unstable'} ({why})")
         return ok
 
-    a, b = bisect_periods(stable, hi, max(1, int(round(resolution_s / dt))))
+    scan = int(round(scan_s / dt))
+    a, b = bisect_periods(stable, hi, max(1, int(round(resolution_s / dt))), scan or None)
     return DelayMargin(sc.name, joint, None if a is None else a * dt,
                        None if b is None else b * dt, hi * dt, tuple(runs))
 
@@ -166,6 +187,9 @@ def add_cli(subparsers) -> None:
                    help=f"largest one-way delay tried [s] (default {MAX_DELAY_S:g})")
     p.add_argument("--resolution", type=float, default=RESOLUTION_S, dest="resolution_s",
                    help=f"width of the bracket [s] (default {RESOLUTION_S:g})")
+    p.add_argument("--scan", type=float, default=SCAN_S, dest="scan_s",
+                   help=f"step of the scan before the bisection [s] (default {SCAN_S:g}; "
+                        "0: bisection only)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=_main)
 
@@ -177,6 +201,7 @@ def _main(args) -> int:
 
     m = delay_margin(args.scenario, args.joint, overrides=parse_sets(args.set),
                      max_delay_s=args.max_delay_s, resolution_s=args.resolution_s,
+                     scan_s=args.scan_s,
                      progress=None if args.json else print)
     print(json.dumps(m.to_dict(), indent=2) if args.json else m)
     return 0

@@ -68,9 +68,12 @@ given ``f_m = b v_m - sqrt(2b) w`` from the wave ``w`` it received; the slave, f
 integral of ``v_s``) and sends back ``w = u - sqrt(2/b) f_s``. Each port's power is half
 the difference of the squared waves (``f_m v_m = (u^2 - w^2)/2``), so a constant delay
 stores energy and generates none; with no delay the pair is the identity (``v_s = v_m``,
-``f_m = f_s``). Jitter and losses (a held wave repeated) void that guarantee; TDPA keeps
-it. The slave position then follows the integrated wave rate, not the master's position:
-it drifts by what the waves lose.
+``f_m = f_s``). A period in which no new wave arrives (a loss, or jitter) takes a zero
+wave, which carries no energy, rather than repeating the held one (which would create
+energy): the channel stays passive through losses and jitter, at the price of a
+period of pure damping (``f_m = b v_m``, ``v_s = -f_s / b``). The slave position follows
+the integrated wave rate, not the master's position: it drifts by what the waves lose
+(no drift correction is made).
 
 References
 ----------
@@ -163,11 +166,12 @@ def link_to_slave(link, ch, dt):
             slot.x[j] = s.out_m[j]
     slot = ring[k % R]
     held = s.held_ms
-    if slot.arrive == k and slot.msg.seq > held.msg.seq:
+    fresh = slot.arrive == k and slot.msg.seq > held.msg.seq
+    if fresh:
         copy_master_message(slot.msg, held.msg)
         for j in range(N_JOINTS):
             held.x[j] = slot.x[j]
-    slave_port(lp[0], s, ch, dt)
+    slave_port(lp[0], s, ch, dt, fresh)
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
@@ -188,11 +192,12 @@ def link_to_master(link, ch, obs_m, dt):
             slot.x[j] = s.out_s[j]
     slot = ring[k % R]
     held = s.held_sm
-    if slot.arrive == k and slot.msg.seq > held.msg.seq:
+    fresh = slot.arrive == k and slot.msg.seq > held.msg.seq
+    if fresh:
         copy_slave_message(slot.msg, held.msg)
         for j in range(N_JOINTS):
             held.x[j] = slot.x[j]
-    master_port(lp[0], s, ch, obs_m, dt)
+    master_port(lp[0], s, ch, obs_m, dt, fresh)
     s.k = k + 1
 
 
@@ -222,15 +227,16 @@ def wave_slave(b, u, f_s):
 
 
 @njit(cache=True, inline="always")
-def slave_port(p, s, ch, dt):
+def slave_port(p, s, ch, dt, fresh):
     """The slave station's input from the held master message, by the passivity scheme
-    (module docstring): the rate and position it is given, the port's energy."""
+    (module docstring): the rate and position it is given, the port's energy. ``fresh``:
+    a new message arrived this period (wave variables take a zero wave otherwise)."""
     src = s.held_ms.msg
     dst = ch.slave_received
     for j in range(N_JOINTS):
         f = ch.slave_sent.tau_e_hat[j]
         if p.passivity == PASSIVITY_WAVE:
-            v, w = wave_slave(p.b[j], s.held_ms.x[j], f)
+            v, w = wave_slave(p.b[j], s.held_ms.x[j] if fresh else 0.0, f)
             s.out_s[j] = w
             dst.xhat2_m_dot[j] = (v - dst.xhat2_m[j]) / dt
             dst.xhat1_m[j] = s.x_sd[j]
@@ -261,17 +267,17 @@ def slave_port(p, s, ch, dt):
 
 
 @njit(cache=True, inline="always")
-def master_port(p, s, ch, obs_m, dt):
+def master_port(p, s, ch, obs_m, dt, fresh):
     """The master station's input for the next period from the held slave message, by
     the passivity scheme: the reaction torque it reflects, the port's energy. The port's
     rate is the master SPO's rate estimate at the next period's start (``obs_m[j, 1]``),
-    the ``xhat2_m`` the master sends then."""
+    the ``xhat2_m`` the master sends then; ``fresh`` as for :func:`slave_port`."""
     copy_slave_message(s.held_sm.msg, ch.master_received)
     dst = ch.master_received
     for j in range(N_JOINTS):
         v = obs_m[j, 1]
         if p.passivity == PASSIVITY_WAVE:
-            f, u = wave_master(p.b[j], v, s.held_sm.x[j])
+            f, u = wave_master(p.b[j], v, s.held_sm.x[j] if fresh else 0.0)
             s.out_m[j] = u
         else:
             f = dst.tau_e_hat[j]

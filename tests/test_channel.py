@@ -184,12 +184,19 @@ def test_bisection_brackets_a_known_boundary():
     assert bisect_periods(lambda n: False, 50) == (None, 0)
 
 
-def test_delay_margin_brackets_the_delayed_contact():
-    """The press of the 2nd link on its object without passivity: stable with no delay,
-    unstable at 0.5 s one way; the bracket found is one whose ends' runs say so."""
-    m = delay_margin(SCENARIO, "link2", max_delay_s=0.5, resolution_s=0.05, scan_s=0.25)
+#: The linear model's largest stable one-way delay of paper/link2-contact's 2nd link in
+#: contact (``smcspo stability``: 4 periods, README "Stability in contact").
+LINEAR_DELAY_MAX_PERIODS = 4
+
+
+def test_delay_margin_brackets_the_linear_prediction():
+    """The press of the 2nd link on its 1e5 N m/rad object, no passivity, no loss: the
+    simulated bracket lies within a period of the linear model's margin, and its ends'
+    runs say stable and unstable."""
+    m = delay_margin(SCENARIO, "link2", max_delay_s=0.02, resolution_s=0.001, scan_s=0.0)
     assert m.delay_max_s is not None and m.unstable_s is not None
-    assert 0 <= m.delay_max_s < m.unstable_s <= m.delay_max_s + 0.05 + 1e-12
+    assert m.unstable_s - m.delay_max_s == pytest.approx(0.001)
+    assert abs(m.delay_max_s / 1e-3 - LINEAR_DELAY_MAX_PERIODS) <= 1
     verdict = {r.delay_s: r.stable for r in m.runs}
     assert verdict[0.0] and not verdict[m.unstable_s] and verdict[m.delay_max_s]
 

@@ -9,8 +9,8 @@ rate) and their spectral radius, and three margins found on the linear model:
   with the equilibrium found again for each value;
 - ``stiffness_max_Nm_per_rad``: the largest stable object stiffness, likewise;
 - ``delay_max_periods`` (``delay_max_s``): the largest stable one-way channel delay, by
-  shift registers in the channel (a linear prediction: the simulator's channel has no
-  delay yet).
+  shift registers in the channel (a linear prediction; :mod:`smcspo.analysis.delay`
+  finds the simulated margin with the ``[channel]`` section's delay).
 
 The operating point (:func:`operating_point`): the scenario's first object on the joint
 (or :data:`DEFAULT_OBJECT` where it has none), the operator's intended angle
@@ -193,7 +193,7 @@ class JointStability:
             "stiffness_max_Nm_per_rad": self.stiffness_max,
             "delay_max_s": self.delay_max_s,
             "delay_max_periods": self.delay_max_periods,
-            "delay_prediction": "linear model (the simulator's channel has no delay)",
+            "delay_prediction": "linear model (simulated: smcspo delay-margin)",
             "force_scale": self.force_scale,
             "stiffness_Nm_per_rad": self.stiffness,
             "search": {
@@ -558,8 +558,8 @@ def format_report(name: str, results: dict[str, JointStability | str]) -> str:
                      f"{r.stiffness:13.4g} {_fmt(r.stiffness_max):>14s} {d:>18s}")
     lines.append(f"search ranges: k_f {FORCE_SCALE_RANGE[0]:g}..{FORCE_SCALE_RANGE[1]:g}, "
                  f"stiffness {STIFFNESS_RANGE[0]:g}..{STIFFNESS_RANGE[1]:g} N m/rad, one-way "
-                 f"delay up to {DELAY_RANGE_S:g} s (a linear prediction: the simulator has "
-                 "no channel delay yet)")
+                 f"delay up to {DELAY_RANGE_S:g} s (a linear prediction; simulated: "
+                 "smcspo delay-margin)")
     for joint, r in results.items():
         if isinstance(r, str):
             continue

@@ -220,3 +220,17 @@ def test_channel_refusals_name_the_key():
 def test_contact_verdict_reads_the_summary():
     r = _press({"channel.delay_s": 0.0})
     assert contact_verdict(r) == (True, "settled")
+
+
+def test_stepper_threads_the_channel_as_simulate_does():
+    """Period by period the channel's state (ring, held messages, energies) carries over
+    exactly as in one run: the Stepper's rows equal simulate's, energy rows included."""
+    import smcspo
+
+    over = {"duration_s": 0.6, "channel.delay_s": 0.02, "channel.jitter_s": 0.01,
+            "channel.loss": 0.2, "channel.passivity": "tdpa"}
+    r = smcspo.simulate(SCENARIO, overrides=over)
+    st = smcspo.Stepper(SCENARIO, overrides=over)
+    rows = np.array([st.step().copy() for _ in range(r.time.size)])
+    assert st.signal_names[-2:] == ("energy", "dissipated")
+    np.testing.assert_array_equal(rows, r.log)

@@ -154,20 +154,21 @@ def delay_margin(scenario, joint: str, *, overrides: Mapping[str, Any] | None = 
 
     def stable(n: int) -> bool:
         raw = copy.deepcopy(sc.raw)
-        raw.setdefault("channel", {})["delay_s"] = n * dt
+        delay = round(n * dt, 12)  # n periods, without the product's last-digit noise
+        raw.setdefault("channel", {})["delay_s"] = delay
         from smcspo.config import validate_raw
 
         res = simulate(validate_raw(raw, file=sc.source_file))
         ok, why = contact_verdict(res)
-        runs.append(DelayRun(n * dt, ok, why))
+        runs.append(DelayRun(delay, ok, why))
         if progress is not None:
-            progress(f"  {1e3 * n * dt:7.1f} ms: {'stable' if ok else 'unstable'} ({why})")
+            progress(f"  {1e3 * delay:7.1f} ms: {'stable' if ok else 'unstable'} ({why})")
         return ok
 
     scan = int(round(scan_s / dt))
     a, b = bisect_periods(stable, hi, max(1, int(round(resolution_s / dt))), scan or None)
-    return DelayMargin(sc.name, joint, None if a is None else a * dt,
-                       None if b is None else b * dt, hi * dt, tuple(runs))
+    return DelayMargin(sc.name, joint, None if a is None else round(a * dt, 12),
+                       None if b is None else round(b * dt, 12), round(hi * dt, 12), tuple(runs))
 
 
 def add_cli(subparsers) -> None:

@@ -53,9 +53,10 @@ own port with what entered at the other, as received (delayed, held through loss
 
 When a period's output would make ``W`` negative, its controller lowers the output to
 what ``W`` allows: at the master (an impedance port: flow in, effort out) a variable
-damping on the force, ``f_m = f + alpha v_m`` with ``alpha`` such that ``W_m = 0``; at the
-slave (an admittance port: effort in, flow out) a variable damping on the rate,
-``v_s = v + beta f_s``, likewise; both only move the output towards zero, never past it.
+damping on the force, ``f_m = f + alpha v_m`` with ``alpha >= 0`` such that ``W_m = 0``;
+at the slave (an admittance port: effort in, flow out) a variable damping on the rate,
+``v_s = v - beta f_s`` with ``beta >= 0``, likewise; both only move the output towards
+zero, never past it.
 The slave's reference position is offset by the integral of the rate taken away
 (``drift``): the position drift known of TDPA. Since ``E_in`` only grows, the received
 values are at most the current ones and (P) follows from ``W_m, W_s >= 0``, through any

@@ -48,3 +48,10 @@ class DivergenceError(SmcspoError):
     """The simulation left the physical range (raised only where a caller asks)."""
 
     exit_code = 1
+
+
+class RuntimeSetupError(SmcspoError):
+    """The real-time runtime cannot start as configured: a key file that others may
+    read, an address to listen on without a key, a device that fails its contract."""
+
+    exit_code = 2

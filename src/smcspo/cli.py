@@ -51,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     from smcspo.analysis import stability
     from smcspo.config import cli as config_cli
     from smcspo.experiments import reproduce
+    from smcspo.runtime import devices as runtime_devices
     from smcspo.sim import cli as sim_cli
     from smcspo.sweep import cli as sweep_cli
 
@@ -72,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_cli(sub)
     sweep_cli.add_cli(sub)
     stability.add_cli(sub)
+    runtime_devices.add_cli(sub)
     for name, lines in _EXAMPLES.items():
         p = sub.choices[name]
         if not p.epilog:

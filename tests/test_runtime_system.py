@@ -1,0 +1,145 @@
+"""The runtime in simulated time: both stations behind their safety layers, the signed
+link and the simulated devices (smcspo.runtime.system), with faults injected."""
+
+import numpy as np
+import pytest
+
+import smcspo
+from smcspo.runtime.faults import CAMPAIGN_OVERRIDES, expect_stop, run_campaign
+from smcspo.runtime.records import REQ_ALIGN, REQ_ENGAGE, REQ_RESET
+from smcspo.runtime.safety import SafetyLimits
+from smcspo.runtime.system import FAULTS, Injection, System
+from smcspo.runtime.wire import KIND_CONTROL, KIND_MASTER, KIND_SLAVE
+from smcspo.sim.params import LOG_SIGNALS
+from smcspo.units import DEG
+
+TH_S = LOG_SIGNALS.index("theta_s")
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return smcspo.load_scenario("examples/free-motion", overrides=CAMPAIGN_OVERRIDES)
+
+
+@pytest.fixture(scope="module")
+def system(scenario):
+    return System(scenario)
+
+
+def test_engaged_without_faults_follows_the_offline_simulation(system, scenario):
+    """Same kernels, same channel timing: only the first period differs (the console
+    aligns and engages in it), far below any physical scale."""
+    system.restart()
+    system.run(0.6)
+    assert system.state_names() == {"master": "engaged", "slave": "engaged"}
+    ref = smcspo.simulate(scenario.model_copy(update={"duration_s": 0.6}))
+    for i, name in enumerate(LOG_SIGNALS):
+        peak = np.abs(ref.log[:, i]).max()
+        if peak > 0:
+            dev = np.abs(system.log[:, i] - ref.log[:, i]).max()
+            assert dev <= 1e-6 * peak, name
+
+
+def test_engage_needs_alignment_and_aligning_is_rate_limited():
+    system = System("examples/free-motion")  # the operator holds still for 2 s
+    system.auto_engage = False
+    system.world.x[7] += 5 * DEG  # the slave's link 2 five degrees off the master
+    system.run(0.002)
+    y_s = system.sdev.read()[0]
+    msg = system.s_rx.records[KIND_MASTER]
+    assert not system.sguard.request(REQ_ENGAGE, system.k * system.dt, y_s, msg)  # from idle
+    system.mdev.enable(), system.sdev.enable()
+    system.mguard.request(REQ_ALIGN, 0.002, system.mdev.read()[0])
+    assert system.sguard.request(REQ_ALIGN, 0.002, y_s, msg)
+    assert not system.sguard.request(REQ_ENGAGE, 0.002, y_s, msg)  # 5 deg apart
+    refs = []
+    for _ in range(800):
+        system.run(0.001)
+        refs.append(system.sguard._ref[0]["xhat1_m"][1])
+        if system.sguard.aligned:
+            break
+    steps = np.abs(np.diff(refs))
+    assert steps.max() <= system.limits.align_rate[1] * system.dt * (1 + 1e-9)
+    assert system.sguard.aligned  # 5 deg at 10 deg/s: about half a second
+    y_s = system.sdev.read()[0]
+    assert system.sguard.request(REQ_ENGAGE, system.k * system.dt, y_s,
+                                 system.s_rx.records[KIND_MASTER])
+    refused = [e for e in system.events.events if e["event"] == "refused"]
+    assert [e["request"] for e in refused] == ["engage", "engage"]
+
+
+def test_a_stop_latches_and_reset_moves_nothing(system):
+    system.restart([Injection("loss-burst", 0.2, 0.05)])
+    system.run(0.3)
+    assert system.state_names() == {"master": "protective_stop", "slave": "protective_stop"}
+    # the link is back and valid packets flow again (the stopped master's stop requests,
+    # the slave's messages): still stopped
+    assert system.s_rx.received_at[KIND_CONTROL] > 0.25
+    assert system.m_rx.received_at[KIND_SLAVE] > 0.25
+    th_before = system.world.x[6:9].copy()
+    out_before = system.sguard.out.copy()
+    t = system.k * system.dt
+    assert system.sguard.request(REQ_RESET, t, system.sdev.read()[0], None)
+    assert system.mguard.request(REQ_RESET, t, system.mdev.read()[0])
+    system.run(0.1)
+    assert system.state_names() == {"master": "idle", "slave": "idle"}
+    np.testing.assert_array_equal(system.sguard.out, out_before)
+    assert system.sguard.brake
+    assert np.abs(system.world.x[6:9] - th_before).max() < 1e-3 * DEG
+    kinds = [(e["side"], e["to"]) for e in system.events.events if e["event"] == "state"]
+    assert kinds[-2:] == [("slave", "idle"), ("master", "idle")]
+
+
+def test_nan_measurement_stops_and_no_nan_command_is_written(system):
+    system.restart([Injection("nan-measurement", 0.1)])
+    written = []
+    for _ in range(150):
+        system.period()
+        written.append(system.sdev.commands.copy())
+    assert system.sguard.stop_reason == "measurement not finite"
+    assert np.isfinite(written).all()
+
+
+def test_soft_limits_and_deceleration_zone_hold_the_slave(scenario):
+    lim = SafetyLimits.for_scenario(scenario, soft_hi=np.array([np.inf, 8 * DEG, 8 * DEG]))
+    s = System(scenario, limits=lim)
+    refs = []
+    for _ in range(600):  # the operator aims at 15 deg
+        s.period()
+        refs.append(s.sguard._ref[0]["xhat1_m"].copy())
+    assert np.degrees(np.abs(s.log[:, 0, 1:]).max()) > 11  # the master goes past 8 deg
+    assert np.degrees(np.max(refs)) <= 8.0 + 1e-9  # what the slave is told to follow
+    # the slave lags and overshoots its reference, within the margin that would stop it
+    assert 8.0 < np.degrees(s.log[:, TH_S, 1:].max()) <= 8.0 + 2.0
+    assert s.state_names()["slave"] == "engaged"
+
+
+def test_force_feedback_is_limited(scenario):
+    lim = SafetyLimits.for_scenario(scenario, force_feedback_max=np.full(3, 0.2))
+    s = System(scenario, limits=lim)
+    s.run(0.4)
+    fb = s.log[:, LOG_SIGNALS.index("tau_e_hat")]
+    assert np.abs(fb).max() <= 0.2 + 1e-12
+    ref = System(scenario)
+    ref.run(0.4)
+    assert np.abs(ref.log[:, LOG_SIGNALS.index("tau_e_hat")]).max() > 0.3  # it did bite
+
+
+@pytest.mark.parametrize("kind", FAULTS)
+def test_fault_campaign(system, kind):
+    """100 injections at random times: every stop within the watchdog time plus two
+    periods, the slave nearly still after it, nothing unauthenticated applied."""
+    rows = run_campaign(system, kind, 100, seed=1)
+    lim, dt = system.limits, system.dt
+    assert len(rows) == 100
+    for r in rows:
+        must = expect_stop(r, lim.watchdog_s, dt)
+        stopped = np.isfinite(r["stop_s"])
+        if must is not None:
+            assert stopped == must, r
+        if stopped:
+            assert 0.0 <= r["stop_s"] <= lim.watchdog_s + 2 * dt + 1e-9, r
+            assert r["motion_after_stop_deg"] < 0.5, r
+        if np.isfinite(r["master_stop_s"]):
+            assert r["master_stop_s"] <= lim.watchdog_s + 2 * dt + 1e-9, r
+        assert r["unauthenticated_applied"] == 0

@@ -21,9 +21,9 @@ def test_a_sealed_packet_round_trips_and_has_the_documented_layout():
     s, r = Sender(KEY), Receiver(KEY, AGE)
     m = _message(np.random.default_rng(0))
     pkt = bytes(s.seal(KIND_MASTER, m, 1.0))
-    assert len(pkt) == 20 + MASTER_MESSAGE.itemsize + 32 <= MAX_PACKET
+    assert len(pkt) == 22 + MASTER_MESSAGE.itemsize + 32 <= MAX_PACKET
     assert pkt[0] == wire.WIRE_VERSION and pkt[1] == KIND_MASTER
-    assert int.from_bytes(pkt[4:12], "little") == 1
+    assert int.from_bytes(pkt[6:14], "little") == 1
     assert r.accept(pkt, 1.001) == KIND_MASTER
     assert r.records[KIND_MASTER].tobytes() == m.tobytes()
     assert r.counts() == {"accepted": 1, **{k: 0 for k in REASONS}}
@@ -65,6 +65,18 @@ def test_replay_window_tells_replays_from_reordering():
     assert r.accept(p[4], 0.0) == KIND_MASTER
     c = r.counts()
     assert (c["replayed"], c["reordered"], c["accepted"]) == (2, 1, 3)
+
+
+def test_each_source_has_its_own_sequence():
+    a, b = Sender(KEY, source=1), Sender(KEY, source=5)
+    r = Receiver(KEY, AGE)
+    m = np.zeros(1, wire.KIND_RECORDS[wire.KIND_CONTROL])
+    for _ in range(10):
+        assert r.accept(bytes(a.seal(wire.KIND_CONTROL, m, 0.0)), 0.0)
+    assert r.accept(bytes(b.seal(wire.KIND_CONTROL, m, 0.0)), 0.0)  # its seq 1 is new
+    p = bytearray(b.seal(wire.KIND_CONTROL, m, 0.0))
+    p[2] = 1  # claim another source: the tag covers the header
+    assert r.accept(bytes(p), 0.0) == 0 and r.counts()["forged"] == 1
 
 
 def test_stale_and_future_packets_are_refused():

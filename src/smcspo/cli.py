@@ -51,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     from smcspo.analysis import stability
     from smcspo.config import cli as config_cli
     from smcspo.experiments import reproduce
-    from smcspo.runtime import devices as runtime_devices
+    from smcspo.runtime import devices as runtime_devices, processes as runtime_processes
     from smcspo.sim import cli as sim_cli
     from smcspo.sweep import cli as sweep_cli
 
@@ -74,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep_cli.add_cli(sub)
     stability.add_cli(sub)
     runtime_devices.add_cli(sub)
+    runtime_processes.add_cli(sub)
     for name, lines in _EXAMPLES.items():
         p = sub.choices[name]
         if not p.epilog:

@@ -222,8 +222,10 @@ class SlaveGuard(_Guard):
         self.brake = True
         self.aligned = False
 
-    def request(self, req: int, now: float, y_s, message) -> bool:
-        """A request (``REQ_*``) from the console or the master; whether it was done."""
+    def request(self, req: int, now: float, y_s, message, received_at: float | None = None) -> bool:
+        """A request (``REQ_*``) from the console or the master; whether it was done.
+        ``received_at``: when the last valid master message came (align is refused
+        unless it is within the watchdog time)."""
         if req == REQ_STOP:
             self.stop(now, "stop requested")
             return True
@@ -235,6 +237,8 @@ class SlaveGuard(_Guard):
             y = np.asarray(y_s, float)
             if not np.isfinite(y).all():
                 return self.refuse(now, "align", "the measured angles are not finite")
+            if received_at is not None and not (0.0 <= now - received_at <= self.limits.watchdog_s):
+                return self.refuse(now, "align", "no valid message from the master")
             self.station.reset(y)
             self._ref[0]["xhat1_m"] = y
             self._ref[0]["xhat2_m"] = 0.0
@@ -358,7 +362,9 @@ class MasterGuard(_Guard):
     def _begin_stop(self) -> None:
         self._gain_from = self.gain
 
-    def request(self, req: int, now: float, y_m) -> bool:
+    def request(self, req: int, now: float, y_m, received_at: float | None = None) -> bool:
+        """A request (``REQ_*``) from the console; ``received_at`` as
+        :meth:`SlaveGuard.request` takes it, of the slave's messages."""
         if req == REQ_STOP:
             self.stop(now, "stop requested")
             return True
@@ -370,6 +376,8 @@ class MasterGuard(_Guard):
         if req == REQ_ALIGN:
             if self.state != IDLE:
                 return self.refuse(now, "align", "aligning starts from idle")
+            if received_at is not None and not (0.0 <= now - received_at <= self.limits.watchdog_s):
+                return self.refuse(now, "align", "no valid message from the slave")
             self._to(ALIGNING, now)
             return True
         if req == REQ_ENGAGE:

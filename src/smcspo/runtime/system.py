@@ -45,7 +45,9 @@ from smcspo.runtime.safety import (
     ALIGNING, ENGAGED, STATE_NAMES, STOPPED, EventLog, MasterGuard, SafetyLimits, SlaveGuard,
 )
 from smcspo.runtime.simworld import T_TAU_CONTACT, T_TAU_DIST, T_TAU_E, T_TAU_H, SimulatedWorld
-from smcspo.runtime.wire import KIND_CONTROL, KIND_MASTER, KIND_SLAVE, Receiver, Sender
+from smcspo.runtime.wire import (
+    KIND_CONTROL, KIND_MASTER, KIND_SLAVE, SOURCES, Receiver, Sender,
+)
 from smcspo.sim.params import (
     L_PERT_M, L_PERT_S, L_TAU_CONTACT, L_TAU_DIST, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT,
     L_THETA_M, L_THETA_S, L_U_M, L_U_S, N_LOG,
@@ -152,8 +154,9 @@ class System:
         self.slave.reset(start)
         self.mguard = MasterGuard(self.master, lim, self.events)
         self.sguard = SlaveGuard(self.slave, lim, self.events)
-        self.m_tx, self.s_tx = Sender(TEST_KEY), Sender(TEST_KEY)
-        self.forger = Sender(FORGER_KEY)
+        self.m_tx = Sender(TEST_KEY, source=SOURCES["master"])
+        self.s_tx = Sender(TEST_KEY, source=SOURCES["slave"])
+        self.forger = Sender(FORGER_KEY, source=SOURCES["master"])
         self.s_rx = Receiver(TEST_KEY, lim.watchdog_s, (KIND_MASTER, KIND_CONTROL),
                              on_reject=self._rejected("slave"))
         self.m_rx = Receiver(TEST_KEY, lim.watchdog_s, (KIND_SLAVE,),

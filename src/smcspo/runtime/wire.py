@@ -5,15 +5,17 @@ One packet, little-endian::
     offset  size  field
     0       1     version            (WIRE_VERSION)
     1       1     kind               (KIND_*: which record the payload holds)
-    2       2     payload length     [bytes], the kind's record size
-    4       8     sequence number    int64, per sender and kind, from 1
-    12      8     send time          float64 [s], the sender's clock
-    20      n     payload            one record (MASTER_MESSAGE, SLAVE_MESSAGE, ...)
-    20 + n  32    HMAC-SHA256 tag    over bytes 0 .. 20 + n, pre-shared key
+    2       1     source             who sent it (SOURCES), 0 if unnamed
+    3       1     (zero)
+    4       2     payload length     [bytes], the kind's record size
+    6       8     sequence number    int64, per sender and kind, from 1
+    14      8     send time          float64 [s], the sender's clock
+    22      n     payload            one record (MASTER_MESSAGE, SLAVE_MESSAGE, ...)
+    22 + n  32    HMAC-SHA256 tag    over bytes 0 .. 22 + n, pre-shared key
 
 A :class:`Receiver` accepts a packet only if, in this order, its size is one a packet
 can have, its version and kind are known and the length is the kind's, its tag is the
-key's, its sequence number is newer than the last accepted of its kind (a replay
+key's, its sequence number is newer than the last accepted of its kind and source (a replay
 window of :data:`REPLAY_WINDOW` numbers tells a replay from a reordering), its send
 time is within ``max_age_s`` of the receiver's clock either way, and every float of
 the payload is finite. Anything else is counted by reason (:data:`REASONS`) and
@@ -60,8 +62,10 @@ KIND_RECORDS: dict[int, np.dtype] = {
 KIND_NAMES = {KIND_MASTER: "master", KIND_SLAVE: "slave", KIND_READING: "reading",
               KIND_COMMAND: "command", KIND_CONTROL: "control"}
 
-HEADER = struct.Struct("<BBHqd")
-HEADER_SIZE = HEADER.size  # 20
+HEADER = struct.Struct("<BBBxHqd")
+HEADER_SIZE = HEADER.size  # 22
+#: Who sends (the header's source byte): each sender counts its own sequence numbers.
+SOURCES = {"master": 1, "slave": 2, "device-master": 3, "device-slave": 4, "console": 5}
 TAG_SIZE = 32
 MIN_PACKET = HEADER_SIZE + TAG_SIZE
 MAX_PACKET = HEADER_SIZE + max(d.itemsize for d in KIND_RECORDS.values()) + TAG_SIZE
@@ -134,8 +138,9 @@ class Sender:
     ``seal(kind, record, t)`` returns a memoryview of the packet, valid until the next
     ``seal`` of that kind."""
 
-    def __init__(self, key: bytes, kinds=tuple(KIND_RECORDS)):
+    def __init__(self, key: bytes, kinds=tuple(KIND_RECORDS), *, source: int = 0):
         self._key = key
+        self.source = int(source)
         self.seq = {k: 0 for k in kinds}
         self._buf = {k: bytearray(packet_size(k)) for k in kinds}
         self._view = {k: memoryview(b) for k, b in self._buf.items()}
@@ -152,7 +157,7 @@ class Sender:
             seq = self.seq[kind]
         buf = self._buf[kind]
         n = KIND_RECORDS[kind].itemsize
-        HEADER.pack_into(buf, 0, WIRE_VERSION, kind, n, seq, t)
+        HEADER.pack_into(buf, 0, WIRE_VERSION, kind, self.source, n, seq, t)
         np.copyto(self._payload[kind], record.view(np.uint8))
         buf[self._tag[kind]] = hmac.digest(self._key, self._signed[kind], "sha256")
         return self._view[kind]
@@ -202,10 +207,13 @@ class Receiver:
                        .view(np.float64) for k in self.kinds}
         self._not_float = {k: _int_words(KIND_RECORDS[k]) for k in self.kinds}
         self._finite = {k: np.zeros(KIND_RECORDS[k].itemsize // 8, bool) for k in self.kinds}
-        self.last_seq = {k: 0 for k in self.kinds}
-        self._seen = {k: 0 for k in self.kinds}  # bit i: last_seq - 1 - i was accepted
+        # per kind and source (key 256 kind + source): the newest sequence number
+        # accepted, and bit i set if last - 1 - i was accepted too
+        self.last_seq: dict[int, int] = {}
+        self._seen: dict[int, int] = {}
         self.received_at = {k: -np.inf for k in self.kinds}
         self.header_seq = {k: 0 for k in self.kinds}
+        self.header_source = {k: 0 for k in self.kinds}
         self.header_time = {k: -np.inf for k in self.kinds}
         self.accepted = 0
         self.rejected = np.zeros(len(REASONS), np.int64)
@@ -239,16 +247,17 @@ class Receiver:
             return self._reject(R_TRUNCATED, now)
         if n > size:
             return self._reject(R_OVERSIZED, now)
-        _, _, length, seq, t_sent = HEADER.unpack_from(buf, 0)
+        _, _, source, length, seq, t_sent = HEADER.unpack_from(buf, 0)
         if length != size - HEADER_SIZE - TAG_SIZE:
             return self._reject(R_MALFORMED, now)
         if not hmac.compare_digest(hmac.digest(self._key, self._signed[kind], "sha256"),
                                    self._tag[kind]):
             return self._reject(R_FORGED, now)
-        last = self.last_seq[kind]
+        ks = kind * 256 + source
+        last = self.last_seq.get(ks, 0)
         if seq <= last:
             back = last - seq
-            if back == 0 or back > REPLAY_WINDOW or (self._seen[kind] >> (back - 1)) & 1:
+            if back == 0 or back > REPLAY_WINDOW or (self._seen.get(ks, 0) >> (back - 1)) & 1:
                 return self._reject(R_REPLAYED, now)
             return self._reject(R_REORDERED, now)
         if not (now - t_sent <= self.max_age_s):  # NaN send time is stale too
@@ -261,12 +270,13 @@ class Receiver:
         if not ok.all():
             return self._reject(R_NOT_FINITE, now)
         shift = seq - last
-        self._seen[kind] = (((self._seen[kind] << 1) | 1) << (shift - 1)
-                            if shift <= REPLAY_WINDOW else 0) & ((1 << REPLAY_WINDOW) - 1)
-        self.last_seq[kind] = seq
+        self._seen[ks] = (((self._seen.get(ks, 0) << 1) | 1) << (shift - 1)
+                          if shift <= REPLAY_WINDOW else 0) & ((1 << REPLAY_WINDOW) - 1)
+        self.last_seq[ks] = seq
         np.copyto(self._dst[kind], self._src[kind])
         self.received_at[kind] = now
         self.header_seq[kind] = seq
+        self.header_source[kind] = source
         self.header_time[kind] = t_sent
         self.accepted += 1
         return kind

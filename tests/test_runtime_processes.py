@@ -61,3 +61,15 @@ def test_events_are_json_lines_and_no_process_is_left(run):
     for pid in pids:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--inject", "explode@1"], "expected KIND[:SECONDS]@TIME"),
+    (["--inject", "link-cut@1"], "simulated time"),
+    (["--duration", "0"], "--duration"),
+])
+def test_teleop_refuses_bad_arguments_without_a_traceback(args, says, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "smcspo", "teleop", "examples/free-motion",
+                        "--out", str(tmp_path / "x"), *args], capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr

@@ -5,13 +5,16 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from smcspo.paper import JOINTS
-from smcspo.sim.params import LOG_SIGNALS
+from smcspo.sim.metrics import (
+    N_H, N_R, R_ARG_ERR, R_FIRST_STOP, R_MAX_ERR, R_MAX_EST_CONTACT, R_MAX_EST_FREE,
+    R_MAX_PERT_M, R_MAX_PERT_S, R_MAX_TAU_CONTACT, R_MAX_TAU_E, R_MAX_TH_M, R_N_CONTACT,
+    R_N_DIST, R_N_FREE, R_N_STOP_M, R_N_STOP_S, R_SQ_ERR, R_SQ_EST, R_SQ_EST_CONTACT,
+    R_SQ_EST_FREE, R_SQ_TRANSP_CONTACT, reduce_log,
+)
 from smcspo.units import DEG
 from smcspo.world.compile import end_stop_angles
-
 
 
 def rms(a: np.ndarray) -> float:
@@ -24,75 +27,6 @@ def max_abs(a: np.ndarray) -> float:
     return float(np.max(np.abs(a))) if a.size else 0.0
 
 
-#: Rows of :func:`_joint_reductions`' result.
-(_R_MAX_ERR, _R_ARG_ERR, _R_SQ_ERR, _R_MAX_TH_M, _R_MAX_TAU_E, _R_SQ_EST, _R_MAX_PERT_M,
- _R_MAX_PERT_S, _R_N_CONTACT, _R_SQ_EST_CONTACT, _R_MAX_EST_CONTACT, _R_MAX_TAU_CONTACT,
- _R_SQ_TRANSP_CONTACT, _R_N_FREE, _R_SQ_EST_FREE, _R_MAX_EST_FREE, _R_N_STOP_S,
- _R_N_STOP_M, _R_N_DIST, _R_FIRST_STOP) = range(20)
-_N_R = 20
-
-
-@njit(cache=True)
-def _joint_reductions(log, r, k0, i_th_m, i_th_s, i_th, i_te, i_teh, i_pm, i_ps, i_tc, i_td,
-                      k_f, lo_s, hi_s, lo_m, hi_m):
-    """One pass over the periods ``k0, k0 + 1, ...`` of a log ``(period, signal,
-    joint)``, accumulated into ``r``: per joint, the maxima, sums of squares and period
-    counts of :func:`joint_metrics` (rows ``_R_*``). Passes over consecutive chunks give
-    the numbers, bit for bit, of one pass over the whole log.
-
-    Contact: the obstacles' torque (end stops included) is non-zero; free motion: the
-    whole external torque (contact and injected) is zero."""
-    n, _, nj = log.shape
-    for k in range(n):
-        for j in range(nj):
-            th_s = log[k, i_th_s, j]
-            th_m = log[k, i_th_m, j]
-            e = th_s - th_m
-            ae = abs(e)
-            if ae > r[_R_MAX_ERR, j]:
-                r[_R_MAX_ERR, j] = ae
-                r[_R_ARG_ERR, j] = k0 + k
-            r[_R_SQ_ERR, j] += e * e
-            r[_R_MAX_TH_M, j] = max(r[_R_MAX_TH_M, j], abs(th_m))
-            te = log[k, i_te, j]
-            teh = log[k, i_teh, j]
-            r[_R_MAX_TAU_E, j] = max(r[_R_MAX_TAU_E, j], abs(te))
-            d = teh - te
-            r[_R_SQ_EST, j] += d * d
-            r[_R_MAX_PERT_M, j] = max(r[_R_MAX_PERT_M, j], abs(log[k, i_pm, j]))
-            r[_R_MAX_PERT_S, j] = max(r[_R_MAX_PERT_S, j], abs(log[k, i_ps, j]))
-            if log[k, i_tc, j] != 0.0:
-                r[_R_N_CONTACT, j] += 1.0
-                r[_R_SQ_EST_CONTACT, j] += d * d
-                r[_R_MAX_EST_CONTACT, j] = max(r[_R_MAX_EST_CONTACT, j], abs(d))
-                r[_R_MAX_TAU_CONTACT, j] = max(r[_R_MAX_TAU_CONTACT, j], abs(te))
-                g = log[k, i_th, j] - k_f[j] * te  # felt against meant (eq. 40 at rest)
-                r[_R_SQ_TRANSP_CONTACT, j] += g * g
-            elif te == 0.0:
-                r[_R_N_FREE, j] += 1.0
-                r[_R_SQ_EST_FREE, j] += teh * teh
-                r[_R_MAX_EST_FREE, j] = max(r[_R_MAX_EST_FREE, j], abs(teh))
-            if log[k, i_td, j] != 0.0:
-                r[_R_N_DIST, j] += 1.0
-            stop = False
-            if th_s < lo_s[j] or th_s > hi_s[j]:
-                r[_R_N_STOP_S, j] += 1.0
-                stop = True
-            if th_m < lo_m[j] or th_m > hi_m[j]:
-                r[_R_N_STOP_M, j] += 1.0
-                stop = True
-            if stop and r[_R_FIRST_STOP, j] == 0.0:
-                r[_R_FIRST_STOP, j] = k0 + k + 1.0  # 0: never
-
-
-_INDICES = tuple(LOG_SIGNALS.index(k) for k in (
-    "theta_m", "theta_s", "tau_h", "tau_e", "tau_e_hat", "perturbation_m", "perturbation_s",
-    "tau_contact", "tau_dist"))
-#: Extremes of the hydraulic rows kept per cylinder joint: (signal, reduction).
-_HYDRAULIC = (("p1", np.max), ("p2", np.max), ("p1", np.min), ("p2", np.min))
-_TH = (LOG_SIGNALS.index("theta_s"), LOG_SIGNALS.index("theta_m"))
-
-
 def _pct(value, peak):
     return None if value is None or not peak > 0 else float(100.0 * value / peak)
 
@@ -100,43 +34,50 @@ def _pct(value, peak):
 class Metrics:
     """The metrics of :func:`joint_metrics`, accumulated chunk by chunk (:meth:`add`):
     a run streamed to disk is summarised without holding its log, with the numbers of
-    the whole log in memory (the same reductions in the same order). It also keeps the
-    last :data:`SETTLE_WINDOW_S` of both devices' angles (:attr:`tail`), which
+    the whole log in memory (the same reductions in the same order,
+    :func:`smcspo.sim.metrics.accumulate_period`). A run that keeps no log
+    (:func:`smcspo.sim.engine.simulate_summary`) has the kernel update the same
+    accumulators (:meth:`kernel_arrays`) period by period. It also keeps the last
+    :data:`SETTLE_WINDOW_S` of both devices' angles (:attr:`tail`), which
     :func:`final_oscillation` judges."""
 
     def __init__(self, sc, hydraulic: bool = False):
         self.sc = sc
         self.hydraulic = hydraulic
+        #: periods added
         self.n = 0
-        self.r = np.zeros((_N_R, len(JOINTS)))
+        self.r = np.zeros((N_R, len(JOINTS)))
         self.k_f = np.asarray(sc.impedance.force_scale, float)
-        self.stops = end_stop_angles(sc)
-        #: hydraulic extremes per cylinder joint (rows as _HYDRAULIC, then max |valve_V|)
-        self.h: np.ndarray | None = None
+        self.stops = np.array(end_stop_angles(sc))
+        #: hydraulic extremes per cylinder joint (rows ``smcspo.sim.metrics.H_*``)
+        self.h = np.zeros((0, len(JOINTS) - 1))
+        if hydraulic:
+            self.h = np.array([[-np.inf], [-np.inf], [np.inf], [np.inf], [-np.inf]]
+                              ).repeat(len(JOINTS) - 1, axis=1)
         m = max(1, int(round(SETTLE_WINDOW_S / sc.dt_s)))
-        #: (periods, [theta_s, theta_m], joint): the last periods added, at most m
-        self.tail = np.empty((0, 2, len(JOINTS)))
-        self._tail_periods = m
+        #: (m, [theta_s, theta_m], joint): period k's angles at k % m
+        self.ring = np.zeros((m, 2, len(JOINTS)))
+
+    def kernel_arrays(self) -> tuple:
+        """``(r, h, ring, k_f, stops)``: the accumulators and constants of
+        :func:`smcspo.sim.metrics.accumulate_period`, updated in place."""
+        return self.r, self.h, self.ring, self.k_f, self.stops
+
+    @property
+    def tail(self) -> np.ndarray:
+        """``(periods, [theta_s, theta_m], joint)``: the last periods added, at most
+        :data:`SETTLE_WINDOW_S` of them, oldest first."""
+        m = self.ring.shape[0]
+        if self.n <= m:
+            return self.ring[: self.n].copy()
+        i = self.n % m
+        return np.concatenate([self.ring[i:], self.ring[:i]])
 
     def add(self, log: np.ndarray) -> None:
         """The next ``len(log)`` periods of the run's log."""
         if not len(log):
             return
-        _joint_reductions(log, self.r, self.n, *_INDICES, self.k_f, *self.stops)
-        if self.hydraulic:
-            from smcspo.sim.params import HYDRAULIC_LOG_SIGNALS, N_LOG
-
-            rows = [log[:, N_LOG + HYDRAULIC_LOG_SIGNALS.index(name), 1:] for name, _ in _HYDRAULIC]
-            h = np.array([red(a, axis=0) for a, (_, red) in zip(rows, _HYDRAULIC)]
-                         + [np.max(np.abs(log[:, N_LOG + HYDRAULIC_LOG_SIGNALS.index("valve_V"),
-                                              1:]), axis=0)])
-            if self.h is None:
-                self.h = h
-            else:  # NaN spreads as in one np.max/np.min over the whole log
-                self.h[[0, 1, 4]] = np.maximum(self.h[[0, 1, 4]], h[[0, 1, 4]])
-                self.h[[2, 3]] = np.minimum(self.h[[2, 3]], h[[2, 3]])
-        m = self._tail_periods
-        self.tail = np.concatenate([self.tail, log[-m:, _TH, :]])[-m:]
+        reduce_log(log, self.n, *self.kernel_arrays())
         self.n += len(log)
 
     def result(self, dt: float) -> dict[str, dict[str, Any]]:
@@ -145,40 +86,40 @@ class Metrics:
         k_f = self.k_f
         out: dict[str, dict[str, Any]] = {}
         for j, joint in enumerate(JOINTS):
-            n_c = int(r[_R_N_CONTACT, j])
-            n_f = int(r[_R_N_FREE, j])
-            peak_c = float(r[_R_MAX_TAU_CONTACT, j])
-            rms_c = float(np.sqrt(r[_R_SQ_EST_CONTACT, j] / n_c)) if n_c else None
-            max_c = float(r[_R_MAX_EST_CONTACT, j]) if n_c else None
-            transp = float(np.sqrt(r[_R_SQ_TRANSP_CONTACT, j] / n_c)) if n_c else None
+            n_c = int(r[R_N_CONTACT, j])
+            n_f = int(r[R_N_FREE, j])
+            peak_c = float(r[R_MAX_TAU_CONTACT, j])
+            rms_c = float(np.sqrt(r[R_SQ_EST_CONTACT, j] / n_c)) if n_c else None
+            max_c = float(r[R_MAX_EST_CONTACT, j]) if n_c else None
+            transp = float(np.sqrt(r[R_SQ_TRANSP_CONTACT, j] / n_c)) if n_c else None
             out[joint] = {
-                "max_abs_error_deg": float(r[_R_MAX_ERR, j]) / DEG,
-                "t_max_abs_error_s": float(int(r[_R_ARG_ERR, j]) * dt) if n else 0.0,
-                "rms_error_deg": float(np.sqrt(r[_R_SQ_ERR, j] / n)) / DEG if n else 0.0,
-                "max_abs_theta_m_deg": float(r[_R_MAX_TH_M, j]) / DEG,
-                "max_abs_tau_e_Nm": float(r[_R_MAX_TAU_E, j]),
-                "rms_tau_e_error_Nm": float(np.sqrt(r[_R_SQ_EST, j] / n)) if n else 0.0,
-                "max_abs_perturbation_m_Nm": float(r[_R_MAX_PERT_M, j]),
-                "max_abs_perturbation_s_Nm": float(r[_R_MAX_PERT_S, j]),
+                "max_abs_error_deg": float(r[R_MAX_ERR, j]) / DEG,
+                "t_max_abs_error_s": float(int(r[R_ARG_ERR, j]) * dt) if n else 0.0,
+                "rms_error_deg": float(np.sqrt(r[R_SQ_ERR, j] / n)) / DEG if n else 0.0,
+                "max_abs_theta_m_deg": float(r[R_MAX_TH_M, j]) / DEG,
+                "max_abs_tau_e_Nm": float(r[R_MAX_TAU_E, j]),
+                "rms_tau_e_error_Nm": float(np.sqrt(r[R_SQ_EST, j] / n)) if n else 0.0,
+                "max_abs_perturbation_m_Nm": float(r[R_MAX_PERT_M, j]),
+                "max_abs_perturbation_s_Nm": float(r[R_MAX_PERT_S, j]),
                 "contact_s": float(n_c * dt),
-                "disturbance_s": float(r[_R_N_DIST, j] * dt),
+                "disturbance_s": float(r[R_N_DIST, j] * dt),
                 "max_abs_tau_e_contact_Nm": peak_c if n_c else None,
                 "rms_tau_e_error_contact_Nm": rms_c,
                 "rms_tau_e_error_contact_pct": _pct(rms_c, peak_c),
                 "max_abs_tau_e_error_contact_Nm": max_c,
                 "max_abs_tau_e_error_contact_pct": _pct(max_c, peak_c),
                 "transparency_rms_error_pct": _pct(transp, k_f[j] * peak_c),
-                "free_tau_e_hat_max_Nm": float(r[_R_MAX_EST_FREE, j]) if n_f else None,
-                "free_tau_e_hat_rms_Nm": (float(np.sqrt(r[_R_SQ_EST_FREE, j] / n_f))
+                "free_tau_e_hat_max_Nm": float(r[R_MAX_EST_FREE, j]) if n_f else None,
+                "free_tau_e_hat_rms_Nm": (float(np.sqrt(r[R_SQ_EST_FREE, j] / n_f))
                                           if n_f else None),
-                "end_stop_s": float(r[_R_N_STOP_S, j] * dt),
-                "master_end_stop_s": float(r[_R_N_STOP_M, j] * dt),
-                "first_end_stop_s": (float((r[_R_FIRST_STOP, j] - 1.0) * dt)
-                                     if r[_R_FIRST_STOP, j] else None),
+                "end_stop_s": float(r[R_N_STOP_S, j] * dt),
+                "master_end_stop_s": float(r[R_N_STOP_M, j] * dt),
+                "first_end_stop_s": (float((r[R_FIRST_STOP, j] - 1.0) * dt)
+                                     if r[R_FIRST_STOP, j] else None),
             }
             if self.hydraulic and joint != "base":
                 # physical slave: chamber pressures [bar abs] and valve command [V]
-                h = self.h[:, j - 1] if self.h is not None else np.full(5, np.nan)
+                h = self.h[:, j - 1] if n else np.full(N_H, np.nan)
                 out[joint].update(max_p1_bar=float(h[0]) * 1e-5, max_p2_bar=float(h[1]) * 1e-5,
                                   min_p1_bar=float(h[2]) * 1e-5, min_p2_bar=float(h[3]) * 1e-5,
                                   max_abs_valve_V=float(h[4]))
@@ -267,7 +208,16 @@ def operator_still(sc, t0: float, t1: float) -> bool:
     return True
 
 
-def final_oscillation(sc, tail: np.ndarray, periods: int, diverged: bool) -> dict[str, dict[str, Any]]:
+def final_window(sc, periods: int) -> tuple[float, float]:
+    """``(t0, t1)`` [s]: the final window of a run of ``periods`` periods, its last
+    :data:`SETTLE_WINDOW_S` (at most half the run)."""
+    dt = sc.dt_s
+    t_end = periods * dt
+    return t_end - min(SETTLE_WINDOW_S, 0.5 * periods * dt), t_end
+
+
+def final_oscillation(sc, tail: np.ndarray, periods: int, diverged: bool,
+                      still: bool | None = None) -> dict[str, dict[str, Any]]:
     """Whether each joint ends in a sustained oscillation (a limit cycle), per joint:
     ``limit_cycle`` (``None`` where it cannot be judged: the run diverged, is shorter
     than 2 s, or the operator still moves, or a sine is injected in the final window),
@@ -281,13 +231,16 @@ def final_oscillation(sc, tail: np.ndarray, periods: int, diverged: bool) -> dic
     its trend line :data:`LIMIT_CYCLE_CROSSINGS` times or more. A slow creep to rest is
     no oscillation (its trend line takes it out).
     ``tail``: the run's last periods of ``[theta_s, theta_m]`` per joint [rad]
-    (:attr:`Metrics.tail`), ``periods`` the run's length.
+    (:attr:`Metrics.tail`), ``periods`` the run's length; ``still``: the caller's
+    :func:`operator_still` of the final window (see :func:`final_window`), None:
+    computed here.
     """
     dt = sc.dt_s
     span = min(SETTLE_WINDOW_S, 0.5 * periods * dt)
     m = min(int(round(span / dt)), len(tail))
     t_end = periods * dt
-    judged = (not diverged and span >= 1.0 and operator_still(sc, t_end - span, t_end))
+    judged = (not diverged and span >= 1.0
+              and (operator_still(sc, t_end - span, t_end) if still is None else still))
     out: dict[str, dict[str, Any]] = {}
     for j, joint in enumerate(JOINTS):
         if not judged:
@@ -332,14 +285,17 @@ def summarize(result) -> dict[str, Any]:
 
 
 def run_summary(metrics: Metrics, sc, *, periods: int, wall_time_s: float,
-                divergence=None, plant_steps=None) -> dict[str, Any]:
+                divergence=None, plant_steps=None,
+                operator_still: bool | None = None) -> dict[str, Any]:
     """``summary.json`` from a run's :class:`Metrics`, its scenario and how it went:
     ``periods`` logged, kernel wall time, :class:`~smcspo.sim.engine.Divergence` or
     None, adaptive steps or None. One object per joint (with :func:`final_oscillation`),
     the run's figures, ``limit_cycle`` (any joint's; None where none was judged) and
-    the ``warnings`` (:func:`warnings`)."""
+    the ``warnings`` (:func:`warnings`). ``operator_still``: see
+    :func:`final_oscillation`."""
     out: dict[str, Any] = metrics.result(sc.dt_s)
-    osc = final_oscillation(sc, metrics.tail, periods, divergence is not None)
+    osc = final_oscillation(sc, metrics.tail, periods, divergence is not None,
+                            operator_still)
     for joint in JOINTS:
         out[joint].update(osc[joint])
     out.update({

@@ -141,6 +141,62 @@ def validate_raw(user: Mapping[str, Any], file: str = "<dict>",
         raise _blame(exc, user, file, base_dir, overrides) from None
 
 
+def revalidate(sc: Scenario, overrides: Mapping[str, object],
+               base_dir: str | Path | None = None) -> Scenario:
+    """``validate_raw(sc.raw, file=sc.source_file, base_dir=base_dir,
+    overrides=overrides)``, the same scenario, made for the many runs of a sweep.
+
+    A validated scenario's ``raw`` is merged over its preset already, so the merge is
+    not done again, and only the dicts and lists on the overrides' paths are copied
+    (the rest is shared with ``sc.raw``, which nothing here changes) instead of the
+    whole dict three times: the schema validates the result as it would the full copy.
+    Anything the shortcut does not cover (an override of the preset, a replayed CSV, a
+    refusal, whose message must name where the bad value came from) goes through
+    :func:`validate_raw` itself.
+    """
+    raw = sc.raw
+    file = sc.source_file
+    op = raw.get("operator")
+    if ("preset" in overrides or not isinstance(raw, dict)
+            or (isinstance(op, Mapping) and op.get("replay_csv") is not None)
+            or any(k.startswith("operator.replay_csv") for k in overrides)):
+        return validate_raw(raw, file=file, base_dir=base_dir, overrides=overrides)
+    merged = _copy_paths(raw, overrides)
+    try:
+        apply_overrides(merged, overrides)
+        data = dict(merged)
+        data["source_file"] = file
+        data["raw"] = merged
+        return Scenario.model_validate(data, context={"file": file})
+    except (ScenarioError, ValidationError):
+        return validate_raw(raw, file=file, base_dir=base_dir, overrides=overrides)
+
+
+def _copy_paths(raw: dict[str, Any], keys) -> dict[str, Any]:
+    """``raw`` with the dicts and lists along each dotted key copied (shallow), so that
+    setting the keys changes none of ``raw``'s own."""
+    top = dict(raw)
+    for dotted in keys:
+        node: Any = top
+        for seg in str(dotted).split("."):
+            key: str | int = int(seg) if seg.isdecimal() else seg
+            if isinstance(node, dict) and not isinstance(key, int):
+                child = node.get(key)
+            elif isinstance(node, list) and isinstance(key, int) and 0 <= key < len(node):
+                child = node[key]
+            else:
+                break
+            if isinstance(child, dict):
+                child = dict(child)
+            elif isinstance(child, list):
+                child = list(child)
+            else:
+                break
+            node[key] = child
+            node = child
+    return top
+
+
 def _blame(exc: ScenarioError, user: Mapping[str, Any], file: str,
            base_dir: str | Path | None, overrides: Mapping[str, object] | None) -> ScenarioError:
     """``exc`` (blamed on ``file``) re-addressed to where its value came from. Only on a

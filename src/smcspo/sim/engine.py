@@ -21,7 +21,7 @@ from smcspo.config import Scenario
 from smcspo.control.compile import as_scenario
 from smcspo.control.slave import first_message
 from smcspo.sim.compile import Compiled, compile_scenario
-from smcspo.sim.loop import period_buffers, period_scratch, run, step_period
+from smcspo.sim.loop import period_buffers, period_scratch, run, run_reduced, step_period
 from smcspo.paper import CYLINDER_JOINTS, JOINTS, N_JOINTS
 from smcspo.sim.params import (
     HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG, N_LOG_HYDRAULIC, SLAVE_HYDRAULIC,
@@ -265,6 +265,47 @@ def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | 
                   plant_steps=((int(s.integ[I_ACCEPTED]), int(s.integ[I_REJECTED]))
                                if compiled.tol > 0.0 else None),
                   compile_time_s=compile_s, compiled=compiled_now)
+
+
+def simulate_summary(scenario: Scenario | str | Path, *,
+                     overrides: Mapping[str, Any] | None = None,
+                     operator_still: bool | None = None) -> dict[str, Any]:
+    """``simulate(scenario).summary()`` without the log: the kernel adds each period's
+    row to the summary's accumulators as it goes (:func:`smcspo.sim.loop.run_reduced`),
+    the sweeps' fast path. The summary is that of :func:`simulate`'s result, number for
+    number (the same reductions in the same order), ``wall_time_s`` (the kernel's)
+    aside; a run that diverges is summarised over the periods :func:`simulate` keeps.
+
+    ``operator_still``: :func:`smcspo.analysis.summary.operator_still` of the run's
+    final window, when the caller knows it (a sweep whose varied fields leave the
+    operator and the injected torques alone computes it once); None: computed here.
+    Memory is a few rows, whatever the duration.
+    """
+    from smcspo.analysis.summary import Metrics, run_summary
+
+    sc = as_scenario(scenario, overrides)
+    compiled = compile_scenario(sc)
+    metrics = Metrics(sc, hydraulic=compiled.slave_model == SLAVE_HYDRAULIC)
+    row = np.empty((log_rows(compiled), N_JOINTS))
+    s = _RunState(compiled)
+    stage, work = period_scratch(compiled.nsub, s.x.shape[0])
+    args = (*s.arrays(compiled), compiled.dt, compiled.nsub, compiled.tol, compiled.n_steps,
+            compiled.world.noise, row, stage, work, s.io, *metrics.kernel_arrays())
+    prepare(run_reduced, args, _kind("run_reduced", compiled))
+    t0 = time.perf_counter()
+    done, status = run_reduced(*args)
+    wall = time.perf_counter() - t0
+    divergence = None
+    metrics.n = done
+    if status:
+        metrics.n = done - 1
+        divergence, done = s.diverged(status, done, compiled.dt, row)
+        if done > metrics.n:
+            metrics.add(row[None])
+    return run_summary(metrics, sc, periods=done, wall_time_s=wall, divergence=divergence,
+                       plant_steps=((int(s.integ[I_ACCEPTED]), int(s.integ[I_REJECTED]))
+                                    if compiled.tol > 0.0 else None),
+                       operator_still=operator_still)
 
 
 class Stepper:

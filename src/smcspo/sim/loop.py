@@ -25,6 +25,7 @@ from smcspo.control.master import master_step
 from smcspo.control.slave import slave_step
 from smcspo.control.state import flush_tiny
 from smcspo.sim.channel import deliver_to_master, deliver_to_slave
+from smcspo.sim.metrics import accumulate_period
 from smcspo.sim.params import (
     L_P1, L_P2, L_PERT_M, L_PERT_S, L_SPOOL, L_TAU_CONTACT, L_TAU_DIST, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT,
     L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_LOG, PERIOD_SIGNALS, CHANNEL,
@@ -244,6 +245,28 @@ def run_periods(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, dist
                                 work, io[0], log[k])
         if status != 0:
             return k + 1, status
+    return n_steps, 0
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def run_reduced(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,
+                Pm, Ps, x, integ, sm, ss, ch, dt, nsub, tol, n_steps, noise, log_row, stage,
+                work, io, r, h, ring, k_f, stops):
+    """The loop of :func:`run_periods` keeping no log: each period's row goes into the
+    one row ``log_row`` and from there into the summary's accumulators ``r``, ``h``,
+    ``ring`` (:func:`smcspo.sim.metrics.accumulate_period`, inlined), the sweeps' fast
+    path (:func:`smcspo.sim.engine.simulate_summary`). Returns ``(steps_done, status)``
+    as :func:`run`; the row of a period that diverged is left in ``log_row``, not
+    accumulated (the caller decides whether it holds data)."""
+    nz = noise.shape[0]
+    for k in range(n_steps):
+        status = control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
+                                disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0], k * dt,
+                                dt, nsub, tol, noise[k % nz], False, stage, work, io[0],
+                                log_row)
+        if status != 0:
+            return k + 1, status
+        accumulate_period(log_row, k, r, h, ring, k_f, stops)
     return n_steps, 0
 
 

@@ -44,6 +44,49 @@ def metric_columns(summary: Mapping[str, Any]) -> dict[str, float]:
     return out
 
 
+#: Top-level sections whose overrides can change the operator's motion or the injected
+#: torques, on which the limit-cycle judgement's ``operator_still`` depends.
+MOTION_SECTIONS = frozenset({"operator", "disturbances", "preset"})
+
+
+class _Base:
+    """A worker's validated base scenario, kept from chunk to chunk of one sweep: each
+    run applies its overrides to it (:func:`smcspo.config.loader.revalidate`) instead
+    of validating the whole raw dict again, and the final window's ``operator_still``
+    is computed once per window for runs that leave the motion alone."""
+
+    last: "_Base | None" = None
+
+    def __init__(self, key: tuple, scenario):
+        self.key = key
+        self.scenario = scenario
+        self.still: dict[tuple[float, float], bool] = {}
+
+    @classmethod
+    def get(cls, raw: Mapping[str, Any], source: str, base_dir: str | None) -> "_Base | None":
+        """The base for ``raw`` (validated here the first time), None if it does not
+        validate alone (each run is then validated whole, as before)."""
+        key = (source, base_dir, json.dumps(raw, sort_keys=True, default=str))
+        if cls.last is None or cls.last.key != key:
+            try:
+                cls.last = cls(key, validate_raw(raw, file=source, base_dir=base_dir))
+            except ScenarioError:
+                cls.last = cls(key, None)
+        return cls.last if cls.last.scenario is not None else None
+
+    def operator_still(self, sc, overrides: Mapping[str, Any]) -> bool | None:
+        """``operator_still`` of ``sc``'s final window, None where the overrides may
+        change the motion (then the summary computes it)."""
+        from smcspo.analysis.summary import final_window, operator_still
+
+        if any(str(k).split(".", 1)[0] in MOTION_SECTIONS for k in overrides):
+            return None
+        window = final_window(sc, int(round(sc.duration_s * sc.control_rate_hz)))
+        if window not in self.still:
+            self.still[window] = operator_still(sc, *window)
+        return self.still[window]
+
+
 def run_one(raw: Mapping[str, Any], source: str, base_dir: str | None,
             overrides: Mapping[str, Any]) -> dict[str, Any]:
     """Simulate one run of a sweep and return its metrics and status (no run_id).
@@ -51,28 +94,43 @@ def run_one(raw: Mapping[str, Any], source: str, base_dir: str | None,
     A run whose drawn values the scenario refuses (e.g. a negative inertia from a normal
     draw) is recorded with ``status = "invalid"`` and the refusal in ``error``; a run that
     diverges is recorded with ``diverged = True`` and its metrics over the periods done.
+    The metrics are those of ``simulate(...).summary()`` of the same scenario, computed
+    without a log (:func:`smcspo.sim.engine.simulate_summary`).
     """
-    from smcspo.sim.engine import simulate
+    return _run(_Base.get(raw, source, base_dir), raw, source, base_dir, overrides)
+
+
+def _run(base: _Base | None, raw: Mapping[str, Any], source: str, base_dir: str | None,
+         overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """:func:`run_one` on the worker's base (:meth:`_Base.get`, looked up once a chunk)."""
+    from smcspo.config.loader import revalidate
+    from smcspo.sim.engine import simulate_summary
 
     row: dict[str, Any] = {"diverged": False, "divergence_time_s": math.nan,
                            "divergence_joint": "", "divergence_signal": "",
                            "status": STATUS_OK, "error": ""}
     try:
-        sc = validate_raw(raw, file=source, base_dir=base_dir, overrides=overrides)
+        if base is None:
+            sc = validate_raw(raw, file=source, base_dir=base_dir, overrides=overrides)
+        else:
+            sc = revalidate(base.scenario, overrides, base_dir)
     except ScenarioError as exc:
         row.update(status=STATUS_INVALID, error=str(exc))
         return row
     try:
-        result = simulate(sc)
-        summary = result.summary()
+        still = None if base is None else base.operator_still(sc, overrides)
+        summary = simulate_summary(sc, operator_still=still)
     except Exception as exc:  # noqa: BLE001 - one broken run must not end the sweep
         row.update(status=STATUS_FAILED, error=f"{type(exc).__name__}: {exc}")
         return row
     row.update(metric_columns(summary))
-    if result.divergence is not None:
-        d = result.divergence
-        row.update(diverged=True, divergence_time_s=float(d.time_s), divergence_joint=d.joint,
-                   divergence_signal=d.signal, status=STATUS_DIVERGED, error=str(d))
+    if summary["divergence"] is not None:
+        d = summary["divergence"]
+        from smcspo.sim.engine import Divergence
+
+        row.update(diverged=True, divergence_time_s=float(d["time_s"]),
+                   divergence_joint=d["joint"], divergence_signal=d["signal"],
+                   status=STATUS_DIVERGED, error=str(Divergence(**d)))
     return row
 
 
@@ -85,12 +143,13 @@ def run_chunk(raw: Mapping[str, Any], source: str, base_dir: str | None,
     ``<joint>.<metric>`` and :data:`TAIL_COLUMNS`.
     """
     rows = []
+    base = _Base.get(raw, source, base_dir)
     for run_id, values in items:
         overrides = dict(fixed)
         overrides.update(values)
         row: dict[str, Any] = {"run_id": int(run_id)}
         row.update({k: table_value(v) for k, v in values.items()})
-        row.update(run_one(raw, source, base_dir, overrides))
+        row.update(_run(base, raw, source, base_dir, overrides))
         rows.append(row)
     return rows
 
@@ -131,6 +190,6 @@ def warm_up(parent_pid: int | None = None) -> None:
     if parent_pid is not None:
         exit_with_parent(parent_pid)
     from smcspo.config import load_scenario
-    from smcspo.sim.engine import simulate
+    from smcspo.sim.engine import simulate_summary
 
-    simulate(load_scenario("examples/free-motion", overrides={"duration_s": 0.002}))
+    simulate_summary(load_scenario("examples/free-motion", overrides={"duration_s": 0.002}))

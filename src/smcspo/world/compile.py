@@ -165,6 +165,32 @@ def hydraulic_records(sc) -> tuple[np.ndarray, np.ndarray]:
     return (cyl.view(np.ndarray).view(hp.CYL_PARAMS), sup.view(np.ndarray).view(hp.SUP_PARAMS))
 
 
+#: Largest draw table :func:`sensor_draws` keeps for the next run [bytes] (a 30 s run at
+#: 1 kHz: 1.4 MB).
+DRAWS_KEPT_BYTES = 16 << 20
+_draws_kept: dict[tuple[int, int], np.ndarray] = {}
+
+
+def sensor_draws(seed: int, n_steps: int) -> np.ndarray:
+    """``(n_steps, 6)`` standard normal draws of the sensors ``[master x3, slave x3]``
+    from ``numpy.random.default_rng(seed)``.
+
+    The draws depend on the seed and the length only, so the runs of a sweep (which
+    vary other fields) share one table: the last one of at most
+    :data:`DRAWS_KEPT_BYTES` is kept and given again, not drawn again (0.65 ms a 30 s
+    run). The kernels only read it; it is left writeable (a read-only array is another
+    Numba type, another compile of every kernel)."""
+    key = (seed, n_steps)
+    noise = _draws_kept.get(key)
+    if noise is None:
+        noise = np.empty((n_steps, 2 * N_JOINTS))
+        standard_normal_draws(np.random.default_rng(seed), noise)
+        _draws_kept.clear()
+        if noise.nbytes <= DRAWS_KEPT_BYTES:
+            _draws_kept[key] = noise
+    return noise
+
+
 def compile_world(sc, start: np.ndarray) -> World:
     """The world of a scenario, at rest at the angles ``start`` [rad] (both devices).
 
@@ -186,8 +212,7 @@ def compile_world(sc, start: np.ndarray) -> World:
         hydraulic_slave_rest_state(cyl, sup, x0[X_TH_S:X_TH_S + N_JOINTS], x0[X_Z:])
     n_steps = int(round(sc.duration_s * sc.control_rate_hz))
     if np.any(P["noise_std"] > 0.0):
-        noise = np.empty((n_steps, 2 * N_JOINTS))
-        standard_normal_draws(np.random.default_rng(sc.seed), noise)
+        noise = sensor_draws(int(sc.seed), n_steps)
     else:
         noise = np.zeros((1, 2 * N_JOINTS))
     return World(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,

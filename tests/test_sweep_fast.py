@@ -1,0 +1,136 @@
+"""The sweeps' fast path gives the rows of single runs: a sweep row equals
+``simulate(...).summary()`` of the same draw to 1e-9 (identified and hydraulic slave,
+diverging draws included); the summary without a log equals the summary of the log;
+re-validating the base with a run's overrides gives the scenario of a full validation,
+and the same refusal."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from smcspo.config import load_scenario, validate_raw
+from smcspo.config.loader import revalidate
+from smcspo.errors import ScenarioError
+from smcspo.experiments.hydraulic import hydraulic_overrides
+from smcspo.sim.engine import simulate, simulate_summary
+from smcspo.sweep import Sweep
+from smcspo.sweep.worker import TAIL_COLUMNS, metric_columns
+
+#: Agreement of a sweep row with the single run of the same draw (relative, and
+#: absolute below 1).
+TOL = 1e-9
+#: 1 s, the base's sine torque from 0.1 s: at 1e12 N m the base leaves its range.
+SHORT = {"duration_s": 1.0, "disturbances.0.start_s": 0.1}
+DISTURBED = "examples/disturbance-pole-placement"
+
+
+def close(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        return (a == b or (math.isnan(a) and math.isnan(b))
+                or abs(a - b) <= TOL * max(1.0, abs(a)))
+    return a == b
+
+
+def assert_summaries_agree(got: dict, want: dict) -> None:
+    assert set(got) == set(want)
+    for key, w in want.items():
+        if key == "wall_time_s":
+            continue
+        if isinstance(w, dict) and key != "divergence":
+            for k, v in w.items():
+                assert close(got[key][k], v), (key, k, got[key][k], v)
+        else:
+            assert got[key] == w, key
+
+
+def assert_rows_are_single_runs(sw: Sweep, df) -> None:
+    """Every row of ``df`` against ``simulate`` of its scenario."""
+    for _, row in df.iterrows():
+        overrides = dict(sw.spec.fixed)
+        overrides.update({k: row[k] for k in sw.spec.vary})
+        result = simulate(load_scenario(sw.spec.base, overrides=overrides))
+        for col, v in metric_columns(result.summary()).items():
+            assert close(float(row[col]), v), (int(row["run_id"]), col, row[col], v)
+        d = result.divergence
+        assert bool(row["diverged"]) == (d is not None)
+        if d is not None:
+            assert row["status"] == "diverged" and row["error"] == str(d)
+            assert (row["divergence_time_s"], row["divergence_joint"],
+                    row["divergence_signal"]) == (d.time_s, d.joint, d.signal)
+
+
+def test_identified_rows_equal_single_runs_diverged_included():
+    sw = Sweep({"base": DISTURBED, "runs": 2, "seed": 5, "set": SHORT, "vary": {
+        "disturbances.0.amplitude_Nm": {"values": [500.0, 1e12]},
+        "mismatch.slave_inertia": {"dist": "uniform", "low": 0.8, "high": 1.25},
+        "mismatch.slave_damping": {"dist": "log-uniform", "low": 0.8, "high": 1.25}}},
+        workers=1)
+    df = sw.run()
+    assert df["diverged"].sum() == 2 and (~df["diverged"]).sum() == 2
+    assert list(df.columns[-len(TAIL_COLUMNS):]) == list(TAIL_COLUMNS)
+    assert_rows_are_single_runs(sw, df)
+
+
+def test_hydraulic_rows_equal_single_runs_diverged_included():
+    sw = Sweep({"base": DISTURBED, "runs": 1, "seed": 0,
+                "set": dict(SHORT, **hydraulic_overrides()), "vary": {
+        "disturbances.0.amplitude_Nm": {"values": [50.0, 1e12]},
+        "hydraulic.cylinder.viscous_friction_Ns_per_m": {"dist": "uniform",
+                                                         "low": 500.0, "high": 2000.0}}},
+        workers=1)
+    df = sw.run()
+    assert df["diverged"].tolist() == [False, True]
+    assert np.isfinite(df["end_effector.max_p1_bar"]).all()
+    assert_rows_are_single_runs(sw, df)
+
+
+@pytest.mark.parametrize("name", ["paper/end-effector-contact", "examples/contact-link2"])
+def test_summary_without_log_equals_summary_of_log(name):
+    # contact, end stops and the limit-cycle judgement of the final window
+    sc = load_scenario(name, overrides={"duration_s": 6.0})
+    assert_summaries_agree(simulate_summary(sc), simulate(sc).summary())
+    # the caller's operator_still is the one the summary would compute
+    still = simulate_summary(sc, operator_still=False)
+    assert all(still[j]["limit_cycle"] in (None, False) for j in ("base", "link2"))
+
+
+def test_diverged_summary_keeps_the_periods_simulate_keeps():
+    sc = load_scenario(DISTURBED, overrides=dict(SHORT, **{"disturbances.0.amplitude_Nm": 1e12}))
+    result = simulate(sc)
+    got = simulate_summary(sc)
+    assert result.divergence is not None and got["diverged"]
+    assert got["simulated_s"] == result.summary()["simulated_s"]
+    assert_summaries_agree(got, result.summary())
+
+
+OVERRIDES = [
+    {"mismatch.slave_inertia": 1.2, "mismatch.slave_damping.2": 0.9},
+    {"observer.slave.lambda_d": 30.0, "controller.K": 50.0},  # the observer's other form
+    {"environment.obstacles.0.stiffness": 2.0e4, "duration_s": 2.0},
+    dict(hydraulic_overrides(), **{"hydraulic.cylinder.viscous_friction_Ns_per_m": [800.0, 900.0]}),
+]
+
+
+@pytest.mark.parametrize("overrides", OVERRIDES)
+def test_revalidate_equals_full_validation(overrides):
+    base = load_scenario("paper/end-effector-contact")
+    before = copy.deepcopy(base.raw)
+    got = revalidate(base, overrides)
+    want = validate_raw(base.raw, file=base.source_file, overrides=overrides)
+    assert got == want and got.raw == want.raw
+    assert base.raw == before  # the base is shared, never changed
+
+
+def test_revalidate_refuses_as_full_validation():
+    base = load_scenario("paper/end-effector")
+    for bad in ({"mismatch.slave_inertia": -1.0}, {"mismatch.nope": 1.0},
+                {"environment.obstacles.5.stiffness": 1.0}):
+        with pytest.raises(ScenarioError) as full:
+            validate_raw(base.raw, file=base.source_file, overrides=bad)
+        with pytest.raises(ScenarioError) as fast:
+            revalidate(base, bad)
+        assert str(fast.value) == str(full.value)

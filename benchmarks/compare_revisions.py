@@ -7,8 +7,10 @@
 REV``). Each round runs the benchmark of ``OLD`` then of ``NEW``, each in a fresh
 process with that tree's own ``benchmarks`` and ``src`` on the path, so that a noisy
 machine affects both alike; the table gives the median over the rounds and the ratio
-NEW / OLD (below 1: NEW is faster). The sweep rate is the marginal rate between a short
-and a long sweep of the same spec on all cores (pool start-up cancels out).
+NEW / OLD (below 1: NEW is faster, except for the rates in runs/s). The sweep rows are
+:mod:`benchmarks.sweep_rate`'s: single-run rate, CPU time per sweep run, and the
+marginal rate between a short and a long sweep of the same spec on all cores (pool
+start-up cancels out).
 """
 
 from __future__ import annotations
@@ -21,34 +23,34 @@ import subprocess
 import sys
 from pathlib import Path
 
-#: What one tree's process measures; prints one JSON object.
+#: What one tree's process measures; prints one JSON object. The sweep rows come from
+#: this tree's :mod:`benchmarks.sweep_rate`, loaded by path (an older tree may not have
+#: it; it uses only public entry points).
 PROBE = r"""
-import json, sys, time
-from benchmarks.suite import bench_scenario, scenarios
+import importlib.util, json, sys
+repeats, short, long, sweep_only, path = sys.argv[1:6]
 out = {}
-for label, sc in scenarios():
-    row = bench_scenario(label, sc, horizon_s=3.0, repeats=int(sys.argv[1]), alt_repeats=1,
-                         engines=[])
-    out[label + ": wall s"] = row["engines"]["smcspo"]["wall_s"]
-    out[label + ": Stepper us"] = row["stepper_us_per_step"]
-from smcspo.sweep import Sweep
-spec = {"base": "paper/end-effector", "seed": 0, "vary": {
-    "mismatch.slave_inertia": {"dist": "uniform", "low": 0.8, "high": 1.25},
-    "mismatch.slave_damping": {"dist": "log-uniform", "low": 0.8, "high": 1.25}}}
-wall = {}
-for n in (int(sys.argv[2]), int(sys.argv[3])):
-    t0 = time.perf_counter()
-    Sweep(dict(spec, runs=n)).run()
-    wall[n] = time.perf_counter() - t0
-a, b = int(sys.argv[2]), int(sys.argv[3])
-out["sweep paper/end-effector 30 s: runs/s (marginal)"] = (b - a) / (wall[b] - wall[a])
+if sweep_only != "1":
+    from benchmarks.suite import bench_scenario, scenarios
+    for label, sc in scenarios():
+        row = bench_scenario(label, sc, horizon_s=3.0, repeats=int(repeats), alt_repeats=1,
+                             engines=[])
+        out[label + ": wall s"] = row["engines"]["smcspo"]["wall_s"]
+        out[label + ": Stepper us"] = row["stepper_us_per_step"]
+spec = importlib.util.spec_from_file_location("sweep_rate", path)
+sweep_rate = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(sweep_rate)
+out.update(sweep_rate.measure(short=int(short), long=int(long), repeats=1))
 print(json.dumps(out))
 """
+SWEEP_RATE = Path(__file__).resolve().parent / "sweep_rate.py"
 
 
-def measure(tree: Path, repeats: int, short: int, long: int) -> dict[str, float]:
+def measure(tree: Path, repeats: int, short: int, long: int,
+            sweep_only: bool = False) -> dict[str, float]:
     env = dict(os.environ, PYTHONPATH=f"{tree / 'src'}{os.pathsep}{tree}")
-    res = subprocess.run([sys.executable, "-c", PROBE, str(repeats), str(short), str(long)],
+    res = subprocess.run([sys.executable, "-c", PROBE, str(repeats), str(short), str(long),
+                          "1" if sweep_only else "0", str(SWEEP_RATE)],
                          cwd=tree, env=env, capture_output=True, text=True, check=True)
     return json.loads(res.stdout.strip().splitlines()[-1])
 
@@ -60,14 +62,18 @@ def main(argv=None) -> int:
     ap.add_argument("new", type=Path)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=11, help="repeats of each run (median)")
-    ap.add_argument("--sweep", type=int, nargs=2, default=(400, 2000), metavar=("SHORT", "LONG"))
+    ap.add_argument("--sweep", type=int, nargs=2, default=(400, 4000), metavar=("SHORT", "LONG"),
+                    help="runs of the short and the long identified-slave sweep")
+    ap.add_argument("--sweep-only", action="store_true",
+                    help="only the sweep rows (benchmarks.sweep_rate), not the kernels'")
     ap.add_argument("--out", type=Path, help="write the medians and ratios as JSON")
     a = ap.parse_args(argv)
     runs: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
     for r in range(a.rounds):
         for side in ("old", "new"):
             print(f"round {r + 1}/{a.rounds}: {side} ({getattr(a, side)})", file=sys.stderr)
-            runs[side].append(measure(getattr(a, side).resolve(), a.repeats, *a.sweep))
+            runs[side].append(measure(getattr(a, side).resolve(), a.repeats, *a.sweep,
+                                      sweep_only=a.sweep_only))
     rows = {}
     for key in runs["old"][0]:
         old = statistics.median(m[key] for m in runs["old"])

@@ -259,14 +259,23 @@ def run_reduced(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, dist
     as :func:`run`; the row of a period that diverged is left in ``log_row``, not
     accumulated (the caller decides whether it holds data)."""
     nz = noise.shape[0]
+    m = ring.shape[0]
+    kz = 0  # k % nz and k % m, counted (an integer division is a sizeable part of a period)
+    slot = 0
     for k in range(n_steps):
         status = control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
                                 disturbances, Pm, Ps, x, integ, sm[0], ss[0], ch[0], k * dt,
-                                dt, nsub, tol, noise[k % nz], False, stage, work, io[0],
+                                dt, nsub, tol, noise[kz], False, stage, work, io[0],
                                 log_row)
         if status != 0:
             return k + 1, status
-        accumulate_period(log_row, k, r, h, ring, k_f, stops)
+        accumulate_period(log_row, k, slot, r, h, ring, k_f, stops)
+        kz += 1
+        if kz == nz:
+            kz = 0
+        slot += 1
+        if slot == m:
+            slot = 0
     return n_steps, 0
 
 

@@ -41,10 +41,11 @@ N_H = 5
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
-def accumulate_period(row, k, r, h, ring, k_f, stops):
+def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
     """Add period ``k``'s log row ``row`` (``(N_LOG, 3)``, or ``(N_LOG_HYDRAULIC, 3)``)
-    to ``r``, ``h`` and ``ring`` (see the module). ``k_f``: the force scale per joint
-    (eq. 40); ``stops``: ``(4, 3)`` end-stop angles ``[lo_s, hi_s, lo_m, hi_m]`` [rad].
+    to ``r``, ``h`` and ``ring`` (see the module; ``slot = k % len(ring)``, which the
+    loop counts rather than divides for). ``k_f``: the force scale per joint (eq. 40);
+    ``stops``: ``(4, 3)`` end-stop angles ``[lo_s, hi_s, lo_m, hi_m]`` [rad].
 
     Contact: the obstacles' torque (end stops included) is non-zero; free motion: the
     whole external torque (contact and injected) is zero."""
@@ -87,9 +88,8 @@ def accumulate_period(row, k, r, h, ring, k_f, stops):
             stop = True
         if stop and r[R_FIRST_STOP, j] == 0.0:
             r[R_FIRST_STOP, j] = k + 1.0  # 0: never
-        i = k % ring.shape[0]
-        ring[i, 0, j] = th_s
-        ring[i, 1, j] = th_m
+        ring[slot, 0, j] = th_s
+        ring[slot, 1, j] = th_m
     if h.shape[0] and row.shape[0] > N_LOG:
         for c in range(h.shape[1]):
             j = c + 1  # the cylinder joints: link2, end effector
@@ -119,5 +119,6 @@ def reduce_log(log, k0, r, h, ring, k_f, stops):
     """:func:`accumulate_period` over the periods ``k0, k0 + 1, ...`` of a log
     ``(period, signal, joint)``: passes over consecutive chunks give the numbers, bit
     for bit, of one pass over the whole log."""
+    m = ring.shape[0]
     for k in range(log.shape[0]):
-        accumulate_period(log[k], k0 + k, r, h, ring, k_f, stops)
+        accumulate_period(log[k], k0 + k, (k0 + k) % m, r, h, ring, k_f, stops)

@@ -39,7 +39,8 @@ from smcspo.sweep.worker import TAIL_COLUMNS, run_chunk, warm_up
 
 PARTS = "parts"
 #: Largest number of runs per task: enough to amortise the per-task overhead
-#: (pickling, scheduling: ~1 ms) against ~0.1 s per 30 s run, small enough to flush often.
+#: (pickling, scheduling, the worker's look-up of its validated base: ~1 ms) against
+#: 6-10 ms per 30 s identified-slave run, small enough to flush often.
 MAX_CHUNK = 64
 
 

@@ -3,6 +3,12 @@
 Workers receive the base scenario as its merged raw dict (not a path), so the same
 function serves local processes and remote Dask workers that do not share a file
 system. Nothing here writes files; the parent collects and flushes rows.
+
+The fast path (issue 16): a worker validates the base once (:class:`_Base`) and applies
+each run's overrides to it (:func:`smcspo.config.loader.revalidate`); a run keeps no
+log, its summary accumulated in the kernel (:func:`smcspo.sim.engine.simulate_summary`).
+A row is the one ``simulate(...).summary()`` of the same scenario gives
+(tests/test_sweep_fast.py).
 """
 
 from __future__ import annotations

@@ -100,7 +100,7 @@ def test_dob_stations_hold_a_steady_contact(scenario_text):
 @pytest.mark.parametrize("section, message", [
     ('[estimator.slave]\nkind = "dob"\n', "needs a bandwidth"),
     ('[estimator.slave]\nbandwidth = 10.0\n', 'belongs to kind = "dob"'),
-    ('[estimator.master]\nkind = "eso"\n', "allowed: 'spo', 'dob'"),
+    ('[estimator.master]\nkind = "luenberger"\n', "allowed: 'spo', 'dob', 'eso', 'sensor'"),
 ])
 def test_estimator_sections_are_validated(scenario_text, section, message):
     with pytest.raises(ScenarioError, match=message):

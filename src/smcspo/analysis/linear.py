@@ -13,8 +13,8 @@ inputs and outputs (docs/stability.md)::
 
 ``s_m``, ``s_s``: the float entries of ``MASTER_STATE``, ``SLAVE_STATE`` that the
 configuration uses (the PID's states only under the PID, a disturbance observer's state
-only with ``estimator.kind = "dob"``: an unused entry is a constant, an eigenvalue 1
-that is no mode of the loop); ``m``, ``r``: the float fields of ``MASTER_MESSAGE`` and
+only with ``estimator.kind = "dob"``, the ESO's only with ``"eso"``: an unused entry is
+a constant, an eigenvalue 1 that is no mode of the loop); ``m``, ``r``: the float fields of ``MASTER_MESSAGE`` and
 ``SLAVE_MESSAGE`` (not ``t_sent``, a time stamp; integer fields are not states); ``a``
 the slave's actuator commands; ``x`` the world state. The sensors are ideal,
 ``y = angle``; the operator's intention is held (the scenario's knots); the hydraulic
@@ -143,11 +143,14 @@ class Layout:
     r_labels: tuple[str, ...]
 
     @classmethod
-    def build(cls, joints, *, hydraulic: bool, pid: bool, dob_m: bool, dob_s: bool) -> "Layout":
+    def build(cls, joints, *, hydraulic: bool, pid: bool, dob_m: bool, dob_s: bool,
+              eso_m: bool = False, eso_s: bool = False) -> "Layout":
         joints = tuple(joints)
         x_idx, x_lab, x_unit = world_entries(joints, hydraulic)
-        sm_idx, sm_lab = record_entries(MASTER_STATE, joints, () if dob_m else ("estimator",))
-        skip_s = tuple(n for n, used in (("pid", pid), ("estimator", dob_s)) if not used)
+        skip_m = tuple(n for n, used in (("estimator", dob_m), ("eso", eso_m)) if not used)
+        sm_idx, sm_lab = record_entries(MASTER_STATE, joints, skip_m)
+        skip_s = tuple(n for n, used in (("pid", pid), ("estimator", dob_s), ("eso", eso_s))
+                       if not used)
         ss_idx, ss_lab = record_entries(SLAVE_STATE, joints, skip_s)
         m_idx, m_lab = record_entries(MASTER_MESSAGE, joints)
         r_idx, r_lab = record_entries(SLAVE_MESSAGE, joints)
@@ -216,6 +219,9 @@ class StationPiece(_Piece):
         self.S = state0.copy()
         self.msg_in = msg0.copy()
         self.y = y0.copy()
+        # the torque sensors' readings: not modelled (``estimator.kind = "sensor"`` is
+        # refused by smcspo.analysis.stability)
+        self.d = np.zeros_like(self.y)
         self.cmd = self._command_buffer()
         self.out = np.zeros(1, self.out_dtype)
         self.tel = np.zeros(1, self.tel_dtype)
@@ -225,7 +231,8 @@ class StationPiece(_Piece):
                                                                  self.out_idx))
 
     def _args(self):
-        return (self.P, self.S, self.y, self.msg_in, 0.0, self.dt, self.cmd, self.out, self.tel)
+        return (self.P, self.S, self.y, self.d, self.msg_in, 0.0, self.dt, self.cmd, self.out,
+                self.tel)
 
     def __call__(self, v):
         j = list(self.L.joints)

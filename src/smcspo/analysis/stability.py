@@ -39,13 +39,13 @@ from smcspo.analysis.linear import (
     EquilibriumError, LinearLoop, Layout, Pieces, assemble, joint_block, state_labels,
 )
 from smcspo.control.params import (
-    CTRL_PID, EST_DOB, MASTER_MESSAGE, SLAVE_COMMANDS, SLAVE_MESSAGE,
+    CTRL_PID, EST_DOB, EST_ESO, EST_SENSOR, MASTER_MESSAGE, SLAVE_COMMANDS, SLAVE_MESSAGE,
 )
 from smcspo.control.reference import reference_rates
 from smcspo.control.sliding_mode import sliding_variable
 from smcspo.control.slave import first_message
 from smcspo.control.compile import as_scenario, start_angles
-from smcspo.errors import ScenarioError
+from smcspo.errors import ScenarioError, SmcspoError
 from smcspo.models.gravity import gravity_torque
 from smcspo.paper import CYLINDER_JOINTS, JOINTS
 from smcspo.units import DEG
@@ -248,11 +248,18 @@ class StabilityAnalysis:
         self.compiled = c = compile_scenario(self.point.scenario)
         self.hydraulic = c.world.cyl is not None
         Ps = c.slave
+        for side, P in (("master", c.master), ("slave", Ps)):
+            if np.any(P["estimator"] == EST_SENSOR):
+                raise SmcspoError(
+                    f"estimator.{side}.kind = \"sensor\": the linear model does not route the "
+                    "world's torque to the station's sensor; analyse a sensorless estimator")
         self.layout = Layout.build(
             (0, 1, 2) if self.hydraulic else (self.j,), hydraulic=self.hydraulic,
             pid=bool(np.any(Ps["controller"] == CTRL_PID)),
             dob_m=bool(np.any(c.master["estimator"] == EST_DOB)),
-            dob_s=bool(np.any(Ps["estimator"] == EST_DOB)))
+            dob_s=bool(np.any(Ps["estimator"] == EST_DOB)),
+            eso_m=bool(np.any(c.master["estimator"] == EST_ESO)),
+            eso_s=bool(np.any(Ps["estimator"] == EST_ESO)))
         self.Pm = c.master.copy()
         self.obstacles = c.world.obstacles.copy()
         self.i_obs = int(np.flatnonzero(self.obstacles[:, 0] == self.j)[0])
@@ -313,6 +320,8 @@ class StabilityAnalysis:
         ss["command"][0, j] = u_s if not self.hydraulic else ss["command"][0, j]
         sm["estimator"][0, j] = tau_h
         ss["estimator"][0, j] = -tau_e
+        sm["eso"][0, j] = (th, 0.0, tau_h / sp_m["J"])
+        ss["eso"][0, j] = (th, 0.0, -tau_e / sp_s["J"])
         first_message(c.slave, ss, cmd, 0.0, r)
         r["tau_e_hat"][0, j] = tau_e
         self._contact_steps(th)

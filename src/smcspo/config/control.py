@@ -26,8 +26,19 @@ OBSERVER_FORMS: dict[str, tuple[str, ...]] = {
 OBSERVER_DESIGN_KEYS: tuple[str, ...] = tuple(k for ks in OBSERVER_FORMS.values() for k in ks)
 
 
+#: Bilateral architectures (:func:`smcspo.control.impedance.reflected_torque`): what the
+#: master's impedance reflects.
+Architecture = Literal["position-force", "position-position"]
+
+
 class ImpedanceConfig(Section):
-    """Master target impedance (eq. 40-41): J_d th'' + B_d th' + K_d (th - ref) = ..."""
+    """Master target impedance (eq. 40-41): J_d th'' + B_d th' + K_d (th - ref) =
+    tau_h_hat - tau_r, with ``tau_r = k_f tau_e_hat`` (``architecture =
+    "position-force"``, the paper's) or the spring-damper ``K_c (xhat1_m - xhat1_s) +
+    B_c (xhat2_m - xhat2_s)`` pulling the master toward the slave's returned position
+    (``"position-position"``), placed by ``coupling_bandwidth`` ``l`` [1/s] on the target
+    inertia: ``K_c = J_d l^2``, ``B_c = 2 J_d l`` (a double pole of ``J_d s^2 + B_c s +
+    K_c`` at ``-l``)."""
 
     inertia: PosJoint3
     """J_d, kg m^2."""
@@ -38,6 +49,17 @@ class ImpedanceConfig(Section):
     force_scale: NonNegJoint3
     """k_f, reflected force scale (1 in the paper)."""
     reference_deg: Joint3 = (0.0, 0.0, 0.0)
+    architecture: Architecture = "position-force"
+    coupling_bandwidth: Optional[PosJoint3] = None
+    """Position-position coupling's bandwidth, 1/s (``architecture = "position-position"``)."""
+
+    @model_validator(mode="after")
+    def _coupling_for_position_position(self) -> "ImpedanceConfig":
+        if self.architecture == "position-position" and self.coupling_bandwidth is None:
+            raise ValueError('architecture = "position-position" needs coupling_bandwidth [1/s]')
+        if self.architecture == "position-force" and self.coupling_bandwidth is not None:
+            raise ValueError('coupling_bandwidth belongs to architecture = "position-position"')
+        return self
 
 
 class ObserverGains(NamedTuple):
@@ -216,20 +238,24 @@ class EstimatorConfig(Section):
     ``kind = "spo"`` (the default, the paper's): ``J psihat`` of the station's SPO.
     ``kind = "dob"``: a disturbance observer (:mod:`smcspo.control.dob`), the first-order
     low pass ``bandwidth`` [1/s] of the torque the station's model leaves unexplained,
-    on the SPO's rate estimate.
+    on the SPO's rate estimate. ``kind = "eso"``: a linear extended state observer
+    (:mod:`smcspo.control.eso`) on the measured angle, Gao's gains at the observer
+    bandwidth ``bandwidth`` ``w_o`` [1/s]. ``kind = "sensor"``: the device's joint torque
+    sensor (noise: ``[sensors] torque_noise_std_Nm``) through a first-order low pass at
+    ``bandwidth`` [1/s] (:mod:`smcspo.control.torque_sensor`).
     """
 
-    kind: Literal["spo", "dob"] = "spo"
+    kind: Literal["spo", "dob", "eso", "sensor"] = "spo"
     bandwidth: Optional[PosJoint3] = None
-    """The disturbance observer's bandwidth ``g`` [1/s] (``kind = "dob"``)."""
+    """The estimator's bandwidth [1/s] (``kind = "dob"``, ``"eso"``, ``"sensor"``)."""
 
     @model_validator(mode="after")
     def _bandwidth_for_dob(self) -> "EstimatorConfig":
-        if self.kind == "dob" and self.bandwidth is None:
-            raise ValueError('kind = "dob" needs a bandwidth [1/s]')
+        if self.kind != "spo" and self.bandwidth is None:
+            raise ValueError(f'kind = "{self.kind}" needs a bandwidth [1/s]')
         if self.kind == "spo" and self.bandwidth is not None:
-            raise ValueError('bandwidth belongs to kind = "dob"; the SPO\'s bandwidth is '
-                             "set in [observer.*]")
+            raise ValueError('bandwidth belongs to kind = "dob", "eso" or "sensor"; the '
+                             "SPO's bandwidth is set in [observer.*]")
         return self
 
 

@@ -79,11 +79,14 @@ class MismatchConfig(Section):
 
 
 class SensorsConfig(Section):
-    """Joint angle sensors of both devices."""
+    """Joint angle sensors of both devices, and their joint torque sensors (read only by
+    ``[estimator.*] kind = "sensor"``)."""
 
     noise_std_deg: NonNegJoint3 = (0.0, 0.0, 0.0)
     resolution_deg: NonNegJoint3 = (0.0, 0.0, 0.0)
     """Quantisation step; 0 means no quantisation."""
+    torque_noise_std_Nm: NonNegJoint3 = (0.0, 0.0, 0.0)
+    """Gaussian noise of the torque sensors' readings, N m (white, once a period)."""
 
 
 class Move(Section):

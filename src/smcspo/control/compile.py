@@ -18,10 +18,12 @@ import numpy as np
 from smcspo import hydraulic_params as hp
 from smcspo.config import Scenario, load_scenario, validate_raw
 from smcspo.control.params import (
-    CTRL_PID, CTRL_SMCSPO, EST_DOB, EST_SPO, ITF_BRIDGE, ITF_LINEAR, ITF_TORQUE,
+    ARCH_POSITION_FORCE, ARCH_POSITION_POSITION, CTRL_PID, CTRL_SMCSPO, EST_DOB, EST_ESO,
+    EST_SENSOR, EST_SPO, ITF_BRIDGE, ITF_LINEAR, ITF_TORQUE,
     MASTER_PARAMS, MASTER_STATE, REF_DIRECT, REF_FILTERED, SLAVE_PARAMS, SLAVE_STATE,
     readonly,
 )
+from smcspo.control.eso import eso_matrices
 from smcspo.control.pid import pid_gains_from_bandwidth
 from smcspo.control.spo import spo_reset
 from smcspo.models.linkage import moment_arm
@@ -60,6 +62,7 @@ def master_state(P: np.ndarray, start) -> np.ndarray:
     S = np.zeros(1, MASTER_STATE)
     for j, q in enumerate(np.broadcast_to(np.asarray(start, float), (N_JOINTS,))):
         spo_reset(P[j]["spo"]["alpha3"], S["obs"][0, j], float(q), 0.0)
+        S["eso"][0, j] = (float(q), 0.0, 0.0)
     return S
 
 
@@ -71,6 +74,7 @@ def slave_state(P: np.ndarray, start) -> np.ndarray:
     for j, q in enumerate(np.broadcast_to(np.asarray(start, float), (N_JOINTS,))):
         spo_reset(P[j]["spo"]["alpha3"], S["obs"][0, j], float(q), 0.0)
         S["x_d"][0, j] = float(q)
+        S["eso"][0, j] = (float(q), 0.0, 0.0)
     return S
 
 
@@ -84,16 +88,30 @@ def _spo(rec: np.ndarray, observer, J, B) -> None:
     rec["B"] = B
 
 
+#: ``[estimator.*] kind`` -> ``EST_*``.
+ESTIMATOR_KINDS = {"spo": EST_SPO, "dob": EST_DOB, "eso": EST_ESO, "sensor": EST_SENSOR}
+
+
 def _estimator(P: np.ndarray, cfg, J, B, dt: float) -> None:
     """The station's torque estimator (``[estimator.*]``): its kind and, for the
-    disturbance observer, its bandwidth on the station's model."""
-    P["estimator"] = EST_DOB if cfg.kind == "dob" else EST_SPO
+    disturbance observer and the ESO, its bandwidth on the station's model; for the
+    torque sensor its filter."""
+    P["estimator"] = ESTIMATOR_KINDS[cfg.kind]
     if cfg.kind == "dob":
         dob = P["dob"]
         dob["g"] = cfg.bandwidth
         dob["J"] = J
         dob["B"] = B
         dob["decay"] = np.exp(-np.asarray(cfg.bandwidth) * dt)
+    elif cfg.kind == "eso":
+        eso = P["eso"]
+        for j in range(N_JOINTS):
+            eso[j]["w"] = cfg.bandwidth[j]
+            eso[j]["J"] = J[j]
+            eso[j]["phi"], eso[j]["gam"] = eso_matrices(cfg.bandwidth[j], J[j], B[j], dt)
+    elif cfg.kind == "sensor":
+        P["sensor"]["g"] = cfg.bandwidth
+        P["sensor"]["decay"] = np.exp(-np.asarray(cfg.bandwidth) * dt)
 
 
 def master_params(sc: Scenario) -> np.ndarray:
@@ -108,6 +126,13 @@ def master_params(sc: Scenario) -> np.ndarray:
     imp["k_f"] = sc.impedance.force_scale
     imp["th_ref"] = np.multiply(sc.impedance.reference_deg, DEG)
     P["u_max"] = sc.master.torque_limit_Nm
+    if sc.impedance.architecture == "position-position":
+        P["architecture"] = ARCH_POSITION_POSITION
+        lam = np.asarray(sc.impedance.coupling_bandwidth)
+        P["coupling"]["K_c"] = imp["J_d"] * lam ** 2
+        P["coupling"]["B_c"] = 2.0 * imp["J_d"] * lam
+    else:
+        P["architecture"] = ARCH_POSITION_FORCE
     _estimator(P, sc.estimator.master, sc.master.inertia, sc.master.damping, sc.dt_s)
     return readonly(P)
 

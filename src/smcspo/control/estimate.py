@@ -12,8 +12,10 @@ so that ``psihat`` holds only what the model leaves out. The two readings give t
 ``tau_e_hat`` when the modelled terms agree.
 
 Each station reports its estimate by its estimator (``[estimator.*]``): the SPO's
-``J psihat`` by default, or a disturbance observer (:mod:`smcspo.control.dob`) on the
-same model and the SPO's rate estimate.
+``J psihat`` by default, a disturbance observer (:mod:`smcspo.control.dob`) on the
+same model and the SPO's rate estimate, a linear extended state observer
+(:mod:`smcspo.control.eso`) on the measured angle, or a torque sensor through a low pass
+(:mod:`smcspo.control.torque_sensor`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,9 @@ from __future__ import annotations
 from numba import njit
 
 from smcspo.control.dob import dob_estimate, dob_update
-from smcspo.control.params import EST_DOB
+from smcspo.control.eso import eso_estimate, eso_update
+from smcspo.control.params import EST_DOB, EST_ESO, EST_SENSOR
+from smcspo.control.torque_sensor import sensor_update
 from smcspo.models.gravity import gravity_torque
 
 
@@ -39,26 +43,39 @@ def operator_torque_hat(d_hat):
 
 
 @njit(cache=True, inline="always")
-def external_torque_hat(p, est, j, psi, om):
+def external_torque_hat(p, S, j, psi, om):
     """The station's estimate of the external torque ``d`` along positive motion in
     ``J th'' + B th' = u + d`` [N m], by its estimator ``p.estimator``: the SPO's
-    ``J psihat`` (``EST_SPO``, eq. 34-37) or the disturbance observer's (``EST_DOB``,
-    :mod:`smcspo.control.dob`, on the rate estimate ``om``). ``p``: the station's joint
-    record; ``est``: its estimators' states; ``psi``: the SPO's ``psihat`` [rad/s^2].
+    ``J psihat`` (``EST_SPO``, eq. 34-37), the disturbance observer's (``EST_DOB``,
+    :mod:`smcspo.control.dob`, on the rate estimate ``om``), the ESO's ``J z3``
+    (``EST_ESO``) or the torque sensor's filtered reading (``EST_SENSOR``). ``p``: the
+    station's joint record; ``S``: its state record (``S.estimator``, ``S.eso``); ``psi``:
+    the SPO's ``psihat`` [rad/s^2].
 
     A new estimator adds its kind here, its block module, its parameter record and its
     ``[estimator.*]`` key.
     """
     if p.estimator == EST_DOB:
-        return dob_estimate(p.dob, est[j], om)
+        return dob_estimate(p.dob, S.estimator[j], om)
+    if p.estimator == EST_ESO:
+        return eso_estimate(p.eso, S.eso[j])
+    if p.estimator == EST_SENSOR:
+        return S.estimator[j]
     return p.spo.J * psi
 
 
 @njit(cache=True, inline="always")
-def update_estimator(p, est, j, th, om, u):
+def update_estimator(p, S, j, th, om, u, y, d_meas):
     """Advance the station's estimator over the period (the SPO advances itself): ``th``,
     ``om`` the SPO's estimates at the period's start [rad, rad/s], ``u`` the applied
-    command [N m], less the modelled gravity (the nominal model of eq. 8)."""
+    command [N m], less the modelled gravity (the nominal model of eq. 8), ``y`` the
+    measured angle [rad], ``d_meas`` the torque sensor's reading of ``d`` [N m]."""
     if p.estimator == EST_DOB:
         sp = p.spo
-        dob_update(p.dob, est, j, om, u - gravity_torque(sp.g_amp, sp.g_phase, th))
+        dob_update(p.dob, S.estimator, j, om, u - gravity_torque(sp.g_amp, sp.g_phase, th))
+    elif p.estimator == EST_ESO:
+        sp = p.spo
+        z = S.eso[j]
+        eso_update(p.eso, z, y, u - gravity_torque(sp.g_amp, sp.g_phase, z[0]))
+    elif p.estimator == EST_SENSOR:
+        sensor_update(p.sensor, S.estimator, j, d_meas)

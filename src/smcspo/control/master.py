@@ -26,7 +26,7 @@ from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.control.estimate import (
     external_torque_hat, operator_torque_hat, update_estimator,
 )
-from smcspo.control.impedance import impedance_control
+from smcspo.control.impedance import impedance_control, reflected_torque
 from smcspo.control.limits import saturate
 from smcspo.control.params import (
     MASTER_MESSAGE, MASTER_STATE, MASTER_TELEMETRY, SLAVE_MESSAGE,
@@ -38,7 +38,7 @@ from smcspo.paper import N_JOINTS
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
-def master_step(P, S, y_m, msg_in, t, dt, u_m, msg_out, tel):
+def master_step(P, S, y_m, d_m, msg_in, t, dt, u_m, msg_out, tel):
     """One period ``[t, t + dt)`` of the master station, in place.
 
     Parameters
@@ -48,6 +48,9 @@ def master_step(P, S, y_m, msg_in, t, dt, u_m, msg_out, tel):
         [rad, rad/s, ...], updated; ``S.seq`` counts the messages sent.
     y_m : (3,) float array
         The master device's measured angles at ``t`` [rad].
+    d_m : (3,) float array
+        Its torque sensors' readings of the operator's torque at ``t`` [N m] (read by
+        ``estimator.kind = "sensor"`` only).
     msg_in : ``SLAVE_MESSAGE`` record
         The last message from the slave (its ``tau_e_hat`` [N m] is reflected).
     t, dt : float
@@ -66,9 +69,9 @@ def master_step(P, S, y_m, msg_in, t, dt, u_m, msg_out, tel):
         th_hat = obs[0]
         om_hat = obs[1]
         psi = psi_hat(sp.alpha3, om_hat, obs[2])
-        tau_h_hat = operator_torque_hat(external_torque_hat(p, S.estimator, j, psi, om_hat))
+        tau_h_hat = operator_torque_hat(external_torque_hat(p, S, j, psi, om_hat))
         u = impedance_control(p.impedance, sp.J, sp.B, th_hat, om_hat, tau_h_hat,
-                              msg_in.tau_e_hat[j])
+                              reflected_torque(p, msg_in, j, th_hat, om_hat))
         u_applied = saturate(u, p.u_max)
         u_m[j] = u_applied
         # the estimates and their rates go to the slave (its reference, eq. 42-46): the
@@ -82,7 +85,7 @@ def master_step(P, S, y_m, msg_in, t, dt, u_m, msg_out, tel):
         tel.tau_h_hat[j] = tau_h_hat
         tel.perturbation[j] = sp.J * psi
         # the observers see the period's sample and the applied command
-        update_estimator(p, S.estimator, j, th_hat, om_hat, u_applied)
+        update_estimator(p, S, j, th_hat, om_hat, u_applied, y_m[j], d_m[j])
         spo_update(sp, obs, y_m[j], u_applied, dt)
     flush_tiny_rows(S.obs)
     S.seq += 1
@@ -91,10 +94,10 @@ def master_step(P, S, y_m, msg_in, t, dt, u_m, msg_out, tel):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def master_period(P, state, y_m, msg_in, t, dt, u_m, msg_out, tel):
+def master_period(P, state, y_m, d_m, msg_in, t, dt, u_m, msg_out, tel):
     """:func:`master_step` on one-element arrays of its records (the entry point from
     Python)."""
-    master_step(P, state[0], y_m, msg_in[0], t, dt, u_m, msg_out[0], tel[0])
+    master_step(P, state[0], y_m, d_m, msg_in[0], t, dt, u_m, msg_out[0], tel[0])
 
 
 class MasterStation(Station):
@@ -134,8 +137,10 @@ class MasterStation(Station):
 
         self.state[:] = master_state(self.params, angles)
 
-    def step(self, y_m, message_from_slave: np.ndarray, t: float):
+    def step(self, y_m, message_from_slave: np.ndarray, t: float, torques=None):
         """One period at time ``t`` [s] on the measured angles ``y_m`` [rad] and the last
         ``SLAVE_MESSAGE`` (a record array of shape (1,), as :meth:`SlaveStation.step`
-        returns it). Returns ``(u_m, message_to_slave)``."""
-        return self._step(y_m, message_from_slave, t)
+        returns it); ``torques``: the torque sensors' readings of the operator's torque
+        [N m] (``estimator.kind = "sensor"``; kept from the last step when omitted).
+        Returns ``(u_m, message_to_slave)``."""
+        return self._step(y_m, message_from_slave, t, torques)

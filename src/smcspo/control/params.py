@@ -68,10 +68,30 @@ INTERFACE_PARAMS = np.dtype([
 #: ``SLAVE_PARAMS.estimator``; :func:`smcspo.control.estimate.external_torque_hat`).
 EST_SPO = 0.0  # J psihat of the station's SPO (eq. 34-37)
 EST_DOB = 1.0  # a disturbance observer on the SPO's rate (smcspo.control.dob)
+EST_ESO = 2.0  # a linear extended state observer on the measured angle (smcspo.control.eso)
+EST_SENSOR = 3.0  # a torque sensor through a low pass (smcspo.control.torque_sensor)
 
 #: Disturbance observer (:mod:`smcspo.control.dob`): bandwidth ``g`` [1/s], the joint
 #: model ``J`` [kg m^2], ``B`` [N m s/rad], and ``decay = exp(-g dt)`` [-].
 DOB_PARAMS = np.dtype([("g", "f8"), ("J", "f8"), ("B", "f8"), ("decay", "f8")])
+
+#: Extended state observer (:mod:`smcspo.control.eso`): bandwidth ``w`` [1/s], the joint
+#: inertia ``J`` [kg m^2] (``d_hat = J z3``) and the exact step ``z <- phi z + gam [y,
+#: u]`` over the period.
+ESO_PARAMS = np.dtype([("w", "f8"), ("J", "f8"), ("phi", "f8", (3, 3)), ("gam", "f8", (3, 2))])
+
+#: Torque sensor's filter (:mod:`smcspo.control.torque_sensor`): bandwidth ``g`` [1/s] and
+#: ``decay = exp(-g dt)`` [-].
+SENSOR_PARAMS = np.dtype([("g", "f8"), ("decay", "f8")])
+
+#: Bilateral architectures: what the master's impedance (eq. 40) reflects
+#: (``MASTER_PARAMS.architecture``; :func:`smcspo.control.impedance.reflected_torque`).
+ARCH_POSITION_FORCE = 0.0  # k_f tau_e_hat, the slave's reaction estimate (the paper's)
+ARCH_POSITION_POSITION = 1.0  # a spring-damper coupling to the slave's returned position
+
+#: Position-position coupling (:func:`smcspo.control.impedance.reflected_torque`):
+#: stiffness ``K_c`` [N m/rad] and damping ``B_c`` [N m s/rad] on ``xhat_m - xhat_s``.
+COUPLING_PARAMS = np.dtype([("K_c", "f8"), ("B_c", "f8")])
 
 #: Slave controller kinds (``SLAVE_PARAMS.controller``).
 CTRL_SMCSPO = 0.0
@@ -83,10 +103,12 @@ REF_FILTERED = 0.0  # x_d a state following xhat1_m at the bandwidth c (lags it)
 REF_DIRECT = 1.0  # x_d = xhat1_m with its exact rate, x_d'' = xhat2_m'
 
 #: One joint of the master station: its SPO, the impedance, the motor's torque limit
-#: ``u_max`` [N m], the estimator of the operator's torque (``EST_*``) and its records.
+#: ``u_max`` [N m], the estimator of the operator's torque (``EST_*``) and its records,
+#: the architecture (``ARCH_*``) and the position-position coupling.
 MASTER_PARAMS = np.dtype([
     ("spo", SPO_PARAMS), ("impedance", IMPEDANCE_PARAMS), ("u_max", "f8"),
-    ("estimator", "f8"), ("dob", DOB_PARAMS),
+    ("estimator", "f8"), ("dob", DOB_PARAMS), ("eso", ESO_PARAMS), ("sensor", SENSOR_PARAMS),
+    ("architecture", "f8"), ("coupling", COUPLING_PARAMS),
 ])
 
 #: One joint of the slave station: its SPO, the controller (``CTRL_SMCSPO`` or
@@ -96,23 +118,26 @@ MASTER_PARAMS = np.dtype([
 SLAVE_PARAMS = np.dtype([
     ("spo", SPO_PARAMS), ("controller", "f8"), ("smc", SMC_PARAMS), ("pid", PID_PARAMS),
     ("u_max", "f8"), ("interface", INTERFACE_PARAMS), ("estimator", "f8"),
-    ("dob", DOB_PARAMS), ("reference", "f8"),
+    ("dob", DOB_PARAMS), ("eso", ESO_PARAMS), ("sensor", SENSOR_PARAMS), ("reference", "f8"),
 ])
 
 #: The master station's state: its SPO per joint ``[xhat1, xhat2, xhat3]``, its torque
-#: estimator's state per joint (the DOB's ``z``) and the sequence number of the last
-#: message it sent.
+#: estimator's state per joint (the DOB's ``z``, the torque sensor's filter), the ESO's
+#: ``[z1, z2, z3]`` per joint and the sequence number of the last message it sent.
 MASTER_STATE = np.dtype([
-    ("obs", "f8", (N_JOINTS, 3)), ("estimator", "f8", (N_JOINTS,)), ("seq", "i8"),
+    ("obs", "f8", (N_JOINTS, 3)), ("estimator", "f8", (N_JOINTS,)),
+    ("eso", "f8", (N_JOINTS, 3)), ("seq", "i8"),
 ])
 
 #: The slave station's state: its SPO per joint, the desired angle ``x_d`` [rad]
 #: (:mod:`smcspo.control.reference`), the PID's ``[integral, filtered error]``, the last
 #: actuator command (the bridge inversion starts its iteration there), its torque
-#: estimator's state per joint and the sequence number of the last message it sent.
+#: estimator's state per joint, the ESO's per joint and the sequence number of the last
+#: message it sent.
 SLAVE_STATE = np.dtype([
     ("obs", "f8", (N_JOINTS, 3)), ("x_d", "f8", (N_JOINTS,)), ("pid", "f8", (N_JOINTS, 2)),
-    ("command", "f8", (N_JOINTS,)), ("estimator", "f8", (N_JOINTS,)), ("seq", "i8"),
+    ("command", "f8", (N_JOINTS,)), ("estimator", "f8", (N_JOINTS,)),
+    ("eso", "f8", (N_JOINTS, 3)), ("seq", "i8"),
 ])
 
 #: Master -> slave, once a period: the master SPO's position and rate estimates

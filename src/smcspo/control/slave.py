@@ -40,7 +40,7 @@ from smcspo.paper import N_JOINTS
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
-def slave_step(P, S, y_s, msg_in, t, dt, cmd, msg_out, tel):
+def slave_step(P, S, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
     """One period ``[t, t + dt)`` of the slave station, in place.
 
     Parameters
@@ -50,6 +50,9 @@ def slave_step(P, S, y_s, msg_in, t, dt, cmd, msg_out, tel):
         actuator commands, the message count.
     y_s : (3,) float array
         The slave device's measured angles at ``t`` [rad].
+    d_s : (3,) float array
+        Its torque sensors' readings of ``-tau_e`` at ``t`` [N m] (read by
+        ``estimator.kind = "sensor"`` only).
     msg_in : ``MASTER_MESSAGE`` record
         The master's message the slave follows.
     t, dt : float
@@ -84,7 +87,7 @@ def slave_step(P, S, y_s, msg_in, t, dt, cmd, msg_out, tel):
         a = actuator_command(p.interface, u_applied, y, obs[1], S.command[j])
         cmd.actuator[j] = a
         S.command[j] = a
-        update_estimator(p, S.estimator, j, obs[0], obs[1], u_applied)
+        update_estimator(p, S, j, obs[0], obs[1], u_applied, y, d_s[j])
         spo_update(sp, obs, y, u_applied, dt)
     flush_tiny_rows(S.obs)
     flush_tiny(S.x_d)
@@ -103,7 +106,7 @@ def slave_message(P, S, cmd, t, msg_out):
         obs = S.obs[j]
         psi = psi_hat(p.spo.alpha3, obs[1], obs[2])
         msg_out.tau_e_hat[j] = reaction_torque_hat(
-            external_torque_hat(p, S.estimator, j, psi, obs[1]))
+            external_torque_hat(p, S, j, psi, obs[1]))
         msg_out.xhat1_s[j] = obs[0]
         msg_out.xhat2_s[j] = obs[1]
         for i in range(3):
@@ -118,10 +121,10 @@ def slave_message(P, S, cmd, t, msg_out):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def slave_period(P, state, y_s, msg_in, t, dt, cmd, msg_out, tel):
+def slave_period(P, state, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
     """:func:`slave_step` on one-element arrays of its records (the entry point from
     Python)."""
-    slave_step(P, state[0], y_s, msg_in[0], t, dt, cmd[0], msg_out[0], tel[0])
+    slave_step(P, state[0], y_s, d_s, msg_in[0], t, dt, cmd[0], msg_out[0], tel[0])
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -171,8 +174,10 @@ class SlaveStation(Station):
         self.commands[:] = 0
         first_message(self.params, self.state, self.commands, 0.0, self.message)
 
-    def step(self, y_s, message_from_master: np.ndarray, t: float):
+    def step(self, y_s, message_from_master: np.ndarray, t: float, torques=None):
         """One period at time ``t`` [s] on the measured angles ``y_s`` [rad] and the
         master's ``MASTER_MESSAGE`` (a record array of shape (1,), as
-        :meth:`MasterStation.step` returns it). Returns ``(commands, message_to_master)``."""
-        return self._step(y_s, message_from_master, t)
+        :meth:`MasterStation.step` returns it); ``torques``: the torque sensors' readings
+        of ``-tau_e`` [N m] (``estimator.kind = "sensor"``; kept from the last step when
+        omitted). Returns ``(commands, message_to_master)``."""
+        return self._step(y_s, message_from_master, t, torques)

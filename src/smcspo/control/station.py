@@ -14,8 +14,9 @@ from smcspo.paper import N_JOINTS
 class Station:
     """A station's kernel behind a Python object, one control period per step.
 
-    Subclasses name their kernel (``_period``, taking ``(params, state, y, message_in,
-    t, dt, output, message_out, telemetry)`` on one-element record arrays), how they
+    Subclasses name their kernel (``_period``, taking ``(params, state, y, d, message_in,
+    t, dt, output, message_out, telemetry)`` on one-element record arrays, ``d`` the
+    torque sensors' readings), how they
     compile and reset (``_compile``, :meth:`reset`), and the dtypes of their buffers.
     Every buffer is the station's own and is rewritten by the next step; the compiled
     kernel is called directly (:func:`smcspo._kernel_cache.entry_point`), since the
@@ -32,9 +33,11 @@ class Station:
         self.scenario = as_scenario(scenario, overrides)
         self.dt = self.scenario.dt_s
         self._y = np.zeros(N_JOINTS)
+        self._d = np.zeros(N_JOINTS)
         self._compile(self.scenario)
         self._kernel = entry_point(self._period, (
-            self.params, self.state, self._y, np.zeros(1, self._inputs[1]), 0.0, self.dt,
+            self.params, self.state, self._y, self._d, np.zeros(1, self._inputs[1]), 0.0,
+            self.dt,
             self._output, self.message, self.telemetry))
         self.reset(start_angles(self.scenario))
 
@@ -44,7 +47,7 @@ class Station:
     def reset(self, angles) -> None:
         raise NotImplementedError
 
-    def _step(self, y, message: np.ndarray, t: float):
+    def _step(self, y, message: np.ndarray, t: float, torques=None):
         name, dtype, msg_name, sender = self._inputs
         y = np.asarray(y, dtype=np.float64)
         if y.shape != (N_JOINTS,):
@@ -54,6 +57,12 @@ class Station:
             raise TypeError(f"{msg_name}: expected a {sender} record array of shape (1,), "
                             f"as the other station's step returns it")
         self._y[:] = y
-        self._kernel(self.params, self.state, self._y, message, float(t), self.dt,
+        if torques is not None:
+            d = np.asarray(torques, dtype=np.float64)
+            if d.shape != (N_JOINTS,):
+                raise ValueError(f"torques: expected {N_JOINTS} torques [N m], got shape "
+                                 f"{d.shape}")
+            self._d[:] = d
+        self._kernel(self.params, self.state, self._y, self._d, message, float(t), self.dt,
                      self._output, self.message, self.telemetry)
         return self._output, self.message

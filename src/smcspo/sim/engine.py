@@ -139,12 +139,14 @@ _F8 = 8
 def run_bytes(sc) -> dict[str, int]:
     """What :func:`simulate` allocates for a scenario's arrays, by part [bytes], before
     anything is allocated: the log (``N_LOG`` or ``N_LOG_HYDRAULIC`` signals x 3 joints
-    per period) and the sensors' noise draws (6 per period when the sensors are noisy).
+    per period) and the sensors' noise draws (6 or 12 per period when the sensors are
+    noisy, :func:`smcspo.world.compile.noise_columns`).
     ``Result.to_pandas()``/``columns()`` need about as much again as the log."""
     n = int(round(sc.duration_s * sc.control_rate_hz))
     rows = N_LOG_HYDRAULIC if sc.slave.model == "hydraulic" else N_LOG
-    noisy = any(v > 0.0 for v in sc.sensors.noise_std_deg)
-    return {"log": n * rows * N_JOINTS * _F8, "noise": n * 2 * N_JOINTS * _F8 if noisy else 0}
+    from smcspo.world.compile import noise_columns
+
+    return {"log": n * rows * N_JOINTS * _F8, "noise": n * noise_columns(sc) * _F8}
 
 
 def available_memory() -> int | None:

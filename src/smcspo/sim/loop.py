@@ -1,6 +1,7 @@
 """One control period of the bilateral loop: the paper's Fig. 5, in data-flow order.
 
-    sensors         the world's angles, measured (noise, quantisation)
+    sensors         the world's angles, measured (noise, quantisation); the external
+                    torques, as joint torque sensors report them
     master station  master SPO, impedance control (eq. 40-41) -> u_m, message
     channel         master -> slave
     slave station   reference, SMCSPO (eq. 26, 47) or PID, actuator interface,
@@ -37,7 +38,7 @@ from smcspo.world.identified import integrate_world
 from smcspo.world.inputs import world_inputs
 from smcspo.world.operator import hand_torque
 from smcspo.world.params import N_JOINTS, N_X, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z
-from smcspo.world.sensors import sense_angles
+from smcspo.world.sensors import sense_angles, sense_torques
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
@@ -73,10 +74,11 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         it takes them; ``tol``: the hydraulic slave's adaptive-step tolerance, 0 for
         ``nsub`` RK4 steps.
     draws : (6,) float array
-        Standard normal draws for the sensor noise ``[master x3, slave x3]``.
+        Standard normal draws for the sensor noise ``[master x3, slave x3]``, then the
+        torque sensors' when they are noisy (:func:`smcspo.world.compile.noise_columns`).
     measured : bool
-        The stations take ``io.y_m``, ``io.y_s`` as given (measurements from outside)
-        instead of the simulated sensors'.
+        The stations take ``io.y_m``, ``io.y_s`` and ``io.d_m``, ``io.d_s`` as given
+        (measurements from outside) instead of the simulated sensors'.
     stage, work : scratch of shapes (3, 3, 2 nsub + 1), (N_WORK, len(x))
         (:func:`period_scratch`); nothing in them outlives the period.
     io : ``PERIOD_SIGNALS`` record
@@ -95,14 +97,17 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     # sensors
     if not measured:
         sense_angles(Pw, x, draws, io.y_m, io.y_s)
+        sense_torques(Pw, obstacles, stage, x, draws, io.d_m, io.d_s)
     # master station, on its measurement and the slave's last message
-    master_step(Pm, sm, io.y_m, ch.master_received, t, dt, io.u_m, ch.master_sent, io.master)
+    master_step(Pm, sm, io.y_m, io.d_m, ch.master_received, t, dt, io.u_m, ch.master_sent,
+                io.master)
     # channel master -> slave
     deliver_to_slave(ch)
     # log at t: the world's true signals and what the stations saw and did
     log_period(Pw, obstacles, stage, x, ch, io, log_row)
     # slave station
-    slave_step(Ps, ss, io.y_s, ch.slave_received, t, dt, io.commands, ch.slave_sent, io.slave)
+    slave_step(Ps, ss, io.y_s, io.d_s, ch.slave_received, t, dt, io.commands, ch.slave_sent,
+               io.slave)
     log_slave(io, log_row)
     # channel slave -> master
     deliver_to_master(ch)

@@ -19,10 +19,12 @@ SLAVE_IDENTIFIED = 0
 SLAVE_HYDRAULIC = 1
 
 #: The signals of one period, from stage to stage: the sensors' angles ``y_m``, ``y_s``
-#: [rad], the master's motor command ``u_m`` [N m], the slave's commands, and what the
-#: stations report (:mod:`smcspo.control.params`).
+#: [rad] and torques ``d_m``, ``d_s`` [N m] (the external torque along positive motion,
+#: :func:`smcspo.world.sensors.sense_torques`), the master's motor command ``u_m`` [N m],
+#: the slave's commands, and what the stations report (:mod:`smcspo.control.params`).
 PERIOD_SIGNALS = np.dtype([
-    ("y_m", "f8", (N_JOINTS,)), ("y_s", "f8", (N_JOINTS,)), ("u_m", "f8", (N_JOINTS,)),
+    ("y_m", "f8", (N_JOINTS,)), ("y_s", "f8", (N_JOINTS,)),
+    ("d_m", "f8", (N_JOINTS,)), ("d_s", "f8", (N_JOINTS,)), ("u_m", "f8", (N_JOINTS,)),
     ("commands", SLAVE_COMMANDS), ("master", MASTER_TELEMETRY), ("slave", SLAVE_TELEMETRY),
 ])
 

@@ -41,6 +41,7 @@ from smcspo.sim.engine import (
 )
 from smcspo.sim.loop import period_scratch, run_periods
 from smcspo.sim.params import SLAVE_HYDRAULIC
+from smcspo.world.compile import noise_columns
 from smcspo.world.params import I_ACCEPTED, I_REJECTED
 from smcspo.world.sensors import standard_normal_draws
 
@@ -136,11 +137,12 @@ def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
     chunk = min(chunk_periods, n)
     noisy = run_bytes(sc)["noise"] > 0
     stride = max(1, math.ceil(n / figure_rows))
-    buffers = chunk * (rows * N_JOINTS + (2 * N_JOINTS if noisy else 0)) * 8
+    cols = noise_columns(sc)
+    buffers = chunk * (rows * N_JOINTS + cols) * 8
     check_memory(sc, buffers + math.ceil(n / stride) * rows * N_JOINTS * 8,
                  what="a chunk and the figures' copy")
     log = np.empty((chunk, rows, N_JOINTS))
-    noise = np.empty((chunk, 2 * N_JOINTS)) if noisy else compiled.world.noise
+    noise = np.empty((chunk, cols)) if noisy else compiled.world.noise
     rng = np.random.default_rng(sc.seed)
     preview = np.empty((math.ceil(n / stride), rows, N_JOINTS))
     metrics = Metrics(sc, hydraulic=compiled.slave_model == SLAVE_HYDRAULIC)

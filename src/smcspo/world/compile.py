@@ -69,6 +69,7 @@ def world_params(sc) -> np.ndarray:
     P["B_h"] = sc.operator.damping
     P["noise_std"] = np.multiply(sc.sensors.noise_std_deg, DEG)
     P["resolution"] = np.multiply(sc.sensors.resolution_deg, DEG)
+    P["torque_noise_std"] = sc.sensors.torque_noise_std_Nm
     P["th_lo"] = np.multiply(sc.slave.min_deg, DEG) - ANGLE_MARGIN
     P["th_hi"] = np.multiply(sc.slave.max_deg, DEG) + ANGLE_MARGIN
     P["om_max"] = OMEGA_MAX
@@ -165,6 +166,15 @@ def hydraulic_records(sc) -> tuple[np.ndarray, np.ndarray]:
     return (cyl.view(np.ndarray).view(hp.CYL_PARAMS), sup.view(np.ndarray).view(hp.SUP_PARAMS))
 
 
+def noise_columns(sc) -> int:
+    """Standard normal draws per period: 0 for noise-free sensors, 6 for noisy angle
+    sensors ``[master x3, slave x3]``, 12 when the torque sensors are noisy too
+    (:func:`smcspo.world.sensors.sense_torques` reads columns 6-11)."""
+    if any(v > 0.0 for v in sc.sensors.torque_noise_std_Nm):
+        return 4 * N_JOINTS
+    return 2 * N_JOINTS if any(v > 0.0 for v in sc.sensors.noise_std_deg) else 0
+
+
 def compile_world(sc, start: np.ndarray) -> World:
     """The world of a scenario, at rest at the angles ``start`` [rad] (both devices).
 
@@ -185,8 +195,9 @@ def compile_world(sc, start: np.ndarray) -> World:
         cyl, sup = hydraulic_records(sc)
         hydraulic_slave_rest_state(cyl, sup, x0[X_TH_S:X_TH_S + N_JOINTS], x0[X_Z:])
     n_steps = int(round(sc.duration_s * sc.control_rate_hz))
-    if np.any(P["noise_std"] > 0.0):
-        noise = np.empty((n_steps, 2 * N_JOINTS))
+    cols = noise_columns(sc)
+    if cols:
+        noise = np.empty((n_steps, cols))
         standard_normal_draws(np.random.default_rng(sc.seed), noise)
     else:
         noise = np.zeros((1, 2 * N_JOINTS))

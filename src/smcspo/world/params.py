@@ -22,6 +22,8 @@ WORLD_JOINT = np.dtype([
     ("K_h", "f8"), ("B_h", "f8"),
     # the angle sensors of both devices: noise std [rad], resolution [rad]
     ("noise_std", "f8"), ("resolution", "f8"),
+    # the joint torque sensors of both devices: noise std [N m]
+    ("torque_noise_std", "f8"),
     # physical bounds for divergence detection: angle [rad], rate [rad/s]
     ("th_lo", "f8"), ("th_hi", "f8"), ("om_max", "f8"),
     # the master's end stops: range [rad], stiffness [N m/rad], damping [N m s/rad]

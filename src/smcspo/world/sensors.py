@@ -1,11 +1,14 @@
-"""Sensors: position measurement with noise and quantisation."""
+"""Sensors: position measurement with noise and quantisation; joint torque sensors with
+noise (read by the stations' ``"sensor"`` estimator, :mod:`smcspo.control.torque_sensor`)."""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from smcspo.world.params import N_JOINTS, X_TH_M, X_TH_S
+from smcspo.world.environment import contact_torque
+from smcspo.world.operator import hand_torque
+from smcspo.world.params import N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S
 
 
 @njit(cache=True, inline="always")
@@ -27,6 +30,24 @@ def sense_angles(P, x, draws, y_m, y_s):
         p = P[j]
         y_m[j] = measure(x[X_TH_M + j], p.noise_std, p.resolution, draws[j])
         y_s[j] = measure(x[X_TH_S + j], p.noise_std, p.resolution, draws[N_JOINTS + j])
+
+
+@njit(cache=True, inline="always")
+def sense_torques(P, obstacles, stage, x, draws, d_m, d_s):
+    """The external torque on each device along its positive motion, as its joint torque
+    sensor reports it at the period's start [N m]: ``d_m = tau_h`` on the master (eq.
+    38), ``d_s = -tau_e`` on the slave (eq. 39; the obstacles', end stops' and injected
+    torques), plus ``torque_noise_std`` times the draws ``[6 + j]``, ``[9 + j]`` when the
+    torque sensors are noisy (``draws`` then has 12 entries). ``stage``: the period's
+    operator and injected inputs (:func:`smcspo.world.inputs.world_inputs`)."""
+    for j in range(N_JOINTS):
+        p = P[j]
+        d_m[j] = hand_torque(p.K_h, p.B_h, stage[0, j, 0], stage[1, j, 0], x[X_TH_M + j],
+                             x[X_OM_M + j])
+        d_s[j] = -(contact_torque(obstacles, j, x[X_TH_S + j], x[X_OM_S + j]) + stage[2, j, 0])
+        if p.torque_noise_std > 0.0:
+            d_m[j] += p.torque_noise_std * draws[2 * N_JOINTS + j]
+            d_s[j] += p.torque_noise_std * draws[3 * N_JOINTS + j]
 
 
 @njit(cache=True)

@@ -50,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     from smcspo import __version__, gains, identify
     from smcspo.analysis import stability
     from smcspo.config import cli as config_cli
-    from smcspo.experiments import reproduce
+    from smcspo.experiments import compare, reproduce
     from smcspo.sim import cli as sim_cli
     from smcspo.sweep import cli as sweep_cli
 
@@ -70,6 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     gains.add_cli(sub)
     identify.add_cli(sub)
     reproduce.add_cli(sub)
+    compare.add_cli(sub)
     sweep_cli.add_cli(sub)
     stability.add_cli(sub)
     for name, lines in _EXAMPLES.items():

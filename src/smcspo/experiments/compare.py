@@ -441,7 +441,10 @@ def report_markdown(table, methods: Sequence[Method], slave: str, wall: float,
         "transparency.png": "Transmitted impedance `|Z_t|` against the object's, scaled "
                             "(`k_f |Z_e|`), in Lawrence's sense, from the blocks' linear "
                             "parts with ideal position tracking (not from the simulator's "
-                            "linearised loop).",
+                            "linearised loop). Methods with the same observer coincide "
+                            "there (smcspo and pid; the slave controller does not enter), "
+                            "and so do the DOB and the sensor (one pole at the same "
+                            "place).",
         "robustness.png": f"Mismatch robustness: the slave inertia's true/model ratio on "
                           f"{SCENARIO[ROBUST_RUN]}.",
     }

@@ -73,7 +73,7 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         Start of the period and its length [s]; ``nsub``: the world's RK4 substeps where
         it takes them; ``tol``: the hydraulic slave's adaptive-step tolerance, 0 for
         ``nsub`` RK4 steps.
-    draws : (6,) float array
+    draws : (6,) or (12,) float array
         Standard normal draws for the sensor noise ``[master x3, slave x3]``, then the
         torque sensors' when they are noisy (:func:`smcspo.world.compile.noise_columns`).
     measured : bool

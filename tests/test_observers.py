@@ -316,3 +316,48 @@ def test_position_position_slave_follows_the_master_in_free_motion(scenario_text
 def test_alternative_fields_are_validated(scenario_text, section, message):
     with pytest.raises(ScenarioError, match=message):
         scenario_text('name = "x"\nduration_s = 1\n' + section)
+
+
+def spo_on_a_plant(d_fn, lam=15.0, J=2.0, B=3.0, dt=1e-3, **kw):
+    """The SPO (eq. 9-12) designed at ``lambda_d`` (eq. 31-32) on the plant's model,
+    reporting ``J psihat``."""
+    from smcspo.control.params import SPO_PARAMS
+    from smcspo.control.spo import psi_hat, spo_update
+
+    eps0 = math.radians(1.0)
+    sp = np.zeros(1, SPO_PARAMS)[0]
+    sp["k1"], sp["k2"] = 3 * lam * eps0, 3 * lam ** 2 * eps0
+    sp["alpha3"], sp["eps0"], sp["J"], sp["B"] = math.sqrt(lam / 3), eps0, J, B
+    xh = np.zeros(3)
+
+    def est(y, om, u, d):
+        d_hat = J * psi_hat(sp["alpha3"], xh[1], xh[2])
+        spo_update(sp, xh, y, u, dt)
+        return d_hat
+
+    return on_a_plant(d_fn, est, J=J, B=B, dt=dt, **kw)
+
+
+def spo_tf(lam, beta, s):
+    """The SPO's ``psihat/psi`` inside its boundary layer (:mod:`smcspo.control.spo`)."""
+    a, b, a3sq = 3 * lam, 3 * lam ** 2, lam / 3
+    return a3sq * b / (s * (s + beta) * (s + a) + b * s + a3sq * b)
+
+
+def test_spo_recovers_a_step_and_a_sine_as_its_linear_part_predicts():
+    """Small torques keep the SPO inside its boundary layer, where it is linear (eq.
+    18 with the model's damping): the same checks as the alternatives'."""
+    lam, J, B = 15.0, 2.0, 3.0
+    t, d, d_hat = spo_on_a_plant(lambda t: 5.0 if t >= 0.5 else 0.0, lam=lam, J=J, B=B)
+    on = t > 0.5
+    tf = signal.lti([lam ** 3], np.polymul([1.0, 0.0], np.polymul([1.0, B / J], [1.0, 3 * lam]))
+                    + np.array([0, 0, 3 * lam ** 2, lam ** 3]))
+    _, expected = signal.step(tf, T=t[on] - 0.5)
+    assert np.max(np.abs(d_hat[on] - 5.0 * expected)) < 0.02 * 5.0
+    w = 2.0 * math.pi * 2.0
+    t, d, d_hat = spo_on_a_plant(lambda t: 4.0 * math.sin(w * t), lam=lam, J=J, B=B, T=4.0)
+    late = t > 2.0
+    amp, ph = sine_fit(t[late], d_hat[late], w)
+    H = spo_tf(lam, B / J, 1j * w)
+    assert amp / 4.0 == pytest.approx(abs(H), rel=0.01)
+    assert ph == pytest.approx(np.angle(H) - w * 1e-3, abs=0.02)

@@ -153,14 +153,16 @@ def run_bytes(sc) -> dict[str, int]:
     """What :func:`simulate` allocates for a scenario's arrays, by part [bytes], before
     anything is allocated: the log (``N_LOG`` or ``N_LOG_HYDRAULIC`` signals, and
     ``N_LOG_CHANNEL`` with a ``[channel]``, x 3 joints per period), the sensors' noise
-    draws (6 per period when the sensors are noisy) and the channel's delays and losses
+    draws (6 or 12 per period when the sensors are noisy,
+    :func:`smcspo.world.compile.noise_columns`) and the channel's delays and losses
     (:func:`smcspo.sim.channel.link_bytes`).
     ``Result.to_pandas()``/``columns()`` need about as much again as the log."""
+    from smcspo.world.compile import noise_columns
+
     n = int(round(sc.duration_s * sc.control_rate_hz))
     rows = ((N_LOG_HYDRAULIC if sc.slave.model == "hydraulic" else N_LOG)
             + (N_LOG_CHANNEL if sc.channel is not None else 0))
-    noisy = any(v > 0.0 for v in sc.sensors.noise_std_deg)
-    return {"log": n * rows * N_JOINTS * _F8, "noise": n * 2 * N_JOINTS * _F8 if noisy else 0,
+    return {"log": n * rows * N_JOINTS * _F8, "noise": n * noise_columns(sc) * _F8,
             "channel": link_bytes(sc)}
 
 

@@ -69,6 +69,7 @@ def world_params(sc) -> np.ndarray:
     P["B_h"] = sc.operator.damping
     P["noise_std"] = np.multiply(sc.sensors.noise_std_deg, DEG)
     P["resolution"] = np.multiply(sc.sensors.resolution_deg, DEG)
+    P["torque_noise_std"] = sc.sensors.torque_noise_std_Nm
     P["th_lo"] = np.multiply(sc.slave.min_deg, DEG) - ANGLE_MARGIN
     P["th_hi"] = np.multiply(sc.slave.max_deg, DEG) + ANGLE_MARGIN
     P["om_max"] = OMEGA_MAX
@@ -168,27 +169,36 @@ def hydraulic_records(sc) -> tuple[np.ndarray, np.ndarray]:
 #: Largest draw table :func:`sensor_draws` keeps for the next run [bytes] (a 30 s run at
 #: 1 kHz: 1.4 MB).
 DRAWS_KEPT_BYTES = 16 << 20
-_draws_kept: dict[tuple[int, int], np.ndarray] = {}
+_draws_kept: dict[tuple[int, int, int], np.ndarray] = {}
 
 
-def sensor_draws(seed: int, n_steps: int) -> np.ndarray:
-    """``(n_steps, 6)`` standard normal draws of the sensors ``[master x3, slave x3]``
+def sensor_draws(seed: int, n_steps: int, cols: int = 2 * N_JOINTS) -> np.ndarray:
+    """``(n_steps, cols)`` standard normal draws of the sensors (:func:`noise_columns`)
     from ``numpy.random.default_rng(seed)``.
 
-    The draws depend on the seed and the length only, so the runs of a sweep (which
+    The draws depend on the seed, the length and the columns only, so the runs of a sweep (which
     vary other fields) share one table: the last one of at most
     :data:`DRAWS_KEPT_BYTES` is kept and given again, not drawn again (0.65 ms a 30 s
     run). The kernels only read it; it is left writeable (a read-only array is another
     Numba type, another compile of every kernel)."""
-    key = (seed, n_steps)
+    key = (seed, n_steps, cols)
     noise = _draws_kept.get(key)
     if noise is None:
-        noise = np.empty((n_steps, 2 * N_JOINTS))
+        noise = np.empty((n_steps, cols))
         standard_normal_draws(np.random.default_rng(seed), noise)
         _draws_kept.clear()
         if noise.nbytes <= DRAWS_KEPT_BYTES:
             _draws_kept[key] = noise
     return noise
+
+
+def noise_columns(sc) -> int:
+    """Standard normal draws per period: 0 for noise-free sensors, 6 for noisy angle
+    sensors ``[master x3, slave x3]``, 12 when the torque sensors are noisy too
+    (:func:`smcspo.world.sensors.sense_torques` reads columns 6-11)."""
+    if any(v > 0.0 for v in sc.sensors.torque_noise_std_Nm):
+        return 4 * N_JOINTS
+    return 2 * N_JOINTS if any(v > 0.0 for v in sc.sensors.noise_std_deg) else 0
 
 
 def compile_world(sc, start: np.ndarray) -> World:
@@ -211,8 +221,9 @@ def compile_world(sc, start: np.ndarray) -> World:
         cyl, sup = hydraulic_records(sc)
         hydraulic_slave_rest_state(cyl, sup, x0[X_TH_S:X_TH_S + N_JOINTS], x0[X_Z:])
     n_steps = int(round(sc.duration_s * sc.control_rate_hz))
-    if np.any(P["noise_std"] > 0.0):
-        noise = sensor_draws(int(sc.seed), n_steps)
+    cols = noise_columns(sc)
+    if cols:
+        noise = sensor_draws(int(sc.seed), n_steps, cols)
     else:
         noise = np.zeros((1, 2 * N_JOINTS))
     return World(P, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles, disturbances,

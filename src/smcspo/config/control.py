@@ -38,6 +38,7 @@ class ImpedanceConfig(Section):
     force_scale: NonNegJoint3
     """k_f, reflected force scale (1 in the paper)."""
     reference_deg: Joint3 = (0.0, 0.0, 0.0)
+    """The angle K_d pulls the master towards, deg."""
 
 
 class ObserverGains(NamedTuple):
@@ -84,6 +85,7 @@ class ObserverConfig(Section):
     k2: Optional[PosJoint3] = None
     """deg/s^2."""
     alpha3: Optional[PosJoint3] = None
+    """1/s (square root of a bandwidth; eq. 8, 31)."""
     eps0_deg: PosJoint3
     """SPO boundary layer, deg (> 0)."""
 
@@ -159,11 +161,17 @@ class PidConfig(Section):
     """
 
     bandwidth: Optional[PosJoint3] = None
+    """Dominant closed-loop pole ``l``, 1/s (or give kp, ki, kd)."""
     kp: Optional[NonNegJoint3] = None
+    """Proportional gain, N m/rad."""
     ki: Optional[NonNegJoint3] = None
+    """Integral gain, N m/(rad s)."""
     kd: Optional[NonNegJoint3] = None
+    """Derivative gain, N m s/rad."""
     derivative_filter_s: PosJoint3 = (0.005, 0.005, 0.005)
+    """Time constant of the derivative's first-order filter, s."""
     integral_limit_Nm: PosJoint3 = (2.0e4, 2.0e4, 2.0e4)
+    """Clamp of the integral term, N m."""
 
     @model_validator(mode="after")
     def _one_form(self) -> "PidConfig":
@@ -188,6 +196,7 @@ class ControllerConfig(Section):
     on the desired trajectory ``reference`` (both kinds follow it)."""
 
     kind: Literal["smcspo", "pid"] = "smcspo"
+    """``"smcspo"`` (eq. 26, 47) or ``"pid"`` (with ``[controller.pid]``)."""
     pid: Optional[PidConfig] = None
     reference: Reference = "direct"
     """The desired trajectory (:data:`Reference`). ``"direct"`` by default: on Table 4
@@ -220,6 +229,7 @@ class EstimatorConfig(Section):
     """
 
     kind: Literal["spo", "dob"] = "spo"
+    """``"spo"`` (``J psihat``, eq. 34-37) or ``"dob"`` (a disturbance observer)."""
     bandwidth: Optional[PosJoint3] = None
     """The disturbance observer's bandwidth ``g`` [1/s] (``kind = "dob"``)."""
 

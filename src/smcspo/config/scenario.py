@@ -51,11 +51,19 @@ class Scenario(Section):
     internal_keys: ClassVar[frozenset[str]] = frozenset({"source_file", "raw"})
 
     name: Annotated[Str, Field(min_length=1)]
+    """The run's name: its output folder is ``runs/<name>`` unless ``--out`` gives
+    one."""
     description: Str = ""
+    """One line saying what the run shows (``smcspo scenarios`` lists it)."""
     preset: Str = "paper"
+    """The preset the file starts from; ``"paper"`` (Tables 2 and 3) is the only one."""
     duration_s: Annotated[Num, Field(gt=0, le=1e5)]
+    """Length of the run, s."""
     control_rate_hz: Annotated[Num, Field(gt=0, le=1e6)] = 1000.0
+    """Control rate of both stations, Hz (1 kHz in the paper)."""
     plant_substeps: Annotated[Int, Field(ge=1, le=1000)] = 10
+    """RK4 substeps per control period where the world takes them: the identified slave
+    in contact, the hydraulic slave with ``plant_integrator = "rk4"``."""
     plant_integrator: Literal["adaptive", "rk4"] = "adaptive"
     """Hydraulic slave: ``adaptive`` (error-controlled Dormand-Prince 5(4) steps to
     ``plant_tolerance``) or ``rk4`` (``plant_substeps`` fixed steps, constant cost per
@@ -63,6 +71,8 @@ class Scenario(Section):
     plant_tolerance: Annotated[Num, Field(ge=1e-12, le=1e-2)] = 1e-7
     """Local error per adaptive step, relative to each state's scale plus its size."""
     seed: Annotated[Int, Field(ge=0)] = 0
+    """Seed of the sensor noise (``numpy.random.default_rng``); the same seed gives the
+    same log."""
 
     master: MasterConfig
     slave: SlaveConfig

@@ -39,6 +39,7 @@ class MasterConfig(Section):
     min_deg: Optional[Joint3] = None
     """The master's joint range, deg: its end stops (default: the slave's range)."""
     max_deg: Optional[Joint3] = None
+    """Upper end of the master's range, deg (with ``min_deg``, or neither)."""
     end_stop_margin_deg: NonNeg = 1.0
     """The end stops lie this far beyond the range, deg (the range stays usable)."""
     end_stop_stiffness: PosJoint3
@@ -51,6 +52,9 @@ class SlaveConfig(Section):
     """Slave device (eq. 39, 48, Table 2) and its joint range."""
 
     model: SlaveModelName = "identified"
+    """``"identified"`` (eq. 48, fast) or ``"hydraulic"`` (eq. 2-4, Appendix A: valves,
+    cylinders, supply, linkages, gravity, AC servo base; the ``[hydraulic.*]``
+    sections)."""
     inertia: PosJoint3
     """J_s, kg m^2 (model value used by the controller and observer)."""
     damping: NonNegJoint3
@@ -61,6 +65,7 @@ class SlaveConfig(Section):
     """The slave's joint range, deg; its end stops (one-sided spring-dampers) lie
     ``end_stop_margin_deg`` beyond it, none on a joint whose range is a full turn."""
     max_deg: Joint3
+    """Upper end of the slave's joint range, deg."""
     end_stop_margin_deg: NonNeg = 1.0
     """deg."""
     end_stop_stiffness: PosJoint3
@@ -73,15 +78,20 @@ class MismatchConfig(Section):
     """Ratios true/model of the plant parameters (1 = the model is exact)."""
 
     slave_inertia: PosJoint3 = (1.0, 1.0, 1.0)
+    """True slave inertia over J_s (the controllers keep J_s)."""
     slave_damping: PosJoint3 = (1.0, 1.0, 1.0)
+    """True slave damping over B_s."""
     master_inertia: PosJoint3 = (1.0, 1.0, 1.0)
+    """True master inertia over J_m."""
     master_damping: PosJoint3 = (1.0, 1.0, 1.0)
+    """True master damping over B_m."""
 
 
 class SensorsConfig(Section):
     """Joint angle sensors of both devices."""
 
     noise_std_deg: NonNegJoint3 = (0.0, 0.0, 0.0)
+    """Standard deviation of the Gaussian angle noise, deg."""
     resolution_deg: NonNegJoint3 = (0.0, 0.0, 0.0)
     """Quantisation step; 0 means no quantisation."""
 
@@ -90,8 +100,14 @@ class Move(Section):
     """Waypoints of the operator's hand on one joint (piecewise between them)."""
 
     joint: JointName
+    """The joint the hand moves."""
     times_s: NumList
+    """Waypoint times, s, strictly increasing; the hand holds the last angle after the
+    last time."""
     angles_deg: NumList
+    """The hand's intended angle at each time, deg, inside the slave's range; minimum-
+    jerk segments join them. The first is the joint's initial angle (both devices start
+    there, at rest)."""
 
 
 class Replay(Section):
@@ -124,7 +140,9 @@ class Obstacle(Section):
     """A one-sided spring-damper wall on one slave joint."""
 
     joint: JointName
+    """The slave joint the object stops."""
     position_deg: Num
+    """Where contact begins, deg (inside the joint range)."""
     side: Literal["above", "below"]
     """``above``: contact when the slave angle exceeds position_deg; ``below``: under it."""
     stiffness: Pos
@@ -141,11 +159,17 @@ class Disturbance(Section):
     """External torque injected on a slave joint, between start_s and end_s."""
 
     joint: JointName
+    """The slave joint the torque acts on."""
     kind: Literal["step", "sine"]
+    """``"step"`` (constant ``amplitude_Nm`` from ``start_s``) or ``"sine"``
+    (``amplitude_Nm sin(2 pi frequency_hz (t - start_s) + phase_deg)``)."""
     amplitude_Nm: Num
+    """N m: the step's value, or the sine's peak (not peak-to-peak)."""
     frequency_hz: Optional[Pos] = None
     """Required for sine, refused for step."""
     start_s: NonNeg = 0.0
+    """When the torque starts, s; a sine's phase is measured from here."""
     end_s: Optional[Num] = None
+    """When it stops, s (> start_s; default: the end of the run)."""
     phase_deg: Num = 0.0
     """Sine only."""

@@ -131,7 +131,8 @@ class Result:
         return out
 
     def to_pandas(self, index: str | None = None, columns: str = "flat", units: str = "deg"):
-        """The log as a :class:`pandas.DataFrame` (columns as :meth:`columns`).
+        """The log as a :class:`pandas.DataFrame` (columns as :meth:`columns`). The
+        defaults give the table ``smcspo simulate`` writes to ``log.parquet``.
 
         Parameters
         ----------
@@ -146,8 +147,6 @@ class Result:
         units : "deg" or "si"
             ``"deg"`` (default): the paper's and the files' units; ``"si"``: angles in
             rad and pressures in Pa, the stems named so (``theta_s_rad``).
-
-        The defaults give the table ``smcspo simulate`` writes to ``log.parquet``.
         """
         import pandas as pd
 

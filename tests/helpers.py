@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import json as _json
 import math
+import re as _re
+import shutil as _shutil
+import subprocess as _subprocess
+from pathlib import Path
 
 import numpy as np
 
@@ -53,3 +58,45 @@ def rk4_step(f, t, x, h):
     s3 = f(t + h / 2, x + h / 2 * s2)
     s4 = f(t + h, x + h * s3)
     return x + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
+
+
+# ------------------------------------------------- the report in a real browser
+
+CHROMIUM = next((_shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
+                 if _shutil.which(n)), None)
+
+#: Written into the page's body after load; --dump-dom prints the DOM after the scripts ran.
+PROBE = """<script>
+window.addEventListener('load', () => {
+  const b = document.documentElement, body = document.body;
+  const fr = [...document.querySelectorAll('mfrac')].map(f => {
+    const [num, den] = f.children;
+    const n = num.getBoundingClientRect(), d = den.getBoundingClientRect();
+    return {above: n.bottom <= d.top + 1, w: f.getBoundingClientRect().width};
+  });
+  const maths = [...document.querySelectorAll('math')].map(m => m.getBoundingClientRect().width);
+  const wide = [...document.querySelectorAll('.table-wrap')].filter(w => w.scrollWidth > w.clientWidth).length;
+  const out = {inner: window.innerWidth, scroll: Math.max(b.scrollWidth, body.scrollWidth),
+               client: b.clientWidth, fracs: fr, maths: maths, scrolling_tables: wide,
+               tables: document.querySelectorAll('table').length};
+  const pre = document.createElement('pre'); pre.id = 'probe';
+  pre.textContent = 'PROBE' + JSON.stringify(out) + 'PROBE';
+  body.appendChild(pre);
+});
+</script>"""
+
+
+def browser_measure(page: str, width: int, tmp_path: Path) -> dict:
+    """Load ``page`` (HTML text) in headless Chromium at ``width`` px and return what
+    :data:`PROBE` measured: the page's scroll and client widths, the MathML laid out."""
+    f = tmp_path / f"page{width}.html"
+    f.write_text(page.replace("</body>", PROBE + "</body>"))
+    out = _subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+                          "--hide-scrollbars", f"--window-size={width},900",
+                          "--virtual-time-budget=5000", "--dump-dom", f.as_uri()],
+                         capture_output=True, text=True, timeout=180)
+    m = _re.search(r"PROBE(\{.*?\})PROBE", out.stdout)
+    assert m, out.stderr[-2000:]
+    return _json.loads(m.group(1))
+
+

@@ -22,6 +22,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from helpers import CHROMIUM, browser_measure
+
 import smcspo
 from smcspo import paper
 from smcspo.analysis.plots import LABELS
@@ -338,6 +340,22 @@ def test_report_html_renders_the_markdown_and_embeds_the_figures():
     assert "x_d_hat - xhat1_m" in page  # underscores inside words are not emphasis
     assert f'src="data:image/png;base64,{base64.b64encode(png).decode()}"' in page
     assert report.referenced_figures(md) == ["fig10.png"]
+
+
+@pytest.mark.skipif(CHROMIUM is None,
+                    reason="no Chromium on this machine (Debian: apt-get install chromium)")
+@pytest.mark.parametrize("width", [1400, 1024])
+def test_the_report_fits_the_window_and_shows_its_equations(results, width, tmp_path):
+    """reproduce's report.html in headless Chromium at a desktop and a laptop width: the
+    page does not run off the right edge (its wide tables scroll inside their boxes), and
+    its equations are MathML laid out as mathematics (tests/test_report_browser.py)."""
+    out, _ = results
+    page = (out / "report.html").read_text()
+    assert '<nav class="toc">' in page and '<h2 id="summary">' in page
+    m = browser_measure(page, width, tmp_path)
+    assert m["scroll"] <= m["client"], m
+    assert len(m["maths"]) >= 10 and all(w > 0 for w in m["maths"]), m
+    assert m["fracs"] and all(f["above"] for f in m["fracs"]), m
 
 
 def _readme_departures_section() -> str:

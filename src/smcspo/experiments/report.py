@@ -29,16 +29,119 @@ __all__ = ["departure_text", "referenced_figures", "report_html", "report_markdo
 
 #: A Markdown image, ``![alt](file)``.
 _IMAGE = re.compile(r"!\[(.*?)\]\((.*?)\)")
-_STYLE = ("body{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}"
-          "table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #999;"
-          "padding:2px 6px}img{max-width:100%}code{background:#eee}")
+#: The page's style: tables wrap their cells and scroll sideways inside their own box
+#: when they still do not fit, so that the page never does; the contents box; MathML
+#: in the text's size.
+_STYLE = (
+    "body{font-family:system-ui,sans-serif;max-width:72em;margin:2em auto;padding:0 1.5em;"
+    "line-height:1.45;color:#1a1a1a}"
+    ".table-wrap{overflow-x:auto;max-width:100%;margin:0.8em 0}"
+    "table{border-collapse:collapse;font-size:0.85em}"
+    "td,th{border:1px solid #bbb;padding:3px 7px;vertical-align:top;overflow-wrap:break-word}"
+    "th{background:#f0f3f6;text-align:left;font-weight:600;min-width:5em;max-width:14em;hyphens:auto}"
+    "td:first-child{white-space:nowrap}"
+    "tbody tr:nth-child(even){background:#fafbfc}"
+    "img{max-width:100%;height:auto}code{background:#eef;padding:0 2px;overflow-wrap:anywhere}"
+    "nav.toc{border:1px solid #ccd;background:#f7f8fb;padding:0.4em 1.2em;margin:1em 0}"
+    "nav.toc ul{margin:0.2em 0;padding-left:1.2em}nav.toc>div>ul{columns:2 24em}"
+    "math{font-size:1.08em}math[display=block]{margin:0.6em 0;overflow-x:auto;max-width:100%}"
+    ".summary{border-left:4px solid #4a6fa5;padding:0.2em 1em;background:#f6f8fc}"
+)
+
+#: TeX of the symbols the text names (rendered by :func:`report_html`; GitHub renders
+#: ``$...$`` too): the master SPO's position error and estimate, the filtered reference's lag.
+X1T = r"\tilde{x}_{1m}"
+XH1 = r"\hat{x}_{1m}"
+SAT_LAG = r"k_1 \operatorname{sat}(\tilde{x}_{1m})/c"
+
+#: Column headers for people: the summary's keys as a reader says them, with units.
+HEADERS: dict[str, str] = {
+    "joint": "joint", "run": "run", "reference": "reference", "variant": "variant",
+    "k_f": "force scale k_f", "diverged": "diverged", "episodes": "contact episodes",
+    "touches": "touches", "contact_episodes": "contact episodes",
+    "contact_touches": "touches", "contact_s": "contact [s]",
+    "K_deg_s2": "robust gain K [deg/s²]", "alpha3_s": "α3 [1/s]",
+    "beta_s_per_s": "β = B_s/J_s [1/s]", "estimate_lag_s": "estimate lag τ_lag [s]",
+    "channel_share_pct": "channel share [%]",
+    "direct_reference_gap_deg_s2": "term the direct reference drops [deg/s²]",
+    "draws_above_paper": "draws above the paper", "exact_model_deg": "exact model [deg]",
+    "exact_model_rms_tau_e_error_contact_pct": "exact model: RMS estimate error in contact [%]",
+    "exact_pid_max_error_deg": "exact model: PID max error [deg]",
+    "exact_smcspo_max_error_deg": "exact model: SMCSPO max error [deg]",
+    "free_tau_e_hat_max_Nm": "reflected in free motion, max [N m]",
+    "free_tau_e_hat_rms_Nm": "reflected in free motion, RMS [N m]",
+    "imperfection_part_pct": "imperfections' part [%]", "lag_part_pct": "lag part [%]",
+    "master_observer_deg": "master SPO error [deg]",
+    "master_observer_share_pct": "master SPO share [%]",
+    "max_abs_estimate_error_Nm": "max estimate error [N m]",
+    "max_error_deg": "max error [deg]", "max_slave_tracking_deg": "max slave tracking [deg]",
+    "max_tau_h_Nm": "max operator torque [N m]", "median_deg": "median [deg]",
+    "median_met": "median", "paper_master_max_Nm": "paper: master max [N m]",
+    "paper_master_t_s": "paper: master at [s]", "paper_max_error_deg": "paper: max error [deg]",
+    "paper_max_trajectory_deg": "paper: max trajectory [deg]",
+    "paper_slave_max_Nm": "paper: slave max [N m]", "paper_slave_t_s": "paper: slave at [s]",
+    "paper_t_max_error_s": "paper: time of max error [s]",
+    "pct_times_contact_s": "RMS error × contact [% s]",
+    "peak_tau_e_Nm": "peak contact torque [N m]", "pid_max_error_deg": "PID max error [deg]",
+    "pid_max_slave_tracking_deg": "PID max slave tracking [deg]",
+    "pid_rms_error_deg": "PID RMS error [deg]",
+    "predicted_reference_lag_deg": "predicted reference lag [deg]",
+    "reference_lag_deg": "reference lag [deg]",
+    "reference_lag_share_pct": "reference lag share [%]",
+    "rms_tau_e_error_contact_Nm": "RMS estimate error in contact [N m]",
+    "rms_tau_e_error_contact_pct": "RMS estimate error in contact [%]",
+    "sim_master_max_Nm": "simulated: master max [N m]", "sim_master_t_s": "simulated: master at [s]",
+    "sim_max_error_deg": "simulated: max error [deg]",
+    "sim_max_trajectory_deg": "simulated: max trajectory [deg]",
+    "sim_slave_max_Nm": "simulated: slave max [N m]", "sim_slave_t_s": "simulated: slave at [s]",
+    "sim_t_max_error_s": "simulated: time of max error [s]",
+    "sim_true_tau_e_max_Nm": "true reaction max [N m]",
+    "sim_true_tau_e_t_s": "true reaction at [s]", "single_met": "single run",
+    "single_run_deg": "single run [deg]", "slave_tracking_deg": "slave tracking [deg]",
+    "slave_tracking_share_pct": "slave tracking share [%]",
+    "smcspo_max_error_deg": "SMCSPO max error [deg]",
+    "smcspo_max_slave_tracking_deg": "SMCSPO max slave tracking [deg]",
+    "smcspo_rms_error_deg": "SMCSPO RMS error [deg]", "t_max_error_s": "time of max error [s]",
+    "target_met": "target", "transparency_rms_error_pct": "transparency RMS error [%]",
+    "worst_deg": "worst [deg]", "worst_met": "worst case", "worst_run_id": "worst run",
+}
+
+#: Units of the key endings :func:`header` reads when a key has no entry in HEADERS.
+_UNITS = (("_deg_s2", "deg/s²"), ("_pct_per_s", "%/s"), ("_per_s", "1/s"), ("_deg", "deg"),
+          ("_Nm", "N m"), ("_pct", "%"), ("_hz", "Hz"), ("_s", "s"))
+
+
+def header(key: str) -> str:
+    """A column's header for people: :data:`HEADERS`, else the key's words with its
+    unit in brackets (``slave_inertia_ratio`` -> ``slave inertia ratio``,
+    ``max_trajectory_deg`` -> ``max trajectory [deg]``)."""
+    if key in HEADERS:
+        return HEADERS[key]
+    for end, unit in _UNITS:
+        if key.endswith(end) and len(key) > len(end):
+            return f"{key[:-len(end)].replace('_', ' ')} [{unit}]"
+    return key.replace("_", " ")
+
+
+def _cell(key: str, v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return ("met" if v else "**missed**") if key.endswith("_met") else ("yes" if v else "no")
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if key == "joint" and v in LABELS:
+        return LABELS[v]
+    return str(v)
 
 
 def _table(rows: list[dict], cols: list[str] | None = None) -> str:
+    """A Markdown table of ``rows`` (dicts) in the columns ``cols`` (default: the first
+    row's keys), headed for people (:func:`header`); ``summary.json`` and the CSV files
+    keep the keys."""
     cols = cols or list(rows[0])
-    fmt = lambda v: "-" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))  # noqa: E731
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(fmt(r.get(c)) for c in cols) + " |" for r in rows]
+    lines = ["| " + " | ".join(header(c) for c in cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(_cell(c, r.get(c)) for c in cols) + " |" for r in rows]
     return "\n".join(lines)
 
 
@@ -69,9 +172,9 @@ def _budget_text(num: dict[str, Any]) -> list[str]:
     shares = [b["channel_share_pct"] for b in sm]
     channel = [b for b in sm if b["channel_share_pct"] is not None and b["channel_share_pct"] > 50.0]
     L = ["Each error is split into three parts that add up to it: the master SPO's position "
-         "error x1tilde_m = xhat1_m - theta_m, the reference state's lag x_d - xhat1_m "
-         "(k1 sat(x1tilde_m)/c in steady motion, i.e. k1/(c eps0) times x1tilde_m inside "
-         "the observer's layer) and the slave's tracking error theta_s - x_d; the first two "
+         rf"error ${X1T} = {XH1} - \theta_m$, the reference state's lag $x_d - {XH1}$ "
+         rf"(${SAT_LAG}$ in steady motion, i.e. $k_1/(c \varepsilon_0)$ times ${X1T}$ inside "
+         r"the observer's layer) and the slave's tracking error $\theta_s - x_d$; the first two "
          "are the channel master -> slave, on which the slave controller acts only through "
          "the reflected force, so it is nearly the same for both controllers. Values at the "
          "instant of the largest error, and the largest slave tracking error over the run."]
@@ -124,10 +227,11 @@ def _contact_text(num: dict[str, Any]) -> list[str]:
     # what the operator feels
     L += ["### What the operator feels", "",
           "Eq. 41 acts on the master SPO's estimates, so the torque the hand holds is not "
-          "exactly the scaled reaction `k_f tau_e`. `transparency_rms_error_pct` is the RMS "
-          "over contact of `tau_h - k_f tau_e` in percent of `k_f` times the peak contact "
-          "torque; `free_tau_e_hat_*` is the reaction the master reflects while nothing "
-          "touches the slave (the operator feels `k_f` times it).", "",
+          r"exactly the scaled reaction $k_f \tau_e$. The transparency error "
+          r"(`transparency_rms_error_pct`) is the RMS over contact of $\tau_h - k_f \tau_e$ "
+          r"in percent of $k_f$ times the peak contact torque; *reflected in free motion* "
+          r"(`free_tau_e_hat_*`) is the reaction $\hat\tau_e$ the master reflects while "
+          r"nothing touches the slave (the operator feels $k_f$ times it).", "",
           _table(pert, ["joint", "k_f", "transparency_rms_error_pct", "free_tau_e_hat_max_Nm",
                         "free_tau_e_hat_rms_Nm", "sim_true_tau_e_max_Nm"]), ""]
     # episodes
@@ -157,11 +261,14 @@ def _contact_text(num: dict[str, Any]) -> list[str]:
     L.append("")
     # estimate error
     L += ["### What the reaction-torque estimate error is made of", "",
-          "The SPO is linear inside its layers, psihat = H(p) psi with H = alpha3^2 b / "
-          "(p (p + beta)(p + a) + b p + alpha3^2 b), a = k1/eps0, b = k2/eps0, beta = B_s/J_s; "
-          "for a slowly changing torque H is a delay tau_lag = (a beta + b)/(alpha3^2 b). "
-          "Passing the true tau_e through H gives the estimate an exact model would make "
-          "(*lag part*); tau_e_hat - H tau_e is what the imperfections add. RMS during "
+          r"The SPO is linear inside its layers, $\hat\psi = H(p)\,\psi$ with", "",
+          r"$$H(p) = \frac{\alpha_3^2 b}{p (p + \beta)(p + a) + b p + \alpha_3^2 b},\quad "
+          r"a = \frac{k_1}{\varepsilon_0},\quad b = \frac{k_2}{\varepsilon_0},\quad "
+          r"\beta = \frac{B_s}{J_s};$$", "",
+          r"for a slowly changing torque $H$ is a delay "
+          r"$\tau_{lag} = (a \beta + b)/(\alpha_3^2 b)$. "
+          r"Passing the true $\tau_e$ through $H$ gives the estimate an exact model would make "
+          r"(*lag part*); $\hat\tau_e - H \tau_e$ is what the imperfections add. RMS during "
           "contact, % of the peak contact torque:", "",
           _table(pert, ["joint", "rms_tau_e_error_contact_pct", "lag_part_pct", "imperfection_part_pct",
                         "exact_model_rms_tau_e_error_contact_pct", "estimate_lag_s", "alpha3_s",
@@ -488,6 +595,43 @@ def _reference_text(num: dict[str, Any]) -> list[str]:
     return L
 
 
+def _summary(num: dict[str, Any]) -> list[str]:
+    """The findings up front: every target met or missed, and the main numbers."""
+    tg = num["targets"]
+    verdicts = [(t, j, ok) for t, rows in tg.items() for j, ok in rows.items()]
+    missed = [(t, j) for t, j, ok in verdicts if not ok]
+    names = {"max_error_at_most_paper": "maximum error at most the paper's",
+             "smcspo_below_pid": "SMCSPO's error below PID's",
+             "contact_estimate_rms_at_most_5pct": "contact estimate within 5 %"}
+    L = ["## Summary", "",
+         f"**{len(verdicts) - len(missed)} of {len(verdicts)} targets met**"
+         + (": missed " + "; ".join(f"{names.get(t, t)} on the {LABELS[j]}" for t, j in missed)
+            if missed else ", none missed") + ".", ""]
+    L.append("- Table 4, maximum master-slave error [deg], simulated against the paper: "
+             + _by_joint([(r["joint"], r) for r in num["table4"]],
+                         lambda r: f"{r['sim_max_error_deg']:.3g} ({r['paper_max_error_deg']:g})")
+             + ".")
+    rb = num.get("robust_table4")
+    if rb:
+        ref = rb["default_reference"]["paper_scenarios"]
+        rows = [r for r in rb["rows"] if r["reference"] == ref]
+        L.append(f"- Over {rb['draws']} model mismatches of both signs (reference `{ref}`), "
+                 "median / worst [deg]: "
+                 + _by_joint([(r["joint"], r) for r in rows],
+                             lambda r: f"{r['median_deg']:.3g} / {r['worst_deg']:.3g}") + ".")
+    L.append("- SMCSPO against PID, maximum error [deg]: "
+             + _by_joint([(r["joint"], r) for r in num["pid_comparison"]["rows"]],
+                         lambda r: f"{r['smcspo_max_error_deg']:.3g} vs {r['pid_max_error_deg']:.3g}")
+             + ".")
+    L.append("- Reaction-torque estimate in contact, RMS error in % of the peak contact torque "
+             "(target 5 %): "
+             + _by_joint([(p["joint"], p) for p in num["perturbation"]],
+                         lambda p: f"{p['rms_tau_e_error_contact_pct']:.3g} %") + ".")
+    if num.get("diverged_runs"):
+        L.append(f"- **Diverged runs**: {', '.join(num['diverged_runs'])}.")
+    return L + [""]
+
+
 def report_markdown(num: dict[str, Any], wall_s: float) -> str:
     """The report, as Markdown; figures referenced as ``figNN.png`` beside it."""
     t4 = num["table4"]
@@ -499,8 +643,9 @@ def report_markdown(num: dict[str, Any], wall_s: float) -> str:
           "Electronics 2018, *Estimated Reaction Force-Based Bilateral Control between 3DOF "
           "Master and Hydraulic Slave Manipulators for Dismantlement*. Produced by "
           f"`smcspo reproduce --slave {num['slave_model']}` in {wall_s:.1f} s. Every number "
-          "below is in `summary.json`.", "",
-          "## Imperfections on in every run (unless marked *exact model*)", ""]
+          "below is in `summary.json`.", ""]
+    L += _summary(num)
+    L += ["## Imperfections on in every run (unless marked *exact model*)", ""]
     L += [f"- {s}" for s in num["imperfections"]]
     if num.get("diverged_runs"):
         L += [f"- **Diverged runs**: {', '.join(num['diverged_runs'])}."]
@@ -547,10 +692,10 @@ def report_markdown(num: dict[str, Any], wall_s: float) -> str:
     L += _contact_text(num)
     L += ["## PID against SMCSPO (Fig. 10)", "",
           f"PID on the slave, tuned to the same dominant closed-loop bandwidth as the SMCSPO "
-          f"design (c = lambda_d = l = {PID_BANDWIDTH:g} 1/s): its gains put the dominant "
-          f"poles of the model plant J_s s^2 + B_s s at -{PID_BANDWIDTH:g} 1/s with kd >= 0, "
-          "a triple pole where 3 l J_s >= B_s (the derivative filter's pole beside it), else "
-          "kd = 0, a double pole at -l and the third at -(B_s/J_s - 2 l), where the plant's "
+          f"design ($c = \\lambda_d = l$ = {PID_BANDWIDTH:g} 1/s): its gains put the dominant "
+          f"poles of the model plant $J_s s^2 + B_s s$ at -{PID_BANDWIDTH:g} 1/s with $k_d \\ge 0$, "
+          r"a triple pole where $3 l J_s \ge B_s$ (the derivative filter's pole beside it), else "
+          r"$k_d = 0$, a double pole at $-l$ and the third at $-(B_s/J_s - 2 l)$, where the plant's "
           "own damping puts it (a triple pole there would need kd < 0, taking away damping "
           "the plant may not have). Closed-loop poles [1/s]: "
           + _by_joint(num["pid_comparison"]["poles_per_s"].items(),
@@ -587,7 +732,7 @@ def report_markdown(num: dict[str, Any], wall_s: float) -> str:
         L += [f"- {LABELS[j]} (alpha3 = {s['alpha3']:g}, K = {s['K']:g}): observer alone (eq. 31) "
               f"{'stable' if s['stable'] else '**unstable**'}, poles {_poles(s['observer_poles'])}; "
               f"closed loop with the plant's damping {'stable' if s['closed_loop_stable'] else 'unstable'}, "
-              f"poles {_poles(s['closed_loop_poles'])}; eq. 28 (K >= k1^2/eps0 = {k1_sq:g}) "
+              f"poles {_poles(s['closed_loop_poles'])}; eq. 28 ($K \\ge k_1^2/\\varepsilon_0$ = {k1_sq:g}) "
               f"{'satisfied' if s['eq28_satisfied'] else 'fails'}."]
     pp = t3["pole_placement_alpha3"]
     L += [f"- Pole-placement alpha3 = sqrt({TABLE3.lambda_d:g}/3) leaves a slow closed-loop pole at "
@@ -611,19 +756,81 @@ def departure_text(d: dict[str, str]) -> str:
     return f"{text} {d['in_this_run']}" if d["in_this_run"] else text
 
 
+#: Code in Markdown (a fenced block or a span), where ``$`` is not mathematics.
+_CODE = re.compile(r"(```.*?```|`[^`\n]*`)", re.S)
+#: ``$$...$$`` (a displayed equation) and ``$...$`` (inline; not beside a space inside,
+#: so that "$5 and $6" stays text).
+_MATH = re.compile(r"\$\$(.+?)\$\$|\$(?=\S)([^$\n]+?)(?<=\S)\$", re.S)
+
+
+def _math_to_mathml(md: str) -> tuple[str, dict[str, str]]:
+    """Replace each ``$...$`` / ``$$...$$`` outside code by a placeholder word, and give
+    the MathML of each (``latex2mathml``), so that Markdown does not read the TeX's
+    underscores and backslashes."""
+    from latex2mathml.converter import convert
+
+    found: dict[str, str] = {}
+
+    def sub(m: re.Match) -> str:
+        tex, display = (m.group(1), "block") if m.group(1) is not None else (m.group(2), "inline")
+        key = f"smcspomath{len(found)}x"
+        found[key] = convert(tex.strip(), display=display)
+        return f"\n\n{key}\n\n" if display == "block" else key
+
+    parts = _CODE.split(md)
+    parts[::2] = [_MATH.sub(sub, part) for part in parts[::2]]
+    return "".join(parts), found
+
+
+def _toc_html(tokens: list[dict]) -> str:
+    def items(ts: list[dict]) -> str:
+        return "".join(f'<li><a href="#{t["id"]}">{t["name"]}</a>'
+                       + (f"<ul>{items(t['children'])}</ul>" if t["children"] else "")
+                       + "</li>" for t in ts)
+
+    return f'<nav class="toc"><div><strong>Contents</strong><ul>{items(tokens)}</ul></div></nav>'
+
+
 def report_html(md: str, images: dict[str, bytes]) -> str:
-    """A self-contained HTML page of the report: the Markdown rendered by Python-Markdown
-    (with its ``tables`` extension), each figure it names embedded as a base64 PNG
-    ``data:`` URI from ``images`` (file name -> bytes)."""
+    """A self-contained HTML page of a report written in Markdown (``reproduce``'s and
+    any other's): the Markdown rendered by Python-Markdown (``tables``, ``toc``), each
+    figure it names embedded as a base64 PNG ``data:`` URI from ``images`` (file name ->
+    bytes), and
+
+    - a table of contents of its ``##`` and ``###`` sections, after the section
+      ``## Summary`` when the report opens with one (else before the first ``##``);
+    - every table in a box that scrolls sideways if its wrapped cells still do not fit,
+      so that the page itself never runs off the right edge;
+    - ``$...$`` and ``$$...$$`` (TeX, outside code) as MathML (``latex2mathml``), which
+      browsers lay out natively: the page loads nothing, no script and no font.
+    """
     import markdown
 
     def embed(m: re.Match) -> str:
         data = base64.b64encode(images[m.group(2)]).decode("ascii")
         return f"![{m.group(1)}](data:image/png;base64,{data})"
 
-    body = markdown.markdown(_IMAGE.sub(embed, md), extensions=["tables"], output_format="html")
-    return ("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>smcspo reproduce</title>"
-            f"<style>{_STYLE}</style></head><body>\n{body}\n</body></html>\n")
+    text, maths = _math_to_mathml(_IMAGE.sub(embed, md))
+    conv = markdown.Markdown(extensions=["tables", "toc"], output_format="html",
+                             extension_configs={"toc": {"toc_depth": "2-3"}})
+    body = conv.convert(text)
+    for key, mathml in maths.items():
+        body = body.replace(f"<p>{key}</p>", mathml).replace(key, mathml)
+    body = body.replace("<table>", '<div class="table-wrap"><table>').replace(
+        "</table>", "</table></div>")
+    tokens = [t for top in conv.toc_tokens for t in (top["children"] if top["level"] == 1
+                                                       else [top])]
+    h2 = [m.start() for m in re.finditer(r"<h2[ >]", body)]
+    if h2 and tokens:
+        summary = tokens[0]["id"] == "summary" and len(h2) > 1
+        at = h2[1] if summary else h2[0]
+        body = body[:at] + _toc_html(tokens[1:] if summary else tokens) + "\n" + body[at:]
+    title = re.search(r"<h1[^>]*>(.*?)</h1>", body, re.S)
+    title_text = re.sub(r"<[^>]+>", "", title.group(1)) if title else "smcspo report"
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
+            f"<title>{title_text}</title><style>{_STYLE}</style></head><body>\n{body}\n"
+            "</body></html>\n")
 
 
 def referenced_figures(md: str) -> list[str]:

@@ -36,7 +36,26 @@ from benchmarks.agreement import TOLERANCES, check_agreement, reference_log
 from benchmarks.engines import ENGINES, problem_from_compiled
 from smcspo.experiments.hydraulic import hydraulic_overrides
 
+#: The tracked results (the README's table); written only when given as ``out``.
 RESULTS = Path(__file__).resolve().parent / "results.json"
+
+
+class Progress:
+    """One line on stderr per measurement: ``[2/6 +14 s] combined 131 s, identified: scipy
+    (3 repeats of 3 s)``; silent when not ``enabled``."""
+
+    def __init__(self, total: int, enabled: bool, clock=time.perf_counter):
+        self.total, self.enabled, self.clock = total, enabled, clock
+        self.t0 = clock()
+        self.i = 0
+
+    def scenario(self) -> None:
+        self.i += 1
+
+    def __call__(self, what: str) -> None:
+        if self.enabled:
+            print(f"[{self.i}/{self.total} +{self.clock() - self.t0:.0f} s] {what}",
+                  file=sys.stderr, flush=True)
 
 
 def scenarios(skipped: list[str] | None = None) -> list[tuple[str, Any]]:
@@ -109,10 +128,12 @@ def time_stepper(sc, batches: int = 30, per_batch: int = 1000) -> float:
 
 
 def bench_scenario(label: str, sc, *, horizon_s: float, repeats: int, alt_repeats: int,
-                   engines: list[str]) -> dict[str, Any]:
+                   engines: list[str], progress=lambda what: None) -> dict[str, Any]:
     c = compile_scenario(sc)
     n_full = c.n_steps
+    progress(f"{label}: smcspo, first run (compiles the kernels or loads them)")
     smcspo.simulate(sc)  # compile / load the Numba cache
+    progress(f"{label}: smcspo ({repeats} repeats)")
     wall, result = median_time(lambda: smcspo.simulate(sc), repeats)
     kernel = result.wall_time_s
     row: dict[str, Any] = {"scenario": label, "name": sc.name, "duration_s": sc.duration_s,
@@ -122,6 +143,7 @@ def bench_scenario(label: str, sc, *, horizon_s: float, repeats: int, alt_repeat
         "real_time_factor": sc.duration_s / wall, "us_per_step": wall / n_full * 1e6,
         "peak_memory_MB": peak_memory(lambda: smcspo.simulate(sc)), "ratio": 1.0,
         "agrees": True, "extrapolated": False}
+    progress(f"{label}: Stepper.step()")
     row["stepper_us_per_step"] = time_stepper(sc)
     if sc.slave.model != "identified":
         for name in engines:  # the alternatives implement the identified slave only
@@ -133,6 +155,7 @@ def bench_scenario(label: str, sc, *, horizon_s: float, repeats: int, alt_repeat
     pr = problem_from_compiled(c)
     for name in engines:
         fn = ENGINES[name]
+        progress(f"{label}: {name} ({alt_repeats} repeats of {n * c.dt:g} s)")
         w, log = median_time(lambda: fn(pr, n), alt_repeats)
         agr = check_agreement(ref[:n], log, TOLERANCES[name])
         per_step = w / n
@@ -196,20 +219,26 @@ def format_table(results: dict[str, Any]) -> str:
 
 
 def run_all(*, horizon_s: float = 3.0, repeats: int = 5, alt_repeats: int = 3,
-            engines: list[str] | None = None, out: Path | None = RESULTS) -> dict[str, Any]:
-    engines = engines or list(ENGINES)
+            engines: list[str] | None = None, out: Path | None = None,
+            progress: bool = False, notes: list[str] | None = None) -> dict[str, Any]:
+    """Every scenario against every engine; the results, also written to ``out`` (JSON)
+    when given. ``progress``: a line on stderr per measurement (:class:`Progress`);
+    ``notes``: why an engine was left out, kept in the results' ``note``."""
+    engines = list(ENGINES) if engines is None else engines
     t0 = time.perf_counter()
     rows = []
     skipped: list[str] = []
-    for label, sc in scenarios(skipped):
-        print(f"benchmarking {label} ...", file=sys.stderr)
+    todo = scenarios(skipped)
+    prog = Progress(len(todo), progress)
+    for label, sc in todo:
+        prog.scenario()
         rows.append(bench_scenario(label, sc, horizon_s=horizon_s, repeats=repeats,
-                                   alt_repeats=alt_repeats, engines=engines))
+                                   alt_repeats=alt_repeats, engines=engines, progress=prog))
     results = {"machine": machine(),
                "settings": {"horizon_s": horizon_s, "repeats": repeats,
                             "alt_repeats": alt_repeats, "engines": engines},
                "scenarios": rows, "total_s": time.perf_counter() - t0,
-               "note": "; ".join(f"not benchmarked: {m}" for m in skipped)}
+               "note": "; ".join([*(f"not benchmarked: {m}" for m in skipped), *(notes or [])])}
     if out is not None:
         Path(out).write_text(json.dumps(results, indent=2) + "\n")
     return results

@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from smcspo.config.world import Replay
 from smcspo.errors import ScenarioError
@@ -74,6 +73,8 @@ def load_replay_csv(csv_path: Any, base_dir: str | Path | None, file: str) -> Re
     if st.st_size > MAX_REPLAY_BYTES:
         raise ScenarioError(file, key, f"{where} is {st.st_size / 2**20:.0f} MiB, more than "
                                        f"the {MAX_REPLAY_BYTES // 2**20} MiB a replay may be")
+    import pandas as pd  # here, not at import: most scenarios replay nothing
+
     try:
         df = pd.read_csv(path)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError,

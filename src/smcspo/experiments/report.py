@@ -52,6 +52,7 @@ _STYLE = (
 #: ``$...$`` too): the master SPO's position error and estimate, the filtered reference's lag.
 X1T = r"\tilde{x}_{1m}"
 XH1 = r"\hat{x}_{1m}"
+XH2 = r"\hat{x}_{2m}"
 SAT_LAG = r"k_1 \operatorname{sat}(\tilde{x}_{1m})/c"
 
 #: Column headers for people: the summary's keys as a reader says them, with units.
@@ -508,17 +509,19 @@ def _reference_text(num: dict[str, Any]) -> list[str]:
     """The new section: the desired trajectory, the lag's share, contact, the default."""
     rb = num.get("robust_table4")
     L = ["## The desired trajectory: filtered or direct (`controller.reference`)", "",
-         "Both build x_d from the master SPO's message with exact rates where they can "
+         r"Both build $x_d$ from the master SPO's message with exact rates where they can "
          "(`control/reference.py` derives them from eq. 42-46 and eq. 9-10). *filtered*: "
-         "x_d is a state following xhat1_m at the bandwidth c, x_d' = xhat2_m + c (xhat1_m - "
-         "x_d); its rates are exact, and it lags xhat1_m by k1 sat(x1tilde_m)/c, "
-         "k1/(c eps0) times the master observer's error x1tilde_m = xhat1_m - theta_m inside "
-         "its layer. *direct*: x_d = xhat1_m, x_d' = xhat1_m' = xhat2_m - k1 sat(x1tilde_m) "
-         "(exact) and x_d'' = xhat2_m', which drops -k1 d/dt sat(x1tilde_m) from the exact "
+         rf"$x_d$ is a state following ${XH1}$ at the bandwidth $c$, "
+         rf"$\dot x_d = {XH2} + c\,({XH1} - x_d)$; its rates are exact, and it lags "
+         rf"${XH1}$ by ${SAT_LAG}$, $k_1/(c \varepsilon_0)$ times the master observer's "
+         rf"error ${X1T} = {XH1} - \theta_m$ inside its layer. *direct*: $x_d = {XH1}$, "
+         rf"$\dot x_d = \dot{{\hat{{x}}}}_{{1m}} = {XH2} - k_1 \operatorname{{sat}}({X1T})$ "
+         rf"(exact) and $\ddot x_d = \dot{{\hat{{x}}}}_{{2m}}$, which drops "
+         rf"$-k_1 \frac{{d}}{{dt}} \operatorname{{sat}}({X1T})$ from the exact "
          "second derivative (it needs the master's true rate, which neither station "
          "measures). The dropped term is zero outside the observer's layer and the rate of "
          "its error inside; the sliding law rejects it with K, so the direct reference's "
-         "error is the filtered one's lag high-passed by p/(p + K/e).", "",
+         r"error is the filtered one's lag high-passed by $p/(p + K/e)$.", "",
          "### The reference lag's share of the maximum error", "",
          "At the instant of the largest error, each part and its share of it (signed, the "
          "shares add up to 100 %): the reference lag x_d - xhat1_m, what the filtered "

@@ -334,7 +334,7 @@ def test_report_html_renders_the_markdown_and_embeds_the_figures():
           "| a | b |\n|---|---|\n| 1 | 2 |\n\n![fig10](fig10.png)\n")
     page = report.report_html(md, {"fig10.png": png})
     assert page.startswith("<!DOCTYPE html>")
-    for part in ("<h1>Title</h1>", "<strong>verdict</strong>", "<code>code</code>",
+    for part in ('<h1 id="title">Title</h1>', "<strong>verdict</strong>", "<code>code</code>",
                  "<em>emphasis</em>", "<th>a</th>", "<td>2</td>", 'alt="fig10"'):
         assert part in page, part
     assert "x_d_hat - xhat1_m" in page  # underscores inside words are not emphasis

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from smcspo.analysis.plots import add_figure_options
 from smcspo.config.cli import add_set_option, parse_sets
 from smcspo.errors import ScenarioError
 
@@ -22,7 +23,8 @@ def _simulate(args: argparse.Namespace) -> int:
         chunks = f", streamed in chunks of {CHUNK_PERIODS:,} periods" if periods > CHUNK_PERIODS else ""
         print(f"simulating {sc.name!r}: {sc.duration_s:g} s at {sc.control_rate_hz:g} Hz"
               f"{chunks} ...", file=sys.stderr)
-        run = stream_run(sc, tmp, csv=args.csv, figures=not args.no_figures,
+        run = stream_run(sc, tmp, csv=args.csv, mcap=args.mcap, figures=not args.no_figures,
+                         figure_format=args.figure_format, titles=args.titles,
                          progress=lambda m: print(f"  {m} ...", file=sys.stderr, flush=True))
     s = run.summary
     for joint in ("base", "link2", "end_effector"):
@@ -71,12 +73,16 @@ def add_cli(sub) -> None:
                        **examples(
                            "smcspo simulate paper/end-effector-contact   # -> runs/paper_end-effector-contact/",
                            "smcspo simulate my.toml --out runs/x --csv --set mismatch.slave_inertia=1.5",
+                           "smcspo simulate paper/link2-contact --mcap --format svg   # + log.mcap, SVG figures",
                            "smcspo simulate examples/free-motion --set duration_s=5 "
                            "--set 'slave.model=\"hydraulic\"'"))
     p.add_argument("scenario", help="a scenario .toml file or a built-in name (see 'smcspo scenarios')")
     p.add_argument("--out", help="output folder (default runs/<name>, the name's letters, digits, '-', '_' and '.')")
     p.add_argument("--csv", action="store_true", help="also write log.csv")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--mcap", action="store_true",
+                   help="also write log.mcap (Foxglove, Lichtblick; needs smcspo[mcap])")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    add_figure_options(p)
     add_set_option(p)
     p.set_defaults(handler=_simulate)
     q = sub.add_parser("scenarios", help="list the built-in scenarios",

@@ -108,10 +108,12 @@ def _short(sc):
 
 
 def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
-               figure_rows: int = FIGURE_ROWS, csv: bool = False,
-               figures: bool = True, progress=None) -> StreamedRun:
-    """Simulate ``sc`` and write its ``log.parquet`` (``csv``: also ``log.csv``),
-    ``summary.json``, ``scenario.json`` and ``figures/*.png`` into the folder ``out``,
+               figure_rows: int = FIGURE_ROWS, csv: bool = False, mcap: bool = False,
+               figures: bool = True, figure_format: str = "png", titles: bool = True,
+               progress=None) -> StreamedRun:
+    """Simulate ``sc`` and write its ``log.parquet`` (``csv``: also ``log.csv``; ``mcap``:
+    also ``log.mcap``, :class:`smcspo.logs.McapLog`), ``summary.json``, ``scenario.json``
+    and ``figures/*.<figure_format>`` (``titles``: with a title) into the folder ``out``,
     holding at most ``chunk_periods`` periods of log in memory.
 
     The log, the summary and (for a run of at most ``figure_rows`` periods) the figures
@@ -127,6 +129,14 @@ def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
 
     if chunk_periods < 1 or figure_rows < 1:
         raise ValueError("chunk_periods and figure_rows must be >= 1")
+    if figures:
+        from smcspo.analysis.plots import check_format
+
+        check_format(figure_format)
+    if mcap:
+        from smcspo.logs.mcap_log import require_mcap
+
+        require_mcap()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     check_disk(sc, out, csv=csv)
@@ -155,6 +165,11 @@ def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
         run_periods, (*head, dt, compiled.nsub, compiled.tol, chunk,
                       noise[:chunk] if noisy else noise, log, stage, work, s.io, 0),
         _kind("run_periods", compiled), progress)
+    mlog = None
+    if mcap:
+        from smcspo.logs import McapLog
+
+        mlog = McapLog(out / "log.mcap", sc, hydraulic=compiled.slave_model == SLAVE_HYDRAULIC)
     try:
         for k0 in range(0, n, chunk):
             m = min(chunk, n - k0)
@@ -183,8 +198,14 @@ def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
             writer.write_table(arrow)
             if csv:
                 table.to_csv(out / "log.csv", mode="a", header=k0 == 0, index=False)
+            if mlog is not None:
+                mlog.write(table)
             if status:
                 break
+    except BaseException:
+        if mlog is not None:
+            mlog.abandon()
+        raise
     finally:
         if writer is not None:
             writer.close()
@@ -195,11 +216,14 @@ def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
     shown = Result(scenario=sc, time=np.arange(0, done, stride) * dt, log=preview[:kept],
                    wall_time_s=wall, divergence=divergence, plant_steps=plant_steps)
     shown._summary = summary
+    if mlog is not None:
+        mlog.close(summary)
     write_json(out / "summary.json", summary)
     write_json(out / "scenario.json", sc.to_dict())
     if figures and done:
         from smcspo.analysis.plots import KINDS, figure
 
         for kind in KINDS:
-            write_figure(out / "figures" / f"{kind}.png", figure(shown, kind))
+            write_figure(out / "figures" / f"{kind}.{figure_format}",
+                         figure(shown, kind, title=titles))
     return StreamedRun(summary, divergence, wall, done, shown, stride, compile_s, compiled_now)

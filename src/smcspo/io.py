@@ -98,11 +98,18 @@ def write_text(path: Path, text: str) -> Path:
     return atomic_write(path, lambda p: p.write_text(text))
 
 
-def write_figure(path: Path, fig) -> Path:
+def write_figure(path: Path, fig, *, also: tuple[str, ...] = ()) -> Path:
+    """Save ``fig`` to ``path`` in the format its suffix names (``png``, ``svg``, ``pdf``),
+    and beside it in each format of ``also`` (the same name with that suffix); close the
+    figure; returns ``path``."""
     import matplotlib.pyplot as plt
 
+    path = Path(path)
     try:
-        return atomic_write(path, lambda p: fig.savefig(p, dpi=120, format=Path(path).suffix[1:]))
+        for p_out in (path, *(path.with_name(f"{path.stem}.{fmt}") for fmt in also
+                              if fmt != path.suffix[1:])):
+            atomic_write(p_out, lambda p, fmt=p_out.suffix[1:]: fig.savefig(p, dpi=120, format=fmt))
+        return path
     finally:
         plt.close(fig)
 

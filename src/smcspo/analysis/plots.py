@@ -1,4 +1,15 @@
-"""Figures in the paper's style: degrees over seconds, master blue and slave red."""
+"""Figures in the paper's style: degrees over seconds, master blue and slave red.
+
+Colours are Okabe and Ito's palette, told apart by readers with any of the common colour
+vision deficiencies (and lines differ in style as well); an axes whose data span less
+than its quantity's :data:`MIN_SPAN` is drawn over that span, so that an idle joint shows
+a flat line, not its noise autoscaled to full height.
+
+References
+----------
+M. Okabe and K. Ito, "Color Universal Design (CUD): how to make figures and
+presentations that are friendly to colorblind people", 2002 (the palette's hex values).
+"""
 
 from __future__ import annotations
 
@@ -7,11 +18,27 @@ import numpy as np
 from smcspo.paper import JOINTS
 from smcspo.units import DEG
 
-MASTER = "tab:blue"
-SLAVE = "tab:red"
-TRUE = "black"
+#: Okabe-Ito palette: name -> hex.
+OKABE_ITO = {"black": "#000000", "orange": "#E69F00", "sky_blue": "#56B4E9",
+             "bluish_green": "#009E73", "yellow": "#F0E442", "blue": "#0072B2",
+             "vermillion": "#D55E00", "reddish_purple": "#CC79A7", "grey": "#999999"}
+MASTER = OKABE_ITO["blue"]
+SLAVE = OKABE_ITO["vermillion"]
+TRUE = OKABE_ITO["black"]
+#: the true operator torque, drawn beside its estimate
+TRUE_H = OKABE_ITO["grey"]
+#: the PID baseline (Fig. 10)
+PID = OKABE_ITO["bluish_green"]
+#: the order in which further series take colours (sweeps' groups)
+CYCLE = tuple(OKABE_ITO[k] for k in ("blue", "vermillion", "bluish_green", "orange",
+                                     "reddish_purple", "sky_blue", "yellow", "black"))
 LABELS = {"base": "base", "link2": "2nd link", "end_effector": "end effector"}
 KINDS = ("trajectories", "error", "torques", "perturbation")
+#: Figure file formats (``--format``): raster PNG, vector SVG and PDF.
+FORMATS = ("png", "svg", "pdf")
+#: Least span of a y axis by quantity, in the plotted unit: angles [deg], master-slave
+#: errors [deg], torques [N m], normalised perturbations [-].
+MIN_SPAN = {"angle": 1.0, "error": 0.05, "torque": 1.0, "normalised": 0.2}
 
 
 def pyplot():
@@ -24,6 +51,43 @@ def pyplot():
     return plt
 
 
+def min_span(ax, span: float) -> None:
+    """Widen ``ax``'s y range to at least ``span``, about the middle of its data, so that
+    a nearly constant signal is drawn flat rather than as autoscaled noise."""
+    lo, hi = ax.dataLim.intervaly
+    if not (np.isfinite(lo) and np.isfinite(hi)) or hi - lo >= span:
+        return
+    mid = 0.5 * (lo + hi)
+    ax.set_ylim(mid - 0.5 * span, mid + 0.5 * span)
+
+
+def finish(fig, title: str | None):
+    """Set the figure's title (none when ``title`` is None or empty: the caption is then
+    in the report) and lay it out; returns ``fig``."""
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def check_format(fmt: str) -> str:
+    """``fmt`` if it is one of :data:`FORMATS`, else a :class:`smcspo.errors.SmcspoError`."""
+    if fmt not in FORMATS:
+        from smcspo.errors import SmcspoError
+
+        raise SmcspoError(f"figure format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    return fmt
+
+
+def add_figure_options(parser) -> None:
+    """``--format`` and ``--no-titles``, the figure options of every command that draws."""
+    parser.add_argument("--format", dest="figure_format", default="png", choices=FORMATS,
+                        help="figure file format: png (default), or vector svg or pdf")
+    parser.add_argument("--no-titles", dest="titles", action="store_false",
+                        help="figures without a title (for a paper: the caption goes below "
+                             "the figure, as in the report)")
+
+
 def active_joints(result) -> list[str]:
     """Joints that move or meet an external torque (all three if none does)."""
     out = []
@@ -34,8 +98,9 @@ def active_joints(result) -> list[str]:
     return out or list(JOINTS)
 
 
-def figure(result, kind: str, joints=None):
-    """One figure of ``kind`` (see :data:`KINDS`), a row of axes per joint."""
+def figure(result, kind: str, joints=None, title: bool | str = True):
+    """One figure of ``kind`` (see :data:`KINDS`), a row of axes per joint; ``title``:
+    True for ``"<scenario>: <kind>"``, a string for that title, False for none."""
     if kind not in KINDS:
         raise ValueError(f"unknown figure kind {kind!r}; allowed: {', '.join(KINDS)}")
     plt = pyplot()
@@ -49,23 +114,28 @@ def figure(result, kind: str, joints=None):
             ax.plot(t, result.signal("theta_m", j) / DEG, color=MASTER, label="master")
             ax.plot(t, result.signal("theta_s", j) / DEG, color=SLAVE, ls="--", label="slave")
             ax.set_ylabel(f"{name} [deg]")
+            min_span(ax, MIN_SPAN["angle"])
         elif kind == "error":
             ax.plot(t, result.signal("error", j) / DEG, color=SLAVE)
             ax.set_ylabel(f"{name} error [deg]")
+            min_span(ax, MIN_SPAN["error"])
         elif kind == "torques":
             ax.plot(t, result.signal("tau_e", j), color=TRUE, label=r"$\tau_e$ (true)")
             ax.plot(t, result.signal("tau_e_hat", j), color=SLAVE, ls="--", label=r"$\hat\tau_e$")
-            ax.plot(t, result.signal("tau_h", j), color="0.6", label=r"$\tau_h$ (true)")
+            ax.plot(t, result.signal("tau_h", j), color=TRUE_H, label=r"$\tau_h$ (true)")
             ax.plot(t, result.signal("tau_h_hat", j), color=MASTER, ls="--", label=r"$\hat\tau_h$")
             ax.set_ylabel(f"{name} [N m]")
+            min_span(ax, MIN_SPAN["torque"])
         else:
             ax.plot(t, result.signal("perturbation_m", j), color=MASTER, label=r"master $J_m\hat\psi_m$")
-            ax.plot(t, result.signal("perturbation_s", j), color=SLAVE, label=r"slave $J_s\hat\psi_s$")
+            ax.plot(t, result.signal("perturbation_s", j), color=SLAVE, ls="--",
+                    label=r"slave $J_s\hat\psi_s$")
             ax.set_ylabel(f"{name} [N m]")
+            min_span(ax, MIN_SPAN["torque"])
         ax.grid(True, alpha=0.3)
         if kind != "error":
             ax.legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("time [s]")
-    fig.suptitle(f"{result.scenario.name}: {kind}", fontsize=10)
-    fig.tight_layout()
-    return fig
+    if title is True:
+        title = f"{result.scenario.name}: {kind}"
+    return finish(fig, title or None)

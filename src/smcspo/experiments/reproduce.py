@@ -7,7 +7,8 @@ Pipeline, in order:
 2. compute every number of the report (:mod:`smcspo.experiments.metrics`), including the
    Table 3 gain finding (:func:`smcspo.gains.check_table3`) and the departures from the
    printed paper (:data:`smcspo.paper.DEPARTURES`);
-3. draw ``fig10.png`` .. ``fig23.png`` (:mod:`smcspo.experiments.figures`);
+3. draw ``fig10.png`` .. ``fig23.png`` (:mod:`smcspo.experiments.figures`), and each
+   also as ``.svg`` or ``.pdf`` when asked (the report embeds the PNGs);
 4. write ``table4.csv``, ``perturbation.csv``, ``pid_comparison.csv``, ``summary.json``,
    ``report.md`` and ``report.html`` (:mod:`smcspo.experiments.report`).
 
@@ -30,6 +31,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from smcspo.analysis.plots import add_figure_options, check_format
 from smcspo.experiments.figures import make_figures
 from smcspo.experiments.metrics import numbers
 from smcspo.experiments.plan import (
@@ -46,24 +48,30 @@ __all__ = ["add_cli", "reproduce"]
 
 
 def reproduce(out: str | Path = "results", *, slave: str = "identified",
+              figure_format: str = "png", titles: bool = True,
               progress: Callable[[str], None] = print) -> dict[str, Any]:
     """Run everything on the slave model ``slave`` (:data:`SLAVE_MODELS`) and write the
     report into ``out``; returns ``summary.json``'s content.
 
+    The figures are PNG, and also ``figure_format`` (``"svg"`` or ``"pdf"``,
+    :data:`smcspo.analysis.plots.FORMATS`) when it is not ``"png"``; ``titles=False``
+    draws them without their captions as titles (the report gives the captions).
+
     ``out`` is written as a whole (:class:`smcspo.io.OutputFolder`): it is checked and
     locked before the first run, and holds either the complete new report or, after a
     failure or an interrupt, the previous one untouched."""
-    slave_overrides(slave)  # refuse an unknown model before running anything
+    slave_overrides(slave)  # refuse an unknown model or format before running anything
+    check_format(figure_format)
     t0 = time.perf_counter()
     out = Path(out)
     with OutputFolder(out) as tmp:  # checked and locked before the runs, swapped in whole
-        num = _write_report(tmp, slave, progress, t0)
+        num = _write_report(tmp, slave, progress, t0, figure_format, titles)
     progress(f"wrote {out}/ ({num['wall_time_s']:.1f} s)")
     return num
 
 
 def _write_report(tmp: Path, slave: str, progress: Callable[[str], None],
-                  t0: float) -> dict[str, Any]:
+                  t0: float, figure_format: str = "png", titles: bool = True) -> dict[str, Any]:
     """Run everything and write the report's files into ``tmp`` (the output folder's
     hidden sibling, :class:`smcspo.io.OutputFolder`)."""
     import pandas as pd
@@ -75,8 +83,8 @@ def _write_report(tmp: Path, slave: str, progress: Callable[[str], None],
     num["diverged_runs"] = diverged
     progress("[5/5] figures and report")
     images: dict[str, bytes] = {}
-    for stem, fig in make_figures(runs).items():
-        path = write_figure(tmp / f"{stem}.png", fig)
+    for stem, fig in make_figures(runs, titles=titles).items():
+        path = write_figure(tmp / f"{stem}.png", fig, also=(figure_format,))
         images[f"{stem}.png"] = path.read_bytes()
     write_table(tmp / "table4.csv", pd.DataFrame(num["table4"])[
         ["joint", "paper_max_error_deg", "sim_max_error_deg",
@@ -94,8 +102,8 @@ def _write_report(tmp: Path, slave: str, progress: Callable[[str], None],
 
 
 def _cli(args: argparse.Namespace) -> int:
-    num = reproduce(args.out, slave=args.slave,
-                    progress=lambda s: print(s, file=sys.stderr, flush=True))
+    num = reproduce(args.out, slave=args.slave, figure_format=args.figure_format,
+                    titles=args.titles, progress=lambda s: print(s, file=sys.stderr, flush=True))
     for r in num["table4"]:
         print(f"{r['joint']:13s} max error {r['sim_max_error_deg']:.3f} deg "
               f"(paper {r['paper_max_error_deg']}), max trajectory "
@@ -111,8 +119,10 @@ def add_cli(sub) -> None:
                        description="Run the paper's six experiments and the PID comparison; "
                                    "write figures, Table 4, summary.json and report.md/.html.",
                        **examples("smcspo reproduce --out results/",
-                                  "smcspo reproduce --slave hydraulic --out results-hydraulic/"))
+                                  "smcspo reproduce --slave hydraulic --out results-hydraulic/",
+                                  "smcspo reproduce --format pdf --no-titles   # figures for a paper"))
     p.add_argument("--out", default="results", help="output folder (default results/)")
     p.add_argument("--slave", default="identified", choices=sorted(SLAVE_MODELS),
                    help="slave plant model every run uses (default identified: Table 2, eq. 48)")
+    add_figure_options(p)
     p.set_defaults(handler=_cli)

@@ -15,7 +15,7 @@ def _sweep(args: argparse.Namespace) -> int:
     spec = load_spec(args.sweep)
     out = Path(args.out) if args.out else default_out("sweeps", spec.name)
     sw = Sweep(spec, out=out, workers=args.workers, scheduler=args.scheduler,
-               restart=args.restart,
+               restart=args.restart, figure_format=args.figure_format, titles=args.titles,
                progress=not args.quiet)
     if sw.workers_asked is not None and not args.scheduler:
         print(f"smcspo: warning: --workers {sw.workers_asked} is more than this machine's "
@@ -54,6 +54,9 @@ def add_cli(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--restart", action="store_true",
                    help="start afresh: remove the rows an earlier sweep left in the folder")
+    from smcspo.analysis.plots import add_figure_options
+
+    add_figure_options(p)
     p.set_defaults(handler=_sweep)
     q = sub.add_parser("sweeps", help="list the built-in example sweeps")
     q.set_defaults(handler=_sweeps)

@@ -18,7 +18,7 @@ from smcspo.io import write_figure, write_json
 from smcspo.paper import JOINTS
 from smcspo.sweep.spec import Grid, SweepSpec
 from smcspo.sweep.worker import STATUS_OK, TAIL_COLUMNS
-from smcspo.analysis.plots import pyplot
+from smcspo.analysis.plots import CYCLE, OKABE_ITO, check_format, pyplot
 
 #: Metrics drawn in the figures, for each joint that moved or touched something.
 KEY_METRICS = ("max_abs_error_deg", "rms_error_deg", "rms_tau_e_error_Nm")
@@ -92,7 +92,8 @@ def figure_metrics(table: pd.DataFrame) -> list[str]:
     return out
 
 
-def histograms(table: pd.DataFrame, metrics: list[str]):
+def histograms(table: pd.DataFrame, metrics: list[str], title: bool = True):
+    """A histogram of each metric over the finished runs; ``title``: the counts above."""
     plt = pyplot()
 
     ok = table[table["status"] == STATUS_OK]
@@ -103,19 +104,21 @@ def histograms(table: pd.DataFrame, metrics: list[str]):
     for ax, m in zip(axes.flat, metrics):
         v = ok[m].to_numpy(float)
         v = v[np.isfinite(v)]
-        ax.hist(v, bins=min(40, max(5, int(np.sqrt(v.size)))), color="C0")
+        ax.hist(v, bins=min(40, max(5, int(np.sqrt(v.size)))), color=CYCLE[0])
         ax.set_xlabel(m)
         ax.set_ylabel("runs")
     for ax in list(axes.flat)[len(metrics):]:
         ax.set_visible(False)
-    fig.suptitle(f"{len(ok)} finished runs, {int(table['diverged'].sum())} diverged")
+    if title:
+        fig.suptitle(f"{len(ok)} finished runs, {int(table['diverged'].sum())} diverged")
     fig.tight_layout()
     return fig
 
 
 def versus(table: pd.DataFrame, spec: SweepSpec, field: str, metrics: list[str]):
     """Each metric against one numeric varied field, one colour per categorical value;
-    diverged runs marked with a red x at the top of each panel."""
+    diverged runs marked with a black x at the top of each panel (colours:
+    :data:`smcspo.analysis.plots.CYCLE`, safe for colour-blind readers)."""
     plt = pyplot()
 
     cats = [c for c in categorical_fields(spec) if c != field]
@@ -127,10 +130,11 @@ def versus(table: pd.DataFrame, spec: SweepSpec, field: str, metrics: list[str])
         for i, (val, g) in enumerate(groups):
             ok = g[g["status"] == STATUS_OK]
             label = None if val is None else f"{cats[0]} = {val}"
-            ax.plot(ok[field], ok[m], ".", ms=4, color=f"C{i}", label=label, alpha=0.7)
+            ax.plot(ok[field], ok[m], ".", ms=4, color=CYCLE[i % len(CYCLE)], label=label,
+                    alpha=0.7)
             div = g[g["diverged"]]
             if len(div):
-                ax.plot(div[field], np.full(len(div), top), "x", color="red", ms=5,
+                ax.plot(div[field], np.full(len(div), top), "x", color=OKABE_ITO["black"], ms=5,
                         label="diverged" if i == 0 else None)
         ax.set_ylabel(m, fontsize=8)
         if ax.get_legend_handles_labels()[0]:
@@ -141,19 +145,24 @@ def versus(table: pd.DataFrame, spec: SweepSpec, field: str, metrics: list[str])
 
 
 def write_report(table: pd.DataFrame, spec: SweepSpec, out: Path,
-                 stats: Mapping[str, Any] | None = None, figures: bool = True) -> list[Path]:
-    """Write ``summary.json`` and ``figures/histograms.png``, ``figures/vs_<field>.png``."""
+                 stats: Mapping[str, Any] | None = None, figures: bool = True,
+                 figure_format: str = "png", titles: bool = True) -> list[Path]:
+    """Write ``summary.json`` and ``figures/histograms.<fmt>``, ``figures/vs_<field>.<fmt>``
+    (``fmt``: ``figure_format``, :data:`smcspo.analysis.plots.FORMATS`; ``titles``: the
+    histograms' title of counts)."""
     out = Path(out)
+    check_format(figure_format)
     written = [write_json(out / "summary.json", summarize_sweep(table, spec, stats))]
     if not figures or not len(table):
         return written
     metrics = figure_metrics(table)
     if not metrics:
         return written
-    written.append(write_figure(out / "figures" / "histograms.png", histograms(table, metrics)))
+    written.append(write_figure(out / "figures" / f"histograms.{figure_format}",
+                                histograms(table, metrics, title=titles)))
     for field in spec.vary:
         if pd.api.types.is_numeric_dtype(table[field]) and not pd.api.types.is_bool_dtype(table[field]):
             name = field.replace("/", "_")
-            written.append(write_figure(out / "figures" / f"vs_{name}.png",
+            written.append(write_figure(out / "figures" / f"vs_{name}.{figure_format}",
                                         versus(table, spec, field, metrics)))
     return written

@@ -71,7 +71,8 @@ class Sweep:
 
     def __init__(self, spec: SweepSpec | str | Path | Mapping[str, Any], *,
                  out: str | Path | None = None, workers: int | None = None,
-                 scheduler: Any = None, progress: bool = False, restart: bool = False):
+                 scheduler: Any = None, progress: bool = False, restart: bool = False,
+                 figure_format: str = "png", titles: bool = True):
         if isinstance(spec, SweepSpec):
             self.spec = spec
         elif isinstance(spec, Mapping):
@@ -81,6 +82,8 @@ class Sweep:
         self.out = None if out is None else Path(out)
         #: start afresh: remove what an earlier sweep left in ``out`` (:meth:`_prepare_out`)
         self.restart = restart
+        #: the figures' file format and whether they have titles (:mod:`smcspo.sweep.report`)
+        self.figure_format, self.titles = figure_format, titles
         cores = os.cpu_count() or 1
         if workers is None:
             workers = cores
@@ -195,7 +198,8 @@ class Sweep:
                 (self.out / PARTS).rmdir()
             from smcspo.sweep.report import write_report
 
-            write_report(table, spec, self.out, self.stats)
+            write_report(table, spec, self.out, self.stats, figure_format=self.figure_format,
+                         titles=self.titles)
         return table
 
     def _chunk_size(self, n: int) -> int:

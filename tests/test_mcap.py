@@ -311,3 +311,45 @@ def test_simulate_mcap_from_the_command_line(tmp_path, capsys):
     assert sorted(p.name for p in (out / "figures").iterdir()) == [
         "error.svg", "perturbation.svg", "torques.svg", "trajectories.svg"]
     assert (out / "figures" / "error.svg").read_text().lstrip().startswith("<?xml")
+
+
+def test_flush_hands_the_chunk_to_the_file_at_once(tmp_path):
+    """A writer that flushed after 3 periods and was then killed, idle, left all 3."""
+    sc = smcspo.load_scenario("examples/free-motion")
+    path = tmp_path / "log.mcap"
+    r, w = os.pipe()
+    hold_r, hold_w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            log = McapLog(path, sc, hydraulic=False)  # a 1 MiB chunk: 3 periods never fill it
+            log.write(_synthetic(0, 3, sc.dt_s))
+            log.flush()
+            log.write(_synthetic(3, 2, sc.dt_s))  # not flushed: lost
+            os.write(w, b"x")
+            os.read(hold_r, 1)  # wait to be killed
+        finally:
+            os._exit(1)
+    assert os.read(r, 1) == b"x"
+    os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    for fd in (r, w, hold_r, hold_w):
+        os.close(fd)
+    assert _check_prefix(read_mcap(path), sc.dt_s) == 3
+
+
+def test_a_diverging_run_logs_its_divergence(tmp_path):
+    # a 1e12 N m push from 0.5 s: no end stop holds it (tests/test_engine.py)
+    sc = smcspo.load_scenario("examples/free-motion", overrides={
+        "duration_s": 3.0, "disturbances": [{"joint": "end_effector", "kind": "step",
+                                             "amplitude_Nm": 1e12, "start_s": 0.5}]})
+    run = stream_run(sc, tmp_path / "d", chunk_periods=200, figures=False, mcap=True)
+    assert run.divergence is not None
+    got = read_mcap(tmp_path / "d" / "log.mcap")
+    df = pd.read_parquet(tmp_path / "d" / "log.parquet")
+    for name in df.columns:  # a non-finite value is null in JSON, NaN read back
+        want = df[name].to_numpy()
+        np.testing.assert_array_equal(got.columns[name], np.where(np.isfinite(want), want, np.nan))
+    errors = [e for e in got.events if e["level"] == 4]
+    assert [(e["t"], e["message"]) for e in errors] == [(run.divergence.time_s, str(run.divergence))]
+    assert got.summary["diverged"] and got.complete

@@ -293,6 +293,11 @@ class McapLog:
                 "level": level, "message": message, "name": name, "file": "", "line": 0}
         self._w.add_message(self._events, stamp, json.dumps(body).encode(), stamp)
 
+    def flush(self) -> None:
+        """End the chunk being built now and hand it to the file (a live recorder's
+        state change, say): what a kill can lose is then only what comes after."""
+        self._w.flush()
+
     # -- end --------------------------------------------------------------------------
     def close(self, summary: Mapping[str, Any] | None = None) -> None:
         """Write the summary's warnings and divergence as events, the summary as

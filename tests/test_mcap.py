@@ -353,3 +353,18 @@ def test_a_diverging_run_logs_its_divergence(tmp_path):
     errors = [e for e in got.events if e["level"] == 4]
     assert [(e["t"], e["message"]) for e in errors] == [(run.divergence.time_s, str(run.divergence))]
     assert got.summary["diverged"] and got.complete
+
+
+def test_messages_validate_against_their_schemas(run_dir):
+    """Every 50th message of each channel, and every event, against its channel's JSON
+    schema (the events' is Foxglove's foxglove.Log)."""
+    jsonschema = pytest.importorskip("jsonschema")
+    from mcap.reader import make_reader
+
+    seen: dict[str, int] = {}
+    with open(run_dir / "log.mcap", "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            k = seen[channel.topic] = seen.get(channel.topic, -1) + 1
+            if k % 50 == 0 or channel.topic == EVENTS_TOPIC:
+                jsonschema.validate(json.loads(message.data), json.loads(schema.data))
+    assert seen[EVENTS_TOPIC] >= 0 and len(seen) == 4

@@ -94,6 +94,7 @@ FOXGLOVE_LOG_SCHEMA = {
         "file": {"type": "string", "description": "Filename"},
         "line": {"type": "integer", "minimum": 0, "description": "Line number in the file"},
     },
+    "required": ["timestamp", "level", "message", "name", "file", "line"],
 }
 
 

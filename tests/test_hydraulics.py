@@ -23,7 +23,7 @@ from smcspo.models.linkage import (
 )
 from smcspo.hydraulic_params import (
     BAR, TABLE2_D_S, TABLE2_J_S, HydraulicSlaveParams, compile_hydraulic_params,
-    linearised_joint, mid_stroke_angle, rest_supply_pressure,
+    centred_calibration, linearised_joint, mid_stroke_angle, rest_supply_pressure,
 )
 
 from smcspo.paper import JOINTS  # noqa: E402
@@ -451,8 +451,10 @@ def test_gravity_torques_eq_3_4():
 # ---------------------------------------------------------------- Table 2
 
 @pytest.mark.parametrize("j", range(3))
-def test_linearised_model_matches_table_2(j):
-    J, D = linearised_joint(HydraulicSlaveParams(), JOINTS[j])
+def test_centred_calibration_linearises_to_table_2(j):
+    """The calibration at the centred spool (the defaults calibrate against the
+    identification instead: tests/test_identify.py)."""
+    J, D = linearised_joint(centred_calibration(), JOINTS[j])
     assert J == pytest.approx(TABLE2_J_S[j], rel=TABLE2_RTOL)
     assert D == pytest.approx(TABLE2_D_S[j], rel=TABLE2_RTOL)
 

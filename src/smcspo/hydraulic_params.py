@@ -12,9 +12,12 @@ Internal units: m, m^3/s, Pa (absolute), N, N*m, rad, s, V. Pressures are absolu
 that the cavitation floor is a small positive number; the tank is at 1 bar.
 
 Where the paper is silent (linkage, masses, valve size, leakage, friction) the
-defaults are chosen so that the linearised joint model at mid-stroke equals the
-identified model of Table 2 (eq. 48), read from :mod:`smcspo.paper`: see
-:func:`calibrated_joint`, :func:`linearised_joint` and ``docs/hydraulic-model.md``.
+defaults are chosen so that the paper's identification step, repeated on this plant
+(``smcspo identify``), returns the identified model of Table 2 (eq. 48):
+:data:`CALIBRATION`, found by :func:`smcspo.identify.calibrate_to_table2`. The earlier
+calibration, the linearised model at mid-stroke with the spool centred equal to Table 2
+(:func:`calibrated_joint`, :func:`linearised_joint`), is kept as
+:func:`centred_calibration`; ``docs/hydraulic-model.md`` compares them.
 
 References
 ----------
@@ -246,6 +249,23 @@ class SupplyParams:
 #: [N m s/rad]: a 1 kW class AC servo; the load side is calibrated against them.
 _N_GEAR, _J_ROTOR, _B_MOTOR = 100.0, 1.6e-4, 1.0e-3
 
+#: The default plant's free parameters, calibrated against the identification experiment
+#: itself (issue 18): ``smcspo identify`` on the default hydraulic slave
+#: (``examples/free-motion --set slave.model="hydraulic"``) returns Table 2's J_s, D_s.
+#: Found by :func:`smcspo.identify.calibrate_to_table2`, a fixed-point iteration
+#: (J_link / (J_fit / J_s), c_leak * (D_fit / D_s), B_out - (D_fit - D_s)) that converged
+#: in 5 steps from :func:`centred_calibration`; rounded to 5 digits. Keys: link inertia
+#: ``J_link`` [kg m^2] and valve leakage ``c_leak`` [m^3/(s Pa)] per cylinder joint
+#: ``(link2, end_effector)``, the base's output damping ``B_out`` [N m s/rad].
+#: The linearised inertias (34 and 82 kg m^2 against Table 2's 59.5 and 303) are lower
+#: because the oil column's resonance (docs/hydraulic-model.md) and the spool held open
+#: at the gravity-hold point make a second-order fit read more inertia than there is.
+CALIBRATION = {
+    "J_link": (33.689, 82.432),
+    "c_leak": (3.4649e-12, 8.7603e-13),
+    "B_out": 1640.8,
+}
+
 
 @dataclass(frozen=True)
 class BaseParams:
@@ -257,9 +277,10 @@ class BaseParams:
     #: base load inertia, set so that J_load + n^2 J_rotor = Table 2's J_s
     J_load: float = TABLE2.J_s[0] - _N_GEAR**2 * _J_ROTOR  # [kg m^2]
     B_motor: float = _B_MOTOR  # [N m s/rad], motor bearings
-    #: output viscous friction, set so that B_out + n^2 B_motor = Table 2's D_s;
-    #: far above a bare gearbox's, so the identified D must include the drive's loop
-    B_out: float = TABLE2.B_s[0] - _N_GEAR**2 * _B_MOTOR  # [N m s/rad]
+    #: output viscous friction, calibrated so that ``identify`` returns Table 2's D_s
+    #: (:data:`CALIBRATION`; the Coulomb term looks like damping at the excitation's
+    #: speeds); far above a bare gearbox's, it stands for the drive's speed loop
+    B_out: float = CALIBRATION["B_out"]  # [N m s/rad]
     T_c_out: float = 20.0  # [N m]
     om_c: float = 0.01  # [rad/s]
     T_motor_max: float = 9.5  # [N m], peak torque of a 1 kW (3.18 N m rated) servo
@@ -296,13 +317,23 @@ def calibrated_joint(joint: str, link: LinkParams) -> CylinderJointParams:
                    valve=replace(jp.valve, c_leak=c_leak))
 
 
+_LINKS = {"link2": LinkParams(J_link=0.0, M=40.0, L=0.5, gravity="cos"),
+          "end_effector": LinkParams(J_link=0.0, M=30.0, L=0.8, gravity="half_sin")}
+
+
+def identification_calibrated_joint(joint: str) -> CylinderJointParams:
+    """A default cylinder joint with :data:`CALIBRATION`'s link inertia and leakage."""
+    k = ("link2", "end_effector").index(joint)
+    jp = CylinderJointParams(link=replace(_LINKS[joint], J_link=CALIBRATION["J_link"][k]))
+    return replace(jp, valve=replace(jp.valve, c_leak=CALIBRATION["c_leak"][k]))
+
+
 def _default_link2() -> CylinderJointParams:
-    return calibrated_joint("link2", LinkParams(J_link=0.0, M=40.0, L=0.5, gravity="cos"))
+    return identification_calibrated_joint("link2")
 
 
 def _default_end_effector() -> CylinderJointParams:
-    return calibrated_joint("end_effector",
-                            LinkParams(J_link=0.0, M=30.0, L=0.8, gravity="half_sin"))
+    return identification_calibrated_joint("end_effector")
 
 
 @dataclass(frozen=True)
@@ -318,6 +349,18 @@ class HydraulicSlaveParams:
     def cylinder_joints(self) -> tuple[CylinderJointParams, CylinderJointParams]:
         """``(link2, end_effector)``, the order of the ``cyl`` records."""
         return self.link2, self.end_effector
+
+
+def centred_calibration() -> HydraulicSlaveParams:
+    """The calibration before issue 18: link inertias, leakages and the base's damping
+    that make the linearised model at mid-stroke, spool centred
+    (:func:`linearised_joint`), Table 2's (:func:`calibrated_joint`). ``identify`` on it
+    finds J 71 % (link2) and 143 % (end effector) above Table 2 and the base's D 32 %
+    above (docs/hydraulic-model.md): the joint does not operate at that point."""
+    b = BaseParams(B_out=TABLE2.B_s[0] - _N_GEAR**2 * _B_MOTOR)
+    return HydraulicSlaveParams(base=b, link2=calibrated_joint("link2", _LINKS["link2"]),
+                                end_effector=calibrated_joint("end_effector",
+                                                              _LINKS["end_effector"]))
 
 
 def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.ndarray]:

@@ -13,13 +13,28 @@ model):
    excitation. ``tau_g`` is the controllers' gravity model (``g_amp_s``); the input is
    the controllers' ``u_s`` (for the hydraulic slave ``valve_V = u_s / K_u + null_V``,
    base motor torque ``u_s / (eta n)``), measured with the scenario's sensors.
-2. **Fit, equation error on filtered signals.** ``y`` and ``u - tau_g(y)`` pass through
-   the same state-variable filter ``F = w_f^3 / (s + w_f)^3`` (``w_f = 2 pi 20 Hz``,
-   bilinear), which gives ``s^2 F y`` and ``s F y`` without differentiating noise;
-   least squares on ``J s^2 F y + D s F y + c = F (u - tau_g)`` (``c``: a constant
-   offset, e.g. a valve null or the unequal-area force, reported).
-3. **Fit quality, VAF.** The fitted ``1/(J s + D)`` driven by ``F (u - tau_g) - c``
-   simulates the filtered velocity; ``vaf = 100 (1 - var(v - v_sim)/var(v))`` [%].
+2. **Fit, output error** (:func:`fit_eq48`). The model ``1/(s (J s + D))`` driven by
+   the logged ``u - tau_g(y) - c`` (held over each period: its exact zero-order-hold
+   discretisation) is simulated from rest, and ``J``, ``D``, ``c`` (a constant offset,
+   e.g. a valve null or the unequal-area force, reported) minimise the difference of the
+   simulated and the measured angle, both through the same state-variable filter
+   ``s F = w_f^3 s / (s + w_f)^3`` (``w_f = 2 pi 20 Hz``, bilinear; the filtered velocity,
+   so that the model's free integrator and a slow drift do not enter), by
+   ``scipy.optimize.least_squares`` (Levenberg-Marquardt) from an equation-error start.
+   Why output error: sensor noise then enters only the residual, not a regressor, so
+   it does not bias the estimate. The equation-error least squares on filtered
+   derivatives this replaces (``J s^2 F y + D s F y + c = F (u - tau_g)``) has the
+   noise in its ``s^2 F y`` column (errors in variables) and found J 27-31 % low with
+   the paper's sensors on the exactly linear plant. The input ``u`` is the
+   controller's own number, known exactly; it carries the noise back through the
+   low-gain hold loop, about 0.3 % of the chirp, which the tests show to be harmless.
+3. **Confidence intervals and fit quality.** 95 % half-widths ``1.96 sigma`` from the
+   Jacobian ``G`` of the residual at the optimum, with the residual's autocorrelation
+   (the filter colours it) taken into account: ``cov = (G'G)^-1 (sum_k w_k G' R_k G)
+   (G'G)^-1``, Bartlett weights over ``HAC_LAG_S`` (Newey-West). Where eq. 48 does not
+   describe the plant (the hydraulic slave's oil column), the interval says how well the
+   data fix the best second-order fit, not how far that fit is from the physics.
+   ``vaf = 100 (1 - var(residual)/var(filtered velocity))`` [%].
 
 Functions never print; the CLI (``smcspo identify``) formats.
 """
@@ -58,6 +73,9 @@ MAX_DURATION_S = 3600.0
 #: State-variable filter corner [Hz]; the first 1 s (filter transient) is not fitted.
 FILTER_HZ = 20.0
 SKIP_S = 1.0
+#: Longest residual autocorrelation the confidence intervals allow for [s] (the 20 Hz
+#: filter's response lasts some 50 ms; the rest covers model error, which lasts longer).
+HAC_LAG_S = 0.2
 
 
 @dataclass(frozen=True)
@@ -72,6 +90,9 @@ class JointFit:
     """Constant input offset the fit found, ``input_unit``."""
     vaf: float
     """Variance accounted for of the simulated filtered velocity, %."""
+    J_ci95: float
+    """95 % confidence half-width of ``J`` (module docstring, step 3)."""
+    D_ci95: float
     input_unit: str
     J_model: float
     """The controllers' J_s (Table 2 in the paper preset)."""
@@ -142,35 +163,109 @@ def _svf(dt: float, w: float):
     return out
 
 
+@dataclass(frozen=True)
+class Eq48Fit:
+    """The output-error fit of eq. 48 to one logged excitation (:func:`fit_eq48`)."""
+
+    J: float
+    D: float
+    offset: float
+    """Constant input offset ``c`` in ``J y'' + D y' + c = u``, unit of ``u``."""
+    vaf: float
+    """Variance of the filtered velocity accounted for by the fitted model, %."""
+    J_ci95: float
+    """95 % confidence half-width of ``J`` (module docstring, step 3)."""
+    D_ci95: float
+    offset_ci95: float
+
+
+def _equation_error(t, y, u, b, skip):
+    """Equation-error least squares ``J s^2 F y + D s F y + c = F u`` (the start of the
+    output-error fit; biased by sensor noise, module docstring)."""
+    from scipy.signal import lfilter
+
+    (b0, a0), (b1, a1), (b2, a2) = b
+    fu = lfilter(b0, a0, u)
+    fu = np.concatenate(([fu[0]], 0.5 * (fu[1:] + fu[:-1])))  # u held: the period's middle
+    A = np.column_stack((lfilter(b2, a2, y)[skip], lfilter(b1, a1, y)[skip],
+                         np.ones(int(skip.sum()))))
+    (J, D, c), *_ = np.linalg.lstsq(A, fu[skip], rcond=None)
+    return float(J), float(D), float(c)
+
+
+def simulate_eq48(J: float, D: float, dt: float, u: np.ndarray) -> np.ndarray:
+    """Angle of ``J y'' + D y' = u`` from rest at ``y = 0`` [rad], sampled at the
+    period starts, for ``u`` held over each period (exact zero-order hold):
+    ``v_k+1 = a v_k + (1 - a) u_k / D``, ``a = exp(-D dt / J)``, and the angle gains
+    ``tau (1 - a) v_k + (dt - tau (1 - a)) u_k / D`` per period, ``tau = J / D``."""
+    from scipy.signal import lfilter
+
+    a = math.exp(-D * dt / J)
+    g = (J / D) * (1.0 - a)
+    v = lfilter([0.0, (1.0 - a) / D], [1.0, -a], u)
+    dy = g * v + (dt - g) / D * u
+    return np.concatenate(([0.0], np.cumsum(dy[:-1])))
+
+
 def fit_eq48(t: np.ndarray, y: np.ndarray, u: np.ndarray, *, filter_hz: float = FILTER_HZ,
-             skip_s: float = SKIP_S) -> tuple[float, float, float, float]:
-    """Least-squares fit of ``J y'' + D y' + c = u`` on state-variable-filtered signals.
+             skip_s: float = SKIP_S) -> Eq48Fit:
+    """Output-error fit of ``J y'' + D y' + c = u`` (module docstring, steps 2-3).
 
     Parameters
     ----------
-    t : (n,) array, uniform [s]; y : (n,) angle [rad]; u : (n,) input (held per sample)
+    t : (n,) array, uniform [s], the excitation starting from rest
+    y : (n,) measured angle [rad] at ``t``
+    u : (n,) input, held over ``[t_k, t_k+1)``
+    filter_hz : corner of the state-variable filter [Hz]
+    skip_s : initial stretch left out of the residual (the filter's transient) [s]
 
     Returns
     -------
-    (J, D, c, vaf)
-        ``vaf`` [%] of the fitted model's simulated filtered velocity.
+    Eq48Fit
     """
-    from scipy.signal import lfilter, lsim
+    from scipy.optimize import least_squares
+    from scipy.signal import lfilter
 
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float) - float(y[0])
+    u = np.asarray(u, dtype=float)
     dt = float(t[1] - t[0])
-    (b0, a0), (b1, a1), (b2, a2) = _svf(dt, 2.0 * math.pi * filter_hz)
-    # u is held over [t_k, t_k+1) and y sampled at t_k: align u with the period's middle
-    fu = lfilter(b0, a0, u)
-    fy1 = lfilter(b1, a1, y - y[0])
-    fy2 = lfilter(b2, a2, y - y[0])
-    fu = np.concatenate(([fu[0]], 0.5 * (fu[1:] + fu[:-1])))
+    filters = _svf(dt, 2.0 * math.pi * filter_hz)
+    b1, a1 = filters[1]
     keep = t >= t[0] + skip_s
-    A = np.column_stack((fy2[keep], fy1[keep], np.ones(keep.sum())))
-    (J, D, c), *_ = np.linalg.lstsq(A, fu[keep], rcond=None)
-    _, v_sim, _ = lsim(([1.0], [J, D]), fu[keep] - c, t[keep] - t[keep][0], X0=[fy1[keep][0] * J])
-    v = fy1[keep]
-    vaf = 100.0 * (1.0 - np.var(v - v_sim) / np.var(v)) if np.var(v) > 0 else 0.0
-    return float(J), float(D), float(c), float(vaf)
+    v = lfilter(b1, a1, y)[keep]
+    J0, D0, c0 = _equation_error(t, y, u, filters, keep)
+    if not (J0 > 0.0 and D0 > 0.0):  # no usable start: take the excitation's own scale
+        J0, D0 = 1.0, 1.0
+
+    def residual(p):
+        J, D, c = p
+        return lfilter(b1, a1, simulate_eq48(J, D, dt, u - c))[keep] - v
+
+    scale = np.array([J0, D0, max(abs(c0), 1e-3 * D0)])
+    # J and D through their logarithms: both stay positive without bounds
+    sol = least_squares(lambda q: residual((J0 * math.exp(q[0]), D0 * math.exp(q[1]),
+                                            scale[2] * q[2])),
+                        [0.0, 0.0, c0 / scale[2]], method="lm")
+    J, D, c = J0 * math.exp(sol.x[0]), D0 * math.exp(sol.x[1]), scale[2] * sol.x[2]
+    G = sol.jac * np.array([1.0 / J, 1.0 / D, 1.0 / scale[2]])  # d residual / d (J, D, c)
+    ci = 1.96 * np.sqrt(np.diag(_hac_covariance(G, sol.fun, int(round(HAC_LAG_S / dt)))))
+    vaf = 100.0 * (1.0 - np.var(sol.fun) / np.var(v)) if np.var(v) > 0 else 0.0
+    return Eq48Fit(J=float(J), D=float(D), offset=float(c), vaf=float(vaf),
+                   J_ci95=float(ci[0]), D_ci95=float(ci[1]), offset_ci95=float(ci[2]))
+
+
+def _hac_covariance(G: np.ndarray, r: np.ndarray, lags: int) -> np.ndarray:
+    """Newey-West covariance of least-squares parameters with autocorrelated residuals
+    ``r`` (n,) and Jacobian ``G`` (n, p): ``H S H``, ``H = (G'G)^-1``, ``S`` the
+    Bartlett-weighted sum of ``sum_i g_i g_i-k'`` over lags ``0..lags``, ``g_i = G_i r_i``."""
+    g = G * r[:, None]
+    S = g.T @ g
+    for k in range(1, min(lags, len(r) - 1) + 1):
+        C = g[k:].T @ g[:-k]
+        S += (1.0 - k / (lags + 1.0)) * (C + C.T)
+    H = np.linalg.inv(G.T @ G)
+    return H @ S @ H
 
 
 def input_unit(sc, joint: str, K_u: float | None) -> str:
@@ -240,13 +335,51 @@ def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any]
                                 f"at t = {done * run.dt:.3f} s")
         y = ylog[:, j]
         ug = spo["g_amp"][j] * np.cos(y + spo["g_phase"][j])
-        J, D, off, vaf = fit_eq48(t, y, ulog[:, j] - ug)
+        fit = fit_eq48(t, y, ulog[:, j] - ug)
         K_u = 1.0 / run.slave["interface"]["cmd_gain"][j] if sc.slave.model == "hydraulic" else None
-        out[name] = JointFit(J=J, D=D, offset=off, vaf=vaf, input_unit=input_unit(sc, name, K_u),
+        out[name] = JointFit(J=fit.J, D=fit.D, offset=fit.offset, vaf=fit.vaf,
+                             J_ci95=fit.J_ci95, D_ci95=fit.D_ci95,
+                             input_unit=input_unit(sc, name, K_u),
                              J_model=float(spo["J"][j]), D_model=float(spo["B"][j]),
                              amplitude=amp,
                              range_deg=(float(np.degrees(y.min())), float(np.degrees(y.max()))))
     return out
+
+
+def calibrate_to_table2(scenario="examples/free-motion", *, iterations: int = 6,
+                        duration_s: float = DURATION_S) -> dict[str, Any]:
+    """The hydraulic plant's free parameters for which :func:`identify` returns Table 2
+    (``hydraulic_params.CALIBRATION``, issue 18): a fixed-point iteration from the
+    scenario's ``[hydraulic.*]`` values, each step one identification of every joint,
+    then ``J_link /= J_fit / J_s``, ``c_leak *= D_fit / D_s`` (the fitted D goes as the
+    valve bridge's ``1/c_leak``) and ``B_out -= D_fit - D_s`` (base).
+
+    Returns ``{"J_link": (link2, end_effector), "c_leak": (...), "B_out": float,
+    "history": [per step {joint: (J_fit, D_fit)}]}``. Takes minutes (two hydraulic
+    identifications of 40 s excitation per step and joint pair).
+    """
+    from smcspo.control.compile import as_scenario
+    from smcspo.hydraulic_params import from_scenario
+
+    sc = as_scenario(scenario, {"slave.model": "hydraulic"})
+    p = from_scenario(sc)
+    J_link = [p.link2.link.J_link, p.end_effector.link.J_link]
+    c_leak = [p.link2.valve.c_leak, p.end_effector.valve.c_leak]
+    B_out = p.base.B_out
+    J_s, D_s = np.asarray(sc.slave.inertia, float), np.asarray(sc.slave.damping, float)
+    history = []
+    for _ in range(iterations):
+        fits = identify(sc, duration_s=duration_s, overrides={
+            "hydraulic.links.inertia": list(J_link),
+            "hydraulic.valve.leakage_m3_per_s_Pa": list(c_leak),
+            "hydraulic.base.output_damping": B_out})
+        history.append({k: (f.J, f.D) for k, f in fits.items()})
+        B_out -= fits["base"].D - D_s[0]
+        for k, name in enumerate(JOINTS[1:]):
+            J_link[k] /= fits[name].J / J_s[k + 1]
+            c_leak[k] *= fits[name].D / D_s[k + 1]
+    return {"J_link": tuple(J_link), "c_leak": tuple(c_leak), "B_out": B_out,
+            "history": history}
 
 
 def _start_state(run, th0: np.ndarray) -> np.ndarray:
@@ -275,8 +408,10 @@ def _cli(args) -> int:
         print(json.dumps({k: asdict(v) for k, v in fits.items()}, indent=2))
         return 0
     for name, f in fits.items():
-        print(f"{name:13s} J = {f.J:10.4g} (model {f.J_model:.5g}, {100 * (f.J / f.J_model - 1):+.1f} %)"
-              f"  D = {f.D:10.5g} (model {f.D_model:.6g}, {100 * (f.D / f.D_model - 1):+.1f} %)"
+        print(f"{name:13s} J = {f.J:10.5g} +/- {f.J_ci95:<8.2g} (model {f.J_model:.5g}, "
+              f"{100 * (f.J / f.J_model - 1):+.1f} %)"
+              f"  D = {f.D:10.6g} +/- {f.D_ci95:<8.2g} (model {f.D_model:.6g}, "
+              f"{100 * (f.D / f.D_model - 1):+.1f} %)"
               f"  VAF {f.vaf:.1f} %  offset {f.offset:.4g}")
         print(f"{'':13s} input: {f.input_unit}; excursion {f.range_deg[0]:.1f} to "
               f"{f.range_deg[1]:.1f} deg", file=sys.stderr)

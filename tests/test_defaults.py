@@ -238,3 +238,22 @@ def test_transparency_and_free_motion_metrics_by_hand():
     assert m["end_stop_s"] == 0.0  # every angle is 0 deg: inside the range
     other = joint_metrics(_fake_result(log))["base"]
     assert other["contact_s"] == 0.0 and other["transparency_rms_error_pct"] is None
+
+
+def test_a_saturated_slave_is_flagged():
+    """A slave whose input limit (50 N m) is far below what the motion needs (D_s om is
+    some 2 kN m on the end effector): u_s sits at the limit from the start of the motion,
+    flagged as ``saturated`` and warned about, not only ``diverged: false``. Negative
+    control: the same run with the preset's limit is not flagged."""
+    from smcspo.config import load_scenario
+    from smcspo.sim.engine import simulate
+
+    ok = simulate(load_scenario("examples/free-motion", overrides={"duration_s": 6.0})).summary()
+    assert ok["saturated"] is False and ok["end_effector"]["saturated_s"] == 0.0
+    assert ok["end_effector"]["first_saturated_s"] is None and ok["warnings"] == []
+    s = simulate(load_scenario("examples/free-motion", overrides={
+        "duration_s": 6.0, "slave.torque_limit_Nm": 50.0})).summary()
+    assert s["diverged"] is False and s["saturated"] is True
+    e = s["end_effector"]
+    assert e["saturated_s"] > 3.0 and 2.0 <= e["first_saturated_s"] < 2.5  # motion at 2 s
+    assert any(w.startswith("end_effector") and "saturated" in w for w in s["warnings"])

@@ -326,3 +326,16 @@ def test_interface_inverts_the_valve_with_its_own_model():
     on_plant = steady_joint_torque(cy, V / p["u_max"], th, om, base.slave["interface"]["ps"][2],
                                    p["pt"])
     assert abs(on_plant - (u - p["D_s"] * om)) > 10.0
+
+
+def test_a_slave_saturated_from_the_start_is_flagged():
+    """An input limit of 10 N m cannot hold link2 against gravity (M L g = 196 N m at
+    0 deg): u_s sits at its limit from the first periods, and the run is flagged
+    ``saturated`` (issue 18), though it does not diverge."""
+    r = smcspo.simulate("examples/free-motion", overrides={
+        "slave.model": "hydraulic", "duration_s": 2.0, "slave.torque_limit_Nm": 10.0})
+    s = r.summary()
+    assert s["saturated"] is True
+    assert s["link2"]["first_saturated_s"] < 0.1
+    assert s["link2"]["saturated_s"] > 1.5
+    assert any("saturated" in w for w in s["warnings"])

@@ -567,3 +567,74 @@ def test_bridge_command_gives_the_wanted_steady_torque(k):
     dV = (itf.bridge_command_volts(c, T0 + 1.0, th, 0.0, ps, pt)
           - itf.bridge_command_volts(c, T0 - 1.0, th, 0.0, ps, pt)) / 2.0
     assert 1.0 / dV == pytest.approx(valve_torque_gain(p, name), rel=1e-3)
+
+
+# ------------------------------------------------ overloads (issue 18, part 5)
+
+#: A load pushed against the nearly closed valve [N m] (issue 18: 852-1027 bar without
+#: port reliefs).
+OVERLOAD_NM = 8000.0
+
+
+def _overload_pressures(p, tau):
+    """Chamber pressures [Pa abs] ``(samples, [p1, p2] link2 + [p1, p2] end effector)``
+    under ``tau`` [N m] on each cylinder joint against valves commanded to 0 V (spool at
+    null), from rest at mid-stroke, while both pistons stay within their stroke (the
+    reliefs let the load move the joint: it reaches the end of the stroke in 0.1 s)."""
+    cyl, _ = compile_hydraulic_params(p)
+    _, samples, _, _ = simulate(p, TH0, tau_e=(0.0, tau, tau), T=0.3, dt=1e-4, every=1)
+    S = np.array(samples)
+    x = np.array([piston_positions(cyl, y[0:3]) for y in S])
+    inside = np.all((x >= 0.0) & (x <= cyl[0].stroke), axis=1)
+    n = len(inside) if inside.all() else int(np.argmin(inside))
+    assert n > 500  # 50 ms of overload at least
+    Z = S[:n, 6:6 + hy.N_Z]
+    return Z[:, [hy.Z_P1, hy.Z_P2, hy.Z_CYL + hy.Z_P1, hy.Z_CYL + hy.Z_P2]]
+
+
+#: The bound the port reliefs keep under the overload [Pa abs]: cracking (230 bar) plus
+#: what the relieved flow of a piston driven at up to 1 m/s adds (about 20 bar).
+RELIEVED_MAX = 260.0 * BAR
+
+
+def test_port_reliefs_bound_the_pressure():
+    """8 kN m pushed into a closed valve either way: no chamber above RELIEVED_MAX with
+    the default port reliefs to the tank; the negative control without reliefs compresses
+    the trapped oil to 850-1090 bar (issue 18: 852-1027)."""
+    for tau in (OVERLOAD_NM, -OVERLOAD_NM):
+        assert _overload_pressures(HydraulicSlaveParams(), tau).max() <= RELIEVED_MAX, tau
+        assert _overload_pressures(params(cylinder__port_relief="none"), tau).max() > 800 * BAR
+
+
+def test_cross_port_reliefs_bound_a_rod_side_overload_only():
+    """Cross-port reliefs pass the relieved oil into the other chamber. Loaded on the rod
+    side (the load pulls the piston out) the piston side takes it and more (A1 > A2):
+    bounded. Loaded on the piston side the rod side cannot take the A1/A2 more oil the
+    piston displaces, and the trapped oil is compressed anyway (documented limitation of
+    cross-port reliefs on a differential cylinder)."""
+    p = params(cylinder__port_relief="cross")
+    assert _overload_pressures(p, -OVERLOAD_NM).max() <= RELIEVED_MAX
+    assert _overload_pressures(p, OVERLOAD_NM).max() > 400 * BAR
+
+
+def test_relief_flows_vanish_below_cracking_and_cross_port_conserves_oil():
+    cyl, _ = compile_hydraulic_params(params(cylinder__port_relief="cross"))
+    c = cyl[1]
+    assert hy.port_relief_flows(c, 150.0 * BAR, 100.0 * BAR) == (0.0, 0.0)
+    q1, q2 = hy.port_relief_flows(c, 250.0 * BAR, 100.0 * BAR)
+    assert q1 > 0.0 and q1 + q2 == 0.0  # what leaves chamber 1 enters chamber 2
+    # above cracking the flow rises by the conductance: rated flow at the override
+    q_hi = hy.relief_flow(c.k_port, c.p_port, c.dp_port, c.p_port + 10.0 * BAR)
+    assert q_hi == pytest.approx(40.0 * 1e-3 / 60.0, rel=0.01)
+
+
+def test_no_chamber_pressure_goes_below_zero_absolute():
+    """The overloads above let one chamber of each cylinder expand while the valve is
+    closed: it falls to the cavitation floor (checked: below p_cav), never below 0 bar
+    absolute (issue 18 saw -0.14 bar with the bulk modulus's softening alone), with and
+    without port reliefs."""
+    p = HydraulicSlaveParams()
+    lowest = min(_overload_pressures(q, tau).min() for tau in (OVERLOAD_NM, -OVERLOAD_NM)
+                 for q in (p, params(cylinder__port_relief="none")))
+    assert lowest < p.end_effector.cylinder.p_cav  # the floor was reached
+    assert lowest >= 0.0

@@ -67,6 +67,10 @@ CYL_PARAMS = np.dtype([
     ("p_air", "f8"),              # width of the low-pressure softening of beta [Pa]
     ("k_cav", "f8"),              # make-up conductance below p_cav [m^3/(s Pa)]
     ("c_bypass", "f8"),           # cross-port (A -> B) laminar conductance [m^3/(s Pa)]
+    ("port_relief", "f8"),        # PORT_RELIEF_NONE / _TANK / _CROSS
+    ("p_port", "f8"),             # port relief cracking pressure [Pa abs]
+    ("k_port", "f8"),             # port relief conductance above cracking [m^3/(s Pa)]
+    ("dp_port", "f8"),            # softplus width of the port relief's opening [Pa]
     ("M_p", "f8"),                # piston + rod mass [kg]
     ("B_p", "f8"),                # viscous friction [N s/m]
     ("F_c", "f8"), ("v_c", "f8"), # Coulomb friction [N] and its tanh width [m/s]
@@ -135,6 +139,12 @@ class ValveParams:
         return self.q_rated / math.sqrt(self.dp_rated)
 
 
+#: Port relief valves (``CylinderParams.port_relief``): none; one per chamber to the tank;
+#: cross-port (each chamber's relief into the other chamber).
+PORT_RELIEF_KINDS = ("none", "tank", "cross")
+PORT_RELIEF_NONE, PORT_RELIEF_TANK, PORT_RELIEF_CROSS = range(3)
+
+
 @dataclass(frozen=True)
 class CylinderParams:
     """Differential cylinder of Table 1 and its chamber model (A7-A8)."""
@@ -162,6 +172,20 @@ class CylinderParams:
     #: [m^3/(s Pa)]. 0 by default: the default joints meet Table 2's damping through the
     #: valve's leakage instead (:func:`calibrated_joint`).
     c_bypass: float = 0.0
+    #: port relief valves, one per chamber (issue 18): "tank" (to the tank, the
+    #: default), "cross" (into the other chamber) or "none". A load pushed against a
+    #: closed valve compresses the trapped oil; without them 8 kN m on the end effector
+    #: reached 852-1027 bar abs, which no rig survives.
+    port_relief: str = "tank"
+    #: cracking pressure: above the supply relief (200 bar) and the pump's 210 bar, so
+    #: that the valve's own metering never opens it, below a 250 bar cylinder rating
+    p_port_relief: float = 230.0 * BAR  # [Pa abs]
+    #: the valve's rated flow passes at this rise above cracking
+    dp_port_override: float = 10.0 * BAR  # [Pa]
+    #: twice the valve's rated flow: a load driving the piston at 1 m/s (75 l/min on
+    #: the piston side) lifts the pressure some 20 bar above cracking
+    q_port_relief: float = 40.0 * LPM  # [m^3/s] at dp_port_override
+    dp_port_width: float = 0.5 * BAR  # [Pa], softplus width of the opening
 
     @property
     def A1(self) -> float:
@@ -379,6 +403,9 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
         r["beta_min"] = cy.beta_min_frac * cy.beta
         r["p_cav"], r["p_air"], r["k_cav"] = cy.p_cav, cy.p_air, cy.k_cav
         r["c_bypass"] = cy.c_bypass
+        r["port_relief"] = PORT_RELIEF_KINDS.index(cy.port_relief)
+        r["p_port"], r["dp_port"] = cy.p_port_relief, cy.dp_port_width
+        r["k_port"] = cy.q_port_relief / cy.dp_port_override
         r["M_p"], r["B_p"], r["F_c"], r["v_c"] = cy.M_p, cy.B_p, cy.F_c, cy.v_c
         r["k_stop"], r["c_stop"] = cy.k_stop, cy.c_stop
         r["a"], r["b"], r["phi0"], r["L0"] = g.a, g.b, g.phi0, g.L0
@@ -557,7 +584,11 @@ def from_scenario(sc) -> HydraulicSlaveParams:
                 B_p=cy.viscous_friction_Ns_per_m[k], F_c=cy.coulomb_friction_N[k],
                 v_c=cy.coulomb_width_m_per_s[k], k_stop=cy.stop_stiffness_N_per_m[k],
                 c_stop=cy.stop_damping_Ns_per_m[k],
-                c_bypass=cy.bypass_conductance_m3_per_s_Pa[k]),
+                c_bypass=cy.bypass_conductance_m3_per_s_Pa[k],
+                port_relief=cy.port_relief, p_port_relief=cy.port_relief_bar[k] * bar,
+                dp_port_override=cy.port_relief_override_bar[k] * bar,
+                q_port_relief=cy.port_relief_flow_lpm[k] * lpm,
+                dp_port_width=cy.port_relief_width_bar[k] * bar),
             linkage=LinkageParams(a=g.a_m[k], b=g.b_m[k], phi0=math.radians(g.phi0_deg[k]),
                                      L0=g.retracted_length_m[k])))
     rpm = 2.0 * math.pi / 60.0

@@ -91,6 +91,12 @@ _INDICES = tuple(LOG_SIGNALS.index(k) for k in (
 #: Extremes of the hydraulic rows kept per cylinder joint: (signal, reduction).
 _HYDRAULIC = (("p1", np.max), ("p2", np.max), ("p1", np.min), ("p2", np.min))
 _TH = (LOG_SIGNALS.index("theta_s"), LOG_SIGNALS.index("theta_m"))
+_U_S = LOG_SIGNALS.index("u_s")
+#: A command counts as saturated within this share of its limit.
+SATURATION_RTOL = 1e-9
+#: A run is ``saturated`` when a joint's command sat at its limit for at least this share
+#: of the run: its errors and estimates then describe a loop out of control (issue 18).
+SATURATED_SHARE = 0.1
 
 
 def _pct(value, peak):
@@ -113,6 +119,14 @@ class Metrics:
         self.stops = end_stop_angles(sc)
         #: hydraulic extremes per cylinder joint (rows as _HYDRAULIC, then max |valve_V|)
         self.h: np.ndarray | None = None
+        #: the slave's input limit per joint [N m] and, hydraulic, the valves' [V]
+        self.u_lim = np.broadcast_to(np.asarray(sc.slave.torque_limit_Nm, float),
+                                     (len(JOINTS),)).copy()
+        self.v_lim = (np.asarray(sc.hydraulic.valve.command_limit_V, float)
+                      if hydraulic and sc.hydraulic is not None else np.full(2, 10.0))
+        #: periods with the slave's command at its limit, and the first such period + 1
+        self.n_sat = np.zeros(len(JOINTS))
+        self.first_sat = np.zeros(len(JOINTS))
         m = max(1, int(round(SETTLE_WINDOW_S / sc.dt_s)))
         #: (periods, [theta_s, theta_m], joint): the last periods added, at most m
         self.tail = np.empty((0, 2, len(JOINTS)))
@@ -135,9 +149,24 @@ class Metrics:
             else:  # NaN spreads as in one np.max/np.min over the whole log
                 self.h[[0, 1, 4]] = np.maximum(self.h[[0, 1, 4]], h[[0, 1, 4]])
                 self.h[[2, 3]] = np.minimum(self.h[[2, 3]], h[[2, 3]])
+        self._add_saturation(log)
         m = self._tail_periods
         self.tail = np.concatenate([self.tail, log[-m:, _TH, :]])[-m:]
         self.n += len(log)
+
+    def _add_saturation(self, log: np.ndarray) -> None:
+        """Count the periods in which the slave's ``u_s`` sits at its input limit or,
+        on the hydraulic slave, a valve's command at its volts' limit (full opening)."""
+        sat = np.abs(log[:, _U_S, :]) >= (1.0 - SATURATION_RTOL) * self.u_lim
+        if self.hydraulic:
+            from smcspo.sim.params import HYDRAULIC_LOG_SIGNALS, N_LOG
+
+            v = np.abs(log[:, N_LOG + HYDRAULIC_LOG_SIGNALS.index("valve_V"), 1:])
+            sat[:, 1:] |= v >= (1.0 - SATURATION_RTOL) * self.v_lim
+        self.n_sat += sat.sum(axis=0)
+        for j in range(sat.shape[1]):
+            if not self.first_sat[j] and sat[:, j].any():
+                self.first_sat[j] = self.n + int(np.argmax(sat[:, j])) + 1.0
 
     def result(self, dt: float) -> dict[str, dict[str, Any]]:
         """``{joint: {metric: value}}`` over the periods added, ``dt`` the period [s]."""
@@ -175,6 +204,9 @@ class Metrics:
                 "master_end_stop_s": float(r[_R_N_STOP_M, j] * dt),
                 "first_end_stop_s": (float((r[_R_FIRST_STOP, j] - 1.0) * dt)
                                      if r[_R_FIRST_STOP, j] else None),
+                "saturated_s": float(self.n_sat[j] * dt),
+                "first_saturated_s": (float((self.first_sat[j] - 1.0) * dt)
+                                      if self.first_sat[j] else None),
             }
             if self.hydraulic and joint != "base":
                 # physical slave: chamber pressures [bar abs] and valve command [V]
@@ -199,6 +231,9 @@ def joint_metrics(result) -> dict[str, dict[str, Any]]:
     - ``free_tau_e_hat_max_Nm``, ``free_tau_e_hat_rms_Nm``: the reaction estimate the
       master reflects while the slave is free (no contact, no injected torque): felt by
       the operator as ``k_f tau_e_hat`` though nothing touches the slave.
+    - ``saturated_s``, ``first_saturated_s``: time the slave's command sat at its limit
+      (``u_s`` at ``slave.torque_limit_Nm``; on the hydraulic slave also the valve at
+      its command limit, full opening) and when it first did (None: never).
     - ``end_stop_s``, ``master_end_stop_s``: time pressed into an end stop (beyond the
       joint range by its ``end_stop_margin_deg``); ``first_end_stop_s``: when the slave
       or the master first pressed one (None: never).
@@ -304,11 +339,25 @@ def final_oscillation(sc, tail: np.ndarray, periods: int, diverged: bool) -> dic
     return out
 
 
+def saturated(joint_summary: dict[str, Any], simulated_s: float) -> bool:
+    """Whether a joint's command sat at its limit for :data:`SATURATED_SHARE` of the run
+    or more."""
+    t = joint_summary.get("saturated_s") or 0.0
+    return t > 0.0 and t >= SATURATED_SHARE * simulated_s
+
+
 def warnings(summary: dict[str, Any]) -> list[str]:
-    """The lines a run's summary warns about: a limit cycle, end stops."""
+    """The lines a run's summary warns about: a saturated command, a limit cycle, end
+    stops."""
     out = []
     for joint in JOINTS:
         m = summary[joint]
+        if saturated(m, summary.get("simulated_s", np.inf)):
+            out.append(f"{joint}: the slave's command sat at its limit for "
+                       f"{m['saturated_s']:.3g} s of {summary['simulated_s']:.3g} s, from "
+                       f"t = {m['first_saturated_s']:.3g} s (saturated): the loop was not "
+                       "under control there and its errors and estimates do not describe "
+                       "the controller (check the slave's gains, impedance and model)")
         if m.get("limit_cycle"):
             out.append(f"{joint}: the run ends in a sustained oscillation (limit cycle) of "
                        f"{m['final_pp_deg']:.3g} deg peak to peak at {m['final_hz']:.3g} Hz "
@@ -361,6 +410,7 @@ def run_summary(metrics: Metrics, sc, *, periods: int, wall_time_s: float,
         out["plant_tolerance"] = float(sc.plant_tolerance)
         out["plant_steps"] = {"accepted": acc, "rejected": rej,
                               "per_period": acc / max(periods, 1)}
+    out["saturated"] = any(saturated(out[j], out["simulated_s"]) for j in JOINTS)
     cycles = [osc[j]["limit_cycle"] for j in JOINTS]
     out["limit_cycle"] = None if all(c is None for c in cycles) else any(bool(c) for c in cycles)
     out["warnings"] = warnings(out)

@@ -74,6 +74,16 @@ class CylinderConfig(Section):
     stop_damping_Ns_per_m: NonNegCyl2 = (_C.c_stop,) * 2
     bypass_conductance_m3_per_s_Pa: NonNegCyl2 = (_C.c_bypass,) * 2
     """Laminar cross-port leakage A -> B through the piston, m^3/(s Pa) (0: none)."""
+    port_relief: Literal["tank", "cross", "none"] = _C.port_relief
+    """Port relief valves, one per chamber: to the ``"tank"``, ``"cross"``-port into the
+    other chamber, or ``"none"``."""
+    port_relief_bar: PosCyl2 = (_C.p_port_relief / _BAR,) * 2
+    """Port relief cracking pressure, bar absolute."""
+    port_relief_override_bar: PosCyl2 = (_C.dp_port_override / _BAR,) * 2
+    """Rise above cracking at which a port relief passes ``port_relief_flow_lpm``, bar."""
+    port_relief_flow_lpm: PosCyl2 = (_C.q_port_relief / _LPM,) * 2
+    port_relief_width_bar: PosCyl2 = (_C.dp_port_width / _BAR,) * 2
+    """Width of the port relief's smooth opening, bar."""
 
 
 class LinkageConfig(Section):

@@ -156,6 +156,42 @@ def cavitation_flow(cy, p):
 
 
 @njit(cache=True, inline="always")
+def relief_flow(k, p_crack, width, p):
+    """Flow of a relief valve ``k width softplus((p - p_crack)/width)`` [m^3/s]: smooth
+    opening, linear above cracking (slope ``k``); exactly 0 far below cracking."""
+    x = (p - p_crack) / width
+    if x < -EXP_NEGLIGIBLE:
+        return 0.0
+    return k * width * softplus(x)
+
+
+@njit(cache=True, inline="always")
+def port_relief_flows(cy, p1, p2):
+    """``(q1, q2)`` [m^3/s]: flow out of chamber 1 and out of chamber 2 through the port
+    relief valves (``cy.port_relief``: none, to the tank, or cross-port, where what leaves
+    one chamber enters the other)."""
+    if cy.port_relief == 0.0:
+        return 0.0, 0.0
+    r1 = relief_flow(cy.k_port, cy.p_port, cy.dp_port, p1)
+    r2 = relief_flow(cy.k_port, cy.p_port, cy.dp_port, p2)
+    if cy.port_relief == 2.0:
+        return r1 - r2, r2 - r1
+    return r1, r2
+
+
+@njit(cache=True, inline="always")
+def vapour_factor(cy, p, net):
+    """Share of a chamber's net outflow ``net < 0`` [m^3/s] that lowers its pressure:
+    1 above the cavitation floor, ``max(p, 0)/p_cav`` below it (vapour and released air
+    fill the rest of the volume the oil leaves). The pressure then tends to 0 bar
+    absolute without crossing it (issue 18: -0.14 bar was seen with the bulk modulus's
+    softening alone)."""
+    if net >= 0.0 or p >= cy.p_cav:
+        return 1.0
+    return max(p, 0.0) / cy.p_cav
+
+
+@njit(cache=True, inline="always")
 def chamber_volumes(cy, x):
     """``(V1, V2)`` [m^3]: dead volumes plus swept volumes, floored at 10 % of the dead
     volume so an end-stop penetration cannot make them vanish."""
@@ -168,12 +204,18 @@ def chamber_volumes(cy, x):
 def chamber_rhs(cy, x, xd, p1, p2, qa, qb):
     """Chamber pressure rates, A7 written per chamber [Pa/s]:
 
-        p1' = beta(p1)/V1(x) ( qa + q_cav1 - A1 x')
-        p2' = beta(p2)/V2(x) (-qb + q_cav2 + A2 x')
+        p1' = beta(p1)/V1(x) n1 f(p1, n1),  n1 =  qa + q_cav1 - q_rel1 - A1 x'
+        p2' = beta(p2)/V2(x) n2 f(p2, n2),  n2 = -qb + q_cav2 - q_rel2 + A2 x'
+
+    ``q_rel``: the port reliefs (:func:`port_relief_flows`); ``f``: the cavitation
+    floor's :func:`vapour_factor`.
     """
     V1, V2 = chamber_volumes(cy, x)
-    dp1 = effective_bulk_modulus(cy, p1) / V1 * (qa + cavitation_flow(cy, p1) - cy.A1 * xd)
-    dp2 = effective_bulk_modulus(cy, p2) / V2 * (-qb + cavitation_flow(cy, p2) + cy.A2 * xd)
+    r1, r2 = port_relief_flows(cy, p1, p2)
+    n1 = qa + cavitation_flow(cy, p1) - r1 - cy.A1 * xd
+    n2 = -qb + cavitation_flow(cy, p2) - r2 + cy.A2 * xd
+    dp1 = effective_bulk_modulus(cy, p1) / V1 * n1 * vapour_factor(cy, p1, n1)
+    dp2 = effective_bulk_modulus(cy, p2) / V2 * n2 * vapour_factor(cy, p2, n2)
     return dp1, dp2
 
 

@@ -122,8 +122,12 @@ class Metrics:
         #: the slave's input limit per joint [N m] and, hydraulic, the valves' [V]
         self.u_lim = np.broadcast_to(np.asarray(sc.slave.torque_limit_Nm, float),
                                      (len(JOINTS),)).copy()
-        self.v_lim = (np.asarray(sc.hydraulic.valve.command_limit_V, float)
-                      if hydraulic and sc.hydraulic is not None else np.full(2, 10.0))
+        if hydraulic and sc.hydraulic is not None:
+            self.v_lim = np.asarray(sc.hydraulic.valve.command_limit_V, float)
+        else:  # the default valves'
+            from smcspo.hydraulic_params import ValveParams
+
+            self.v_lim = np.full(2, ValveParams().u_max)
         #: periods with the slave's command at its limit, and the first such period + 1
         self.n_sat = np.zeros(len(JOINTS))
         self.first_sat = np.zeros(len(JOINTS))

@@ -11,7 +11,7 @@ from smcspo.sim.metrics import (
     N_H, N_R, R_ARG_ERR, R_FIRST_STOP, R_MAX_ERR, R_MAX_EST_CONTACT, R_MAX_EST_FREE,
     R_MAX_PERT_M, R_MAX_PERT_S, R_MAX_TAU_CONTACT, R_MAX_TAU_E, R_MAX_TH_M, R_N_CONTACT,
     R_N_DIST, R_N_FREE, R_N_STOP_M, R_N_STOP_S, R_SQ_ERR, R_SQ_EST, R_SQ_EST_CONTACT,
-    R_SQ_EST_FREE, R_SQ_TRANSP_CONTACT, reduce_log,
+    R_SQ_EST_FREE, R_SQ_TRANSP_CONTACT, R_N_SAT, R_FIRST_SAT, reduce_log,
 )
 from smcspo.units import DEG
 from smcspo.world.compile import end_stop_angles
@@ -25,6 +25,13 @@ def rms(a: np.ndarray) -> float:
 def max_abs(a: np.ndarray) -> float:
     """Largest magnitude (0 for an empty array)."""
     return float(np.max(np.abs(a))) if a.size else 0.0
+
+
+#: A command counts as saturated within this share of its limit.
+SATURATION_RTOL = 1e-9
+#: A run is ``saturated`` when a joint's command sat at its limit for at least this share
+#: of the run: its errors and estimates then describe a loop out of control (issue 18).
+SATURATED_SHARE = 0.1
 
 
 def _pct(value, peak):
@@ -48,7 +55,20 @@ class Metrics:
         self.n = 0
         self.r = np.zeros((N_R, len(JOINTS)))
         self.k_f = np.asarray(sc.impedance.force_scale, float)
-        self.stops = np.array(end_stop_angles(sc))
+        #: the slave's input limit per joint [N m] and, hydraulic, the valves' [V]
+        u_lim = np.broadcast_to(np.asarray(sc.slave.torque_limit_Nm, float),
+                                (len(JOINTS),)).copy()
+        if hydraulic and sc.hydraulic is not None:
+            v_lim = np.asarray(sc.hydraulic.valve.command_limit_V, float)
+        else:  # the default valves'
+            from smcspo.hydraulic_params import ValveParams
+
+            v_lim = np.full(2, ValveParams().u_max)
+        #: end-stop angles [lo_s, hi_s, lo_m, hi_m] [rad], then the saturation thresholds
+        #: of |u_s| [N m] and |valve_V| [V] (none on the base's valve row)
+        self.stops = np.vstack([np.array(end_stop_angles(sc)),
+                                (1.0 - SATURATION_RTOL) * u_lim,
+                                np.concatenate([[np.inf], (1.0 - SATURATION_RTOL) * v_lim])])
         #: hydraulic extremes per cylinder joint (rows ``smcspo.sim.metrics.H_*``)
         self.h = np.zeros((0, len(JOINTS) - 1))
         if hydraulic:
@@ -116,6 +136,9 @@ class Metrics:
                 "master_end_stop_s": float(r[R_N_STOP_M, j] * dt),
                 "first_end_stop_s": (float((r[R_FIRST_STOP, j] - 1.0) * dt)
                                      if r[R_FIRST_STOP, j] else None),
+                "saturated_s": float(r[R_N_SAT, j] * dt),
+                "first_saturated_s": (float((r[R_FIRST_SAT, j] - 1.0) * dt)
+                                      if r[R_FIRST_SAT, j] else None),
             }
             if self.hydraulic and joint != "base":
                 # physical slave: chamber pressures [bar abs] and valve command [V]
@@ -140,6 +163,9 @@ def joint_metrics(result) -> dict[str, dict[str, Any]]:
     - ``free_tau_e_hat_max_Nm``, ``free_tau_e_hat_rms_Nm``: the reaction estimate the
       master reflects while the slave is free (no contact, no injected torque): felt by
       the operator as ``k_f tau_e_hat`` though nothing touches the slave.
+    - ``saturated_s``, ``first_saturated_s``: time the slave's command sat at its limit
+      (``u_s`` at ``slave.torque_limit_Nm``; on the hydraulic slave also the valve at
+      its command limit, full opening) and when it first did (None: never).
     - ``end_stop_s``, ``master_end_stop_s``: time pressed into an end stop (beyond the
       joint range by its ``end_stop_margin_deg``); ``first_end_stop_s``: when the slave
       or the master first pressed one (None: never).
@@ -257,11 +283,25 @@ def final_oscillation(sc, tail: np.ndarray, periods: int, diverged: bool,
     return out
 
 
+def saturated(joint_summary: dict[str, Any], simulated_s: float) -> bool:
+    """Whether a joint's command sat at its limit for :data:`SATURATED_SHARE` of the run
+    or more."""
+    t = joint_summary.get("saturated_s") or 0.0
+    return t > 0.0 and t >= SATURATED_SHARE * simulated_s
+
+
 def warnings(summary: dict[str, Any]) -> list[str]:
-    """The lines a run's summary warns about: a limit cycle, end stops."""
+    """The lines a run's summary warns about: a saturated command, a limit cycle, end
+    stops."""
     out = []
     for joint in JOINTS:
         m = summary[joint]
+        if saturated(m, summary.get("simulated_s", np.inf)):
+            out.append(f"{joint}: the slave's command sat at its limit for "
+                       f"{m['saturated_s']:.3g} s of {summary['simulated_s']:.3g} s, from "
+                       f"t = {m['first_saturated_s']:.3g} s (saturated): the loop was not "
+                       "under control there and its errors and estimates do not describe "
+                       "the controller (check the slave's gains, impedance and model)")
         if m.get("limit_cycle"):
             out.append(f"{joint}: the run ends in a sustained oscillation (limit cycle) of "
                        f"{m['final_pp_deg']:.3g} deg peak to peak at {m['final_hz']:.3g} Hz "
@@ -317,6 +357,7 @@ def run_summary(metrics: Metrics, sc, *, periods: int, wall_time_s: float,
         out["plant_tolerance"] = float(sc.plant_tolerance)
         out["plant_steps"] = {"accepted": acc, "rejected": rej,
                               "per_period": acc / max(periods, 1)}
+    out["saturated"] = any(saturated(out[j], out["simulated_s"]) for j in JOINTS)
     cycles = [osc[j]["limit_cycle"] for j in JOINTS]
     out["limit_cycle"] = None if all(c is None for c in cycles) else any(bool(c) for c in cycles)
     out["warnings"] = warnings(out)

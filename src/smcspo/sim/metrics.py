@@ -26,15 +26,15 @@ from numba import njit
 from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.sim.params import (
     L_P1, L_P2, L_PERT_M, L_PERT_S, L_TAU_CONTACT, L_TAU_DIST, L_TAU_E, L_TAU_E_HAT,
-    L_TAU_H, L_THETA_M, L_THETA_S, L_VALVE_V, N_LOG,
+    L_TAU_H, L_THETA_M, L_THETA_S, L_U_S, L_VALVE_V, N_LOG,
 )
 
 #: Rows of ``r``.
 (R_MAX_ERR, R_ARG_ERR, R_SQ_ERR, R_MAX_TH_M, R_MAX_TAU_E, R_SQ_EST, R_MAX_PERT_M,
  R_MAX_PERT_S, R_N_CONTACT, R_SQ_EST_CONTACT, R_MAX_EST_CONTACT, R_MAX_TAU_CONTACT,
  R_SQ_TRANSP_CONTACT, R_N_FREE, R_SQ_EST_FREE, R_MAX_EST_FREE, R_N_STOP_S,
- R_N_STOP_M, R_N_DIST, R_FIRST_STOP) = range(20)
-N_R = 20
+ R_N_STOP_M, R_N_DIST, R_FIRST_STOP, R_N_SAT, R_FIRST_SAT) = range(22)
+N_R = 22
 #: Rows of ``h``.
 H_MAX_P1, H_MAX_P2, H_MIN_P1, H_MIN_P2, H_MAX_VALVE = range(5)
 N_H = 5
@@ -45,7 +45,10 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
     """Add period ``k``'s log row ``row`` (``(N_LOG, 3)``, or ``(N_LOG_HYDRAULIC, 3)``)
     to ``r``, ``h`` and ``ring`` (see the module; ``slot = k % len(ring)``, which the
     loop counts rather than divides for). ``k_f``: the force scale per joint (eq. 40);
-    ``stops``: ``(4, 3)`` end-stop angles ``[lo_s, hi_s, lo_m, hi_m]`` [rad].
+    ``stops``: ``(6, 3)`` end-stop angles ``[lo_s, hi_s, lo_m, hi_m]`` [rad], then the
+    thresholds at which ``|u_s|`` [N m] and, on the hydraulic slave, ``|valve_V|`` [V]
+    count as saturated (rows ``R_N_SAT``, ``R_FIRST_SAT``: periods at the limit, and
+    the first such period + 1).
 
     Contact: the obstacles' torque (end stops included) is non-zero; free motion: the
     whole external torque (contact and injected) is zero."""
@@ -88,6 +91,13 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
             stop = True
         if stop and r[R_FIRST_STOP, j] == 0.0:
             r[R_FIRST_STOP, j] = k + 1.0  # 0: never
+        sat = abs(row[L_U_S, j]) >= stops[4, j]
+        if row.shape[0] > N_LOG and abs(row[L_VALVE_V, j]) >= stops[5, j]:
+            sat = True
+        if sat:
+            r[R_N_SAT, j] += 1.0
+            if r[R_FIRST_SAT, j] == 0.0:
+                r[R_FIRST_SAT, j] = k + 1.0  # 0: never
         ring[slot, 0, j] = th_s
         ring[slot, 1, j] = th_m
     if h.shape[0] and row.shape[0] > N_LOG:

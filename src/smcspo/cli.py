@@ -35,7 +35,8 @@ _EXAMPLES = {
               "smcspo gains --k1 39 --k2 507 --alpha3 10 --eps0 1 --c 13 --K 250 --plant 59.52 5241.66",
               "smcspo gains --table3 --json                # the check of the paper's Table 3"),
     "sweep": ("smcspo sweep robustness-smcspo-vs-pid        # a built-in sweep (see smcspo sweeps)",
-              "smcspo sweep my-sweep.toml --out sweeps/mine --workers 2"),
+              "smcspo sweep my-sweep.toml --out sweeps/mine --workers 2",
+              "smcspo sweep robustness-smcspo-vs-pid --overrides tune/smcspo-identified/best.toml"),
     "sweeps": ("smcspo sweeps",),
     "stability": ("smcspo stability paper/link2-contact --joint link2",
                   "smcspo stability my-contact.toml --json --set impedance.force_scale=0.01"),
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     from smcspo.experiments import reproduce
     from smcspo.sim import cli as sim_cli
     from smcspo.sweep import cli as sweep_cli
+    from smcspo.tune import cli as tune_cli
 
     parser = argparse.ArgumentParser(
         prog="smcspo",
@@ -71,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     identify.add_cli(sub)
     reproduce.add_cli(sub)
     sweep_cli.add_cli(sub)
+    tune_cli.add_cli(sub)
     stability.add_cli(sub)
     for name, lines in _EXAMPLES.items():
         p = sub.choices[name]

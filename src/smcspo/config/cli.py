@@ -24,6 +24,85 @@ def add_set_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
 
 
+OVERRIDES_HELP = ("a TOML file of overrides, dotted keys as in --set (e.g. the best.toml "
+                  "'smcspo tune' writes: \"controller.K\" = [8.0, 250.0, 25.0]); tables are "
+                  "read key by key; --set wins over it")
+
+
+def add_overrides_option(parser: argparse.ArgumentParser) -> None:
+    """The ``--overrides FILE`` option (read by :func:`cli_overrides`)."""
+    parser.add_argument("--overrides", metavar="FILE", help=OVERRIDES_HELP)
+
+
+def _flatten(table: dict, prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def load_overrides(path: str | Path) -> dict[str, object]:
+    """An override file: TOML whose keys are dotted scenario keys (quoted, ``"controller.K"
+    = 250``) or tables of them (``[controller]`` ``K = 250``), flattened to dotted keys.
+    Every key is checked against the scenario schema, the refusal naming the file."""
+    import copy
+
+    from smcspo.config.loader import apply_overrides
+    from smcspo.config.presets import preset
+
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(str(p), "", "no such override file" + (" (it is a folder)" if p.is_dir() else ""))
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(p), "", f"cannot read the file: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(p), "", f"invalid TOML: {exc}") from None
+    out = _flatten(data)
+    raw = preset("paper")
+    for k in out:
+        try:
+            apply_overrides(copy.deepcopy(raw), {k: 0.0})
+        except ScenarioError as exc:
+            # an index into a list the preset does not have (obstacles) is the scenario's to judge
+            if "entr" in exc.message and "index" in exc.message or "nothing to override" in exc.message:
+                continue
+            raise ScenarioError(str(p), k, exc.message) from None
+    return out
+
+
+def cli_overrides(args: argparse.Namespace) -> dict[str, object]:
+    """A command's overrides: ``--overrides FILE``, then each ``--set`` (which wins)."""
+    out = load_overrides(args.overrides) if getattr(args, "overrides", None) else {}
+    out.update(parse_sets(getattr(args, "set", None)))
+    return out
+
+
+def load_with_overrides(scenario: str, args: argparse.Namespace):
+    """``load_scenario(scenario)`` with the command's :func:`cli_overrides`; a value of
+    the override file that the scenario refuses is blamed on that file."""
+    from smcspo.config import load_scenario
+
+    overrides = cli_overrides(args)
+    try:
+        return load_scenario(scenario, overrides=overrides)
+    except ScenarioError as exc:
+        path = getattr(args, "overrides", None)
+        if exc.file == "<override>" and path:
+            sets = parse_sets(getattr(args, "set", None))
+            norm = exc.key.replace("[", ".").replace("]", "")
+            owners = [k for k in overrides if norm == k or norm.startswith(k + ".")
+                      or k.startswith(norm + ".")]
+            if owners and not any(k in sets for k in owners):
+                raise ScenarioError(path, exc.key, exc.message.split(" (refused with")[0]) from None
+        raise
+
+
 def parse_sets(items: list[str] | None) -> dict[str, object]:
     """``KEY=VALUE`` pairs with TOML values (``mismatch.slave_inertia=1.5``); a value that
     is not TOML is taken as a string."""
@@ -41,12 +120,12 @@ def parse_sets(items: list[str] | None) -> dict[str, object]:
 
 def _show(args: argparse.Namespace) -> int:
     from smcspo import __version__
-    from smcspo.config import load_scenario, resolve
+    from smcspo.config import resolve
     from smcspo.config.dump import dumps_scenario
 
-    overrides = parse_sets(args.set)
-    sc = load_scenario(args.scenario, overrides=overrides)
-    sets = "".join(f" --set {s}" for s in args.set or [])
+    sc = load_with_overrides(args.scenario, args)
+    sets = (f" --overrides {args.overrides}" if args.overrides else "") + "".join(
+        f" --set {s}" for s in args.set or [])
     header = (f"{args.scenario}{sets}, resolved by smcspo {__version__} from\n"
               f"{resolve(args.scenario)}:\n"
               "every field with its value, the preset, the file and the overrides merged;\n"
@@ -149,6 +228,7 @@ def add_cli(sub) -> None:
                    "smcspo scenario show my.toml --set impedance.damping=150 > resolved.toml"))
     s.add_argument("scenario", help="a scenario .toml file or a built-in name (see 'smcspo scenarios')")
     add_set_option(s)
+    add_overrides_option(s)
     s.set_defaults(handler=_show)
     n = actions.add_parser(
         "new", help="write a new scenario file from a built-in one, with its comments",

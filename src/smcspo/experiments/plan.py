@@ -183,10 +183,13 @@ def slave_overrides(slave: str) -> dict[str, Any]:
 
 
 def run_experiments(progress: Callable[[str], None] = print, *,
-                    slave: str = "identified") -> dict[str, Any]:
+                    slave: str = "identified",
+                    overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run every simulation the report needs on the slave model ``slave``; returns the
-    results (:class:`smcspo.sim.result.Result`, or :class:`Probe` for ``probe_*``) by key."""
-    base_ov = slave_overrides(slave)
+    results (:class:`smcspo.sim.result.Result`, or :class:`Probe` for ``probe_*``) by key.
+    ``overrides`` (dotted keys, e.g. the tuned gains of ``smcspo tune``'s ``best.toml``)
+    apply to every run after the slave model's and before the run's own."""
+    base_ov = {**slave_overrides(slave), **(overrides or {})}
     runs: dict[str, Any] = {}
 
     def scenario(name: str, overrides: dict | None):

@@ -9,6 +9,7 @@ Markdown (:mod:`smcspo.experiments.figures`) and embedded in the HTML.
 from __future__ import annotations
 
 import base64
+import html
 import re
 from typing import Any, Callable
 
@@ -502,6 +503,12 @@ def report_markdown(num: dict[str, Any], wall_s: float) -> str:
           "below is in `summary.json`.", "",
           "## Imperfections on in every run (unless marked *exact model*)", ""]
     L += [f"- {s}" for s in num["imperfections"]]
+    if num.get("overrides"):
+        ov = num["overrides"]
+        where = f" from `{ov['file']}`" if ov.get("file") else ""
+        L += [f"- **Not the paper's gains**: every run is made with these overrides{where} "
+              "(e.g. gains tuned by `smcspo tune`), not Table 3's: "
+              + ", ".join(f"`{k}` = {v}" for k, v in ov["values"].items()) + "."]
     if num.get("diverged_runs"):
         L += [f"- **Diverged runs**: {', '.join(num['diverged_runs'])}."]
     L += ["", "## Targets", ""]
@@ -611,10 +618,10 @@ def departure_text(d: dict[str, str]) -> str:
     return f"{text} {d['in_this_run']}" if d["in_this_run"] else text
 
 
-def report_html(md: str, images: dict[str, bytes]) -> str:
+def report_html(md: str, images: dict[str, bytes], title: str = "smcspo reproduce") -> str:
     """A self-contained HTML page of the report: the Markdown rendered by Python-Markdown
     (with its ``tables`` extension), each figure it names embedded as a base64 PNG
-    ``data:`` URI from ``images`` (file name -> bytes)."""
+    ``data:`` URI from ``images`` (file name -> bytes); ``title`` the page's title."""
     import markdown
 
     def embed(m: re.Match) -> str:
@@ -622,7 +629,8 @@ def report_html(md: str, images: dict[str, bytes]) -> str:
         return f"![{m.group(1)}](data:image/png;base64,{data})"
 
     body = markdown.markdown(_IMAGE.sub(embed, md), extensions=["tables"], output_format="html")
-    return ("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>smcspo reproduce</title>"
+    return ("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\">"
+            f"<title>{html.escape(title)}</title>"
             f"<style>{_STYLE}</style></head><body>\n{body}\n</body></html>\n")
 
 

@@ -46,9 +46,14 @@ __all__ = ["add_cli", "reproduce"]
 
 
 def reproduce(out: str | Path = "results", *, slave: str = "identified",
+              overrides: dict[str, Any] | None = None, overrides_file: str | None = None,
               progress: Callable[[str], None] = print) -> dict[str, Any]:
     """Run everything on the slave model ``slave`` (:data:`SLAVE_MODELS`) and write the
     report into ``out``; returns ``summary.json``'s content.
+
+    ``overrides`` (dotted keys; ``overrides_file`` the file they came from, for the
+    report) apply to every run: the report then says, at its top, that it is made with
+    those values (e.g. tuned gains) and not the paper's.
 
     ``out`` is written as a whole (:class:`smcspo.io.OutputFolder`): it is checked and
     locked before the first run, and holds either the complete new report or, after a
@@ -57,21 +62,24 @@ def reproduce(out: str | Path = "results", *, slave: str = "identified",
     t0 = time.perf_counter()
     out = Path(out)
     with OutputFolder(out) as tmp:  # checked and locked before the runs, swapped in whole
-        num = _write_report(tmp, slave, progress, t0)
+        num = _write_report(tmp, slave, progress, t0, overrides or {}, overrides_file)
     progress(f"wrote {out}/ ({num['wall_time_s']:.1f} s)")
     return num
 
 
 def _write_report(tmp: Path, slave: str, progress: Callable[[str], None],
-                  t0: float) -> dict[str, Any]:
+                  t0: float, overrides: dict[str, Any] | None = None,
+                  overrides_file: str | None = None) -> dict[str, Any]:
     """Run everything and write the report's files into ``tmp`` (the output folder's
     hidden sibling, :class:`smcspo.io.OutputFolder`)."""
     import pandas as pd
 
-    runs = run_experiments(progress, slave=slave)
+    runs = run_experiments(progress, slave=slave, overrides=overrides)
     diverged = [k for k, r in runs.items() if k not in EXPECTED_DIVERGENCE
                 and (r.diverged if isinstance(r, Probe) else r.divergence is not None)]
     num = numbers(runs, slave=slave)
+    if overrides:
+        num["overrides"] = {"file": overrides_file, "values": dict(overrides)}
     num["diverged_runs"] = diverged
     progress("[5/5] figures and report")
     images: dict[str, bytes] = {}
@@ -94,7 +102,10 @@ def _write_report(tmp: Path, slave: str, progress: Callable[[str], None],
 
 
 def _cli(args: argparse.Namespace) -> int:
-    num = reproduce(args.out, slave=args.slave,
+    from smcspo.config.cli import cli_overrides
+
+    num = reproduce(args.out, slave=args.slave, overrides=cli_overrides(args),
+                    overrides_file=args.overrides,
                     progress=lambda s: print(s, file=sys.stderr, flush=True))
     for r in num["table4"]:
         print(f"{r['joint']:13s} max error {r['sim_max_error_deg']:.3f} deg "
@@ -115,4 +126,7 @@ def add_cli(sub) -> None:
     p.add_argument("--out", default="results", help="output folder (default results/)")
     p.add_argument("--slave", default="identified", choices=sorted(SLAVE_MODELS),
                    help="slave plant model every run uses (default identified: Table 2, eq. 48)")
+    from smcspo.config.cli import add_overrides_option
+
+    add_overrides_option(p)
     p.set_defaults(handler=_cli)

@@ -6,16 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from smcspo.config.cli import add_set_option, parse_sets
+from smcspo.config.cli import add_overrides_option, add_set_option, load_with_overrides
 from smcspo.errors import ScenarioError
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from smcspo.config import load_scenario
     from smcspo.io import OutputFolder, default_out
     from smcspo.sim.stream import CHUNK_PERIODS, stream_run
 
-    sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
+    sc = load_with_overrides(args.scenario, args)
     out = Path(args.out) if args.out else default_out("runs", sc.name)
     with OutputFolder(out) as tmp:  # checked and locked before the run
         periods = round(sc.duration_s * sc.control_rate_hz)
@@ -71,6 +70,7 @@ def add_cli(sub) -> None:
                        **examples(
                            "smcspo simulate paper/end-effector-contact   # -> runs/paper_end-effector-contact/",
                            "smcspo simulate my.toml --out runs/x --csv --set mismatch.slave_inertia=1.5",
+                           "smcspo simulate paper/end-effector --overrides tune/smcspo-identified/best.toml",
                            "smcspo simulate examples/free-motion --set duration_s=5 "
                            "--set 'slave.model=\"hydraulic\"'"))
     p.add_argument("scenario", help="a scenario .toml file or a built-in name (see 'smcspo scenarios')")
@@ -78,6 +78,7 @@ def add_cli(sub) -> None:
     p.add_argument("--csv", action="store_true", help="also write log.csv")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     add_set_option(p)
+    add_overrides_option(p)
     p.set_defaults(handler=_simulate)
     q = sub.add_parser("scenarios", help="list the built-in scenarios",
                        description="List the built-in scenarios, each with its description. "

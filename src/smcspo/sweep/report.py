@@ -8,6 +8,7 @@ worst case is the largest value.
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -55,10 +56,36 @@ def _counts(df: pd.DataFrame) -> dict[str, Any]:
             "diverged_fraction": nd / n if n else 0.0}
 
 
-def categorical_fields(spec: SweepSpec) -> list[str]:
-    """Grid fields whose values are not numbers (e.g. ``controller.kind``)."""
+def categorical_fields(spec: SweepSpec, table: pd.DataFrame | None = None) -> list[str]:
+    """Grid fields whose values are not numbers (e.g. ``controller.kind``, a bool), with
+    at most :data:`MAX_GROUPS` values. ``table`` is accepted for symmetry with the
+    callers that hold one; the fields come from the spec alone."""
     return [k for k, v in spec.vary.items() if isinstance(v, Grid) and len(v.values) <= MAX_GROUPS
             and not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v.values)]
+
+
+def numeric_fields(spec: SweepSpec) -> list[str]:
+    """Varied fields whose values are numbers (random fields, numeric grid axes)."""
+    return [k for k in spec.vary if k not in categorical_fields(spec)
+            and (not isinstance(spec.vary[k], Grid)
+                 or all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                        for x in spec.vary[k].values))]
+
+
+def breakdown(table: pd.DataFrame, spec: SweepSpec, field: str) -> list[dict[str, Any]]:
+    """Per value of a categorical ``field``: the counts of :func:`summarize_sweep` and the
+    worst (largest) value of each figure metric over the finished runs (``worst``)."""
+    metrics = [m for m in figure_metrics(table) if m.endswith("max_abs_error_deg")]
+    out = []
+    for val, g in table.groupby(field, sort=False):
+        ok = g[g["status"] == STATUS_OK]
+        worst = {}
+        for m in metrics:
+            v = ok[m].to_numpy(float)
+            if np.isfinite(v).any():
+                worst[m] = float(np.nanmax(v))
+        out.append({"value": val, **_counts(g), "worst": worst})
+    return out
 
 
 def summarize_sweep(table: pd.DataFrame, spec: SweepSpec,
@@ -92,7 +119,14 @@ def figure_metrics(table: pd.DataFrame) -> list[str]:
     return out
 
 
-def histograms(table: pd.DataFrame, metrics: list[str]):
+def _groups(table: pd.DataFrame, field: str | None) -> list[tuple[Any, pd.DataFrame]]:
+    return list(table.groupby(field, sort=False)) if field else [(None, table)]
+
+
+def histograms(table: pd.DataFrame, metrics: list[str], by: str | None = None):
+    """A histogram of each metric over the finished runs; with ``by`` (a categorical
+    field), one outlined histogram per value on shared bins, each labelled with its
+    finished and diverged counts."""
     plt = pyplot()
 
     ok = table[table["status"] == STATUS_OK]
@@ -100,49 +134,136 @@ def histograms(table: pd.DataFrame, metrics: list[str]):
     cols = min(3, n)
     rows = -(-n // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    groups = _groups(table, by)
     for ax, m in zip(axes.flat, metrics):
         v = ok[m].to_numpy(float)
         v = v[np.isfinite(v)]
-        ax.hist(v, bins=min(40, max(5, int(np.sqrt(v.size)))), color="C0")
+        bins = np.histogram_bin_edges(v, bins=min(40, max(5, int(np.sqrt(max(v.size, 1))))))
+        for i, (val, g) in enumerate(groups):
+            gv = g.loc[g["status"] == STATUS_OK, m].to_numpy(float)
+            gv = gv[np.isfinite(gv)]
+            label = None if val is None else (f"{by} = {val}: {gv.size} ok, "
+                                              f"{int(g['diverged'].sum())} diverged")
+            if val is None:
+                ax.hist(gv, bins=bins, color="C0")
+            else:
+                ax.hist(gv, bins=bins, histtype="step", lw=1.5, color=f"C{i}", label=label)
         ax.set_xlabel(m)
         ax.set_ylabel("runs")
+        if by:
+            ax.legend(fontsize=6)
     for ax in list(axes.flat)[len(metrics):]:
         ax.set_visible(False)
-    fig.suptitle(f"{len(ok)} finished runs, {int(table['diverged'].sum())} diverged")
+    fig.suptitle(f"{len(ok)} finished runs, {int(table['diverged'].sum())} diverged"
+                 + (f", by {by}" if by else ""))
     fig.tight_layout()
     return fig
 
 
 def versus(table: pd.DataFrame, spec: SweepSpec, field: str, metrics: list[str]):
-    """Each metric against one numeric varied field, one colour per categorical value;
-    diverged runs marked with a red x at the top of each panel."""
+    """Each metric against one numeric varied field, one colour per categorical value.
+    A diverged run has no value of the metric: it is drawn as a tick on the field's axis
+    at its value (a rug below the points, in the group's colour, marked ``|``), not as a
+    point at some height."""
     plt = pyplot()
 
     cats = [c for c in categorical_fields(spec) if c != field]
-    groups = list(table.groupby(cats[0], sort=False)) if cats else [(None, table)]
+    groups = _groups(table, cats[0] if cats else None)
     n = max(1, len(metrics))
     fig, axes = plt.subplots(n, 1, figsize=(6.4, 2.6 * n), squeeze=False, sharex=True)
     for ax, m in zip(axes[:, 0], metrics):
-        top = np.nanmax(table.loc[table["status"] == STATUS_OK, m].to_numpy(float), initial=0.0)
         for i, (val, g) in enumerate(groups):
             ok = g[g["status"] == STATUS_OK]
             label = None if val is None else f"{cats[0]} = {val}"
             ax.plot(ok[field], ok[m], ".", ms=4, color=f"C{i}", label=label, alpha=0.7)
             div = g[g["diverged"]]
             if len(div):
-                ax.plot(div[field], np.full(len(div), top), "x", color="red", ms=5,
-                        label="diverged" if i == 0 else None)
+                # y in axes coordinates: the rug sits under the data, whatever its scale
+                ax.plot(div[field], np.full(len(div), 0.03 + 0.05 * i), "|", ms=9, mew=1.5,
+                        color=f"C{i}" if val is not None else "red",
+                        transform=ax.get_xaxis_transform(),
+                        label=f"diverged{'' if val is None else f' ({val})'}: {len(div)} runs, no value")
         ax.set_ylabel(m, fontsize=8)
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
+            ax.legend(fontsize=6)
     axes[-1, 0].set_xlabel(field)
+    fig.tight_layout()
+    return fig
+
+
+#: Bins of a random (continuous) field in a heatmap.
+HEATMAP_BINS = 8
+
+
+def _cells(table: pd.DataFrame, spec: SweepSpec, field: str) -> tuple[np.ndarray, list[str]]:
+    """Each run's cell index along ``field`` and the cells' labels: a grid axis's values,
+    or :data:`HEATMAP_BINS` equal-count bins of a random field."""
+    v = table[field].to_numpy(float)
+    if isinstance(spec.vary[field], Grid):
+        vals = sorted(set(float(x) for x in spec.vary[field].values))
+        return np.searchsorted(vals, v), [f"{x:g}" for x in vals]
+    edges = np.unique(np.quantile(v, np.linspace(0, 1, HEATMAP_BINS + 1)))
+    idx = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, len(edges) - 2)
+    return idx, [f"{0.5 * (a + b):.3g}" for a, b in zip(edges[:-1], edges[1:])]
+
+
+def heatmap(table: pd.DataFrame, spec: SweepSpec, x: str, y: str, metric: str | None):
+    """Two varied fields against each other, one row of panels per value of the first
+    categorical field: the share of runs that diverged in each cell (the stability
+    region) and the worst ``metric`` over the cell's finished runs; a cell in which
+    every run diverged has no value and is hatched, marked "div"."""
+    plt = pyplot()
+
+    cats = categorical_fields(spec)
+    groups = _groups(table, cats[0] if cats else None)
+    ix, xl = _cells(table, spec, x)
+    iy, yl = _cells(table, spec, y)
+    cols = 2 if metric else 1
+    fig, axes = plt.subplots(len(groups), cols, figsize=(4.6 * cols, 3.6 * len(groups)),
+                             squeeze=False)
+    for r, (val, g) in enumerate(groups):
+        gi = table.index.get_indexer(g.index)
+        n = np.zeros((len(yl), len(xl)))
+        nd = np.zeros_like(n)
+        worst = np.full_like(n, np.nan)
+        ok = (g["status"] == STATUS_OK).to_numpy()
+        div = g["diverged"].to_numpy(bool)
+        vals = g[metric].to_numpy(float) if metric else None
+        for k, j in enumerate(gi):
+            a, b = iy[j], ix[j]
+            n[a, b] += 1
+            nd[a, b] += div[k]
+            if metric and ok[k] and np.isfinite(vals[k]):
+                worst[a, b] = vals[k] if np.isnan(worst[a, b]) else max(worst[a, b], vals[k])
+        frac = np.where(n > 0, nd / np.maximum(n, 1), np.nan)
+        title = "" if val is None else f"{cats[0]} = {val}: "
+        ax = axes[r, 0]
+        im = ax.imshow(frac, origin="lower", cmap="Reds", vmin=0, vmax=1, aspect="auto")
+        fig.colorbar(im, ax=ax, label="share diverged")
+        ax.set_title(f"{title}stability region", fontsize=8)
+        if metric:
+            ax2 = axes[r, 1]
+            im2 = ax2.imshow(worst, origin="lower", cmap="viridis", aspect="auto")
+            fig.colorbar(im2, ax=ax2, label=f"worst {metric}")
+            for a, b in zip(*np.nonzero((n > 0) & np.isnan(worst))):
+                ax2.add_patch(plt.Rectangle((b - 0.5, a - 0.5), 1, 1, fill=False, hatch="xx",
+                                            color="red", lw=0))
+                ax2.text(b, a, "div", ha="center", va="center", fontsize=6, color="red")
+            ax2.set_title(f"{title}worst {metric} (finished runs)", fontsize=8)
+        for axx in axes[r, :]:
+            axx.set_xticks(range(len(xl)), xl, fontsize=6, rotation=45)
+            axx.set_yticks(range(len(yl)), yl, fontsize=6)
+            axx.set_xlabel(x, fontsize=8)
+            axx.set_ylabel(y, fontsize=8)
     fig.tight_layout()
     return fig
 
 
 def write_report(table: pd.DataFrame, spec: SweepSpec, out: Path,
                  stats: Mapping[str, Any] | None = None, figures: bool = True) -> list[Path]:
-    """Write ``summary.json`` and ``figures/histograms.png``, ``figures/vs_<field>.png``."""
+    """Write ``summary.json`` and the figures: ``figures/histograms.png``,
+    ``histograms_by_<field>.png`` per categorical field, ``vs_<field>.png`` per numeric
+    varied field and ``heatmap_<x>__<y>.png`` per pair of them (:func:`heatmap`)."""
     out = Path(out)
     written = [write_json(out / "summary.json", summarize_sweep(table, spec, stats))]
     if not figures or not len(table):
@@ -151,9 +272,24 @@ def write_report(table: pd.DataFrame, spec: SweepSpec, out: Path,
     if not metrics:
         return written
     written.append(write_figure(out / "figures" / "histograms.png", histograms(table, metrics)))
-    for field in spec.vary:
-        if pd.api.types.is_numeric_dtype(table[field]) and not pd.api.types.is_bool_dtype(table[field]):
-            name = field.replace("/", "_")
-            written.append(write_figure(out / "figures" / f"vs_{name}.png",
-                                        versus(table, spec, field, metrics)))
+    for field in categorical_fields(spec):
+        written.append(write_figure(out / "figures" / f"histograms_by_{_slug(field)}.png",
+                                    histograms(table, metrics, by=field)))
+    numeric = [f for f in numeric_fields(spec) if pd.api.types.is_numeric_dtype(table[f])
+               and not pd.api.types.is_bool_dtype(table[f])]
+    for field in numeric:
+        written.append(write_figure(out / "figures" / f"vs_{_slug(field)}.png",
+                                    versus(table, spec, field, metrics)))
+    error = next((m for m in metrics if m.endswith("max_abs_error_deg")), None)
+    for x, y in itertools.islice(itertools.combinations(numeric, 2), MAX_HEATMAPS):
+        written.append(write_figure(out / "figures" / f"heatmap_{_slug(x)}__{_slug(y)}.png",
+                                    heatmap(table, spec, x, y, error)))
     return written
+
+
+#: Pairs of varied fields drawn as heatmaps (the first ones, in file order).
+MAX_HEATMAPS = 6
+
+
+def _slug(field: str) -> str:
+    return field.replace("/", "_")

@@ -206,10 +206,14 @@ class Tuner:
             except ScenarioError as exc:
                 raise ScenarioError(spec.file, "scenarios", f"{s!r}: {exc}") from None
         first = self.scenarios[spec.scenarios[0]]
+        with_set = copy.deepcopy(first.raw)
+        apply_overrides(with_set, {k: v for k, v in spec.fixed.items()
+                                   if _key_ok(first.raw, k)})
         for section, keys in (("set", spec.fixed), ("mismatch", spec.mismatch), ("tune", spec.tune)):
             for k in keys:
                 try:
-                    apply_overrides(copy.deepcopy(first.raw), {k: 0.0})
+                    apply_overrides(copy.deepcopy(first.raw if section == "set" else with_set),
+                                    {k: 0.0})
                 except ScenarioError as exc:
                     raise ScenarioError(spec.file, f'{section}."{k}"', exc.message) from None
         mid = {k: centre(b) for k, b in spec.tune.items()}
@@ -424,6 +428,18 @@ class Tuner:
             return getattr(self, "_trial_runs", {}).get(number)
         p = self.out / RUNS / ("default.parquet" if number is None else f"trial-{number:06d}.parquet")
         return pd.read_parquet(p) if p.is_file() else None
+
+
+def _key_ok(raw: dict, key: str) -> bool:
+    """Whether the dotted ``key`` is one the schema has (checked, with its refusal, in
+    :meth:`Tuner._check`)."""
+    from smcspo.config.loader import apply_overrides
+
+    try:
+        apply_overrides(copy.deepcopy(raw), {key: 0.0})
+    except ScenarioError:
+        return False
+    return True
 
 
 def _best(study):

@@ -254,3 +254,76 @@ def test_a_corrupt_part_is_done_again(tmp_path):
     (out / "parts" / "part-000000000-2.parquet").write_bytes(b"torn")
     again = Sweep(spec, out=out, workers=1).run()
     pd.testing.assert_frame_equal(again, full)
+
+
+# ------------------------------------------------------------------- results users can read
+
+
+def _robustness_table():
+    """A table shaped like robustness-smcspo-vs-pid's, made up: PID diverges where the
+    inertia ratio is 2; nothing is simulated."""
+    from smcspo.sweep.worker import TAIL_COLUMNS
+
+    spec = load_spec("robustness-smcspo-vs-pid")
+    rows = []
+    for i, v in spec.iter_runs():
+        div = v["controller.kind"] == "pid" and v["mismatch.slave_inertia"] == 2.0
+        err = 0.1 * v["mismatch.slave_inertia"] * (3.0 if v["controller.kind"] == "pid" else 1.0)
+        rows.append({"run_id": i, **v, "end_effector.max_abs_error_deg": err,
+                     "end_effector.rms_error_deg": err / 3, "end_effector.max_abs_theta_m_deg": 80.0,
+                     "end_effector.rms_tau_e_error_Nm": 1.0, "end_effector.max_abs_tau_e_Nm": 5.0,
+                     "diverged": div, "divergence_time_s": 1.0 if div else math.nan,
+                     "divergence_joint": "end_effector" if div else "", "divergence_signal": "",
+                     "status": "diverged" if div else "ok", "error": ""})
+    df = pd.DataFrame(rows)
+    assert set(TAIL_COLUMNS) <= set(df.columns)
+    return spec, df
+
+
+def test_breakdown_by_category_counts_the_diverged(capsys):
+    from smcspo.sweep.cli import breakdown_lines
+    from smcspo.sweep.report import breakdown
+
+    spec, df = _robustness_table()
+    by = {r["value"]: r for r in breakdown(df, spec, "controller.kind")}
+    assert by["pid"]["n_runs"] == 49 and by["pid"]["n_diverged"] == 7
+    assert by["smcspo"]["n_diverged"] == 0
+    # the worst over the finished runs only (PID at x2 diverged: its worst is at x1.59)
+    assert by["pid"]["worst"]["end_effector.max_abs_error_deg"] == pytest.approx(0.3 * 1.59)
+    lines = breakdown_lines(df, spec)
+    assert lines[0] == "by controller.kind:"
+    assert any(line.split()[0] == "pid" and "7 diverged (14.3 %)" in line for line in lines)
+
+
+def test_figures_heatmap_histograms_by_category_and_diverged_as_such(tmp_path):
+    from smcspo.sweep.report import versus, write_report
+
+    spec, df = _robustness_table()
+    written = {p.name for p in write_report(df, spec, tmp_path)}
+    assert {"histograms.png", "histograms_by_controller.kind.png",
+            "vs_mismatch.slave_inertia.png",
+            "heatmap_mismatch.slave_inertia__mismatch.slave_damping.png"} <= written
+    # a diverged run is drawn on the field's axis (a rug in axes coordinates), at no
+    # height of the metric: not a point pinned to the top of the data
+    fig = versus(df, spec, "mismatch.slave_inertia", ["end_effector.max_abs_error_deg"])
+    ax = fig.axes[0]
+    rugs = [ln for ln in ax.get_lines() if (ln.get_label() or "").startswith("diverged")]
+    assert len(rugs) == 1 and "7 runs, no value" in rugs[0].get_label()
+    assert rugs[0].get_transform() == ax.get_xaxis_transform()
+    assert sorted(set(rugs[0].get_xdata())) == [2.0]
+    assert (np.asarray(rugs[0].get_ydata()) < 0.2).all()  # axes fraction, under the data
+
+
+def test_heatmap_marks_the_cells_where_every_run_diverged():
+    from smcspo.sweep.report import heatmap
+
+    spec, df = _robustness_table()
+    fig = heatmap(df, spec, "mismatch.slave_inertia", "mismatch.slave_damping",
+                  "end_effector.max_abs_error_deg")
+    # one row of panels per controller: stability region, then the worst error
+    titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+    assert titles[0].startswith("controller.kind = smcspo") and len(titles) == 4
+    marks = [[t.get_text() for t in ax.texts].count("div") for ax in fig.axes if ax.get_title()]
+    assert marks == [0, 0, 0, 7]  # PID, inertia x2: all 7 damping cells diverged
+    share = fig.axes[0].images[0].get_array()
+    assert float(np.nanmax(share)) == 0.0  # SMCSPO: stable everywhere

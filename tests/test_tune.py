@@ -135,7 +135,8 @@ def test_tiny_tuning_runs_resumes_and_best_toml_reproduces(tmp_path, capsys):
     assert "(tuned)" in md and "Table 3" in md
     # best.toml, read as --overrides, scores the best trial's objective again
     ov = load_overrides(out / "best.toml")
-    assert ov == summary["best"]
+    assert set(ov) == set(TINY["set"]) | set(summary["best"])  # the spec's [set] too
+    assert {k: ov[k] for k in summary["best"]} == summary["best"]
     spec = spec_from_dict(TINY)
     again = score(evaluate(spec, ov), spec)
     assert again.objective == pytest.approx(summary["best_objective"], rel=1e-12)
@@ -269,3 +270,15 @@ def test_sweep_overrides_join_set_and_refuse_a_varied_key(tmp_path, capsys):
     with pytest.raises(ScenarioError, match="varies this key"):
         with_overrides(spec, str(f))
 
+
+
+def test_fold_indices_gives_keys_that_stand_alone():
+    from smcspo.tune.spec import fold_indices
+
+    got = fold_indices({"controller.kind": "pid", "controller.pid": {"bandwidth": 13.0},
+                        "controller.pid.bandwidth.0": 5.0, "controller.pid.bandwidth.2": 7.0,
+                        "controller.K.1": 3.0})
+    assert got == {"controller.kind": "pid", "controller.pid": {"bandwidth": [5.0, 13.0, 7.0]},
+                   "controller.K.1": 3.0}
+    assert fold_indices({"controller.K": [1.0, 2.0, 3.0], "controller.K.1": 9.0}) == {
+        "controller.K": [1.0, 9.0, 3.0]}

@@ -176,16 +176,21 @@ def summarize(tuner, study, default: dict[str, Any] | None,
     return out
 
 
-def best_toml(summary: dict[str, Any], command: str) -> str:
-    """``best.toml``: the tuned values as an override file of dotted keys, with a
-    header saying what it is."""
+def best_toml(summary: dict[str, Any], command: str, fixed: dict[str, Any] | None = None) -> str:
+    """``best.toml``: the spec's ``[set]`` (``fixed``) and the tuned values as an override
+    file of dotted keys (per-joint indices folded into a key that sets their field,
+    :func:`smcspo.tune.spec.fold_indices`), with a header saying what it is."""
     import tomli_w
+
+    from smcspo.tune.spec import fold_indices
 
     head = (f"# Tuned by `{command}` (smcspo tune), trial {summary['best_trial']}: objective "
             f"{summary['best_objective']:.6g} against {_fmt(summary['default_objective'], '.6g')} "
             "with the scenarios' own values.\n# These are TUNED values, not the paper's "
-            "Table 3. Use them with --overrides FILE on simulate, reproduce or sweep.\n")
-    return head + tomli_w.dumps(summary["best"])
+            "Table 3. Use them with --overrides FILE on simulate, reproduce or sweep.\n"
+            + ("# The spec's [set] keys come first: the runs were made with them.\n"
+               if fixed else ""))
+    return head + tomli_w.dumps(fold_indices({**(fixed or {}), **summary["best"]}))
 
 
 def convergence_figure(trials: pd.DataFrame, default_objective: float | None):
@@ -256,6 +261,11 @@ def pareto_figure(trials: pd.DataFrame, default: dict[str, Any] | None, best: pd
     return fig
 
 
+def _half_table4() -> str:
+    return " / ".join(f"{TARGET_FRACTION * TABLE4[j].max_error_deg:g}"
+                      for j in ("end_effector", "link2", "base"))
+
+
 def report_markdown(s: dict[str, Any]) -> str:
     L = [f"# Tuning `{s['name']}`", "",
          "**Tuned gains** found by `smcspo tune` (Optuna TPE), shown beside the scenarios' own "
@@ -303,8 +313,8 @@ def report_markdown(s: dict[str, Any]) -> str:
         L.append("")
     if s.get("targets") and (s["targets"]["tuned"] or s["targets"]["default"]):
         L += ["## Targets (issue 16)", "",
-              "Worst case over the draws: the max error at most half of Table 4 "
-              "(0.155 / 0.1025 / 0.325 deg for end effector / 2nd link / base), the contact "
+              "Worst case over the draws: the max error at most half of Table 4's "
+              f"({_half_table4()} deg for end effector / 2nd link / base), the contact "
               "estimate RMS at most 5 % of the peak.", "",
               "| scenario | metric | target | own | tuned | tuned meets it |", "|---|---|---|---|---|---|"]
         own = {(r["scenario"], r["metric"]): r for r in s["targets"]["default"]}
@@ -342,7 +352,8 @@ def write_outputs(tuner, study, default: dict[str, Any] | None) -> dict[str, Any
             images["pareto.png"] = p.read_bytes()
             s["pareto"] = True
     if s["best"] is not None:
-        write_text(out / "best.toml", best_toml(s, f"smcspo tune {tuner.spec.file}"))
+        write_text(out / "best.toml", best_toml(s, f"smcspo tune {tuner.spec.file}",
+                                                dict(tuner.spec.fixed)))
     else:
         (out / "best.toml").unlink(missing_ok=True)
     write_json(out / "summary.json", s)

@@ -142,7 +142,7 @@ class TuneSpec:
             else:
                 vary[k] = {"dist": v.dist, "low": v.a, "high": v.b}
         return {"base": scenario, "runs": self.draws, "seed": self.seed,
-                "set": {**self.fixed, **values}, "vary": vary}
+                "set": fold_indices({**self.fixed, **values}), "vary": vary}
 
     def fingerprint(self) -> str:
         """A hash of everything that decides a trial's score (not ``trials``: a finished
@@ -157,6 +157,53 @@ class TuneSpec:
             "constraints": self.constraints.__dict__,
         }, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def fold_indices(overrides: Mapping[str, Any], n: int = len(JOINTS)) -> dict[str, Any]:
+    """``overrides`` with each per-joint index key (``"controller.pid.bandwidth.0"``)
+    folded into an earlier key that sets its field (``"controller.pid" = { bandwidth =
+    13 }`` becomes ``{ bandwidth = [x, 13, 13] }``): the same scenario when applied in
+    order, and a set of keys each of which stands alone (as a sweep's ``[set]`` checks
+    them)."""
+    import copy
+
+    out: dict[str, Any] = {}
+    for k, v in overrides.items():
+        head, _, last = k.rpartition(".")
+        folded = False
+        if last.isdecimal() and head:
+            parts = head.split(".")
+            for i in range(len(parts), 0, -1):
+                p = ".".join(parts[:i])
+                if p not in out:
+                    continue
+                rest = parts[i:]
+                node = out[p] = copy.deepcopy(out[p])
+                if rest:
+                    if not isinstance(node, dict):
+                        break
+                    for r in rest[:-1]:
+                        node = node.get(r)
+                        if not isinstance(node, dict):
+                            break
+                    else:
+                        cur = node.get(rest[-1])
+                        if isinstance(cur, (int, float)) and not isinstance(cur, bool):
+                            cur = [cur] * n
+                        if isinstance(cur, list) and int(last) < len(cur):
+                            node[rest[-1]] = [*cur[:int(last)], v, *cur[int(last) + 1:]]
+                            folded = True
+                    break
+                cur = node
+                if isinstance(cur, (int, float)) and not isinstance(cur, bool):
+                    cur = [cur] * n
+                if isinstance(cur, list) and int(last) < len(cur):
+                    out[p] = [*cur[:int(last)], v, *cur[int(last) + 1:]]
+                    folded = True
+                break
+        if not folded:
+            out[k] = v
+    return out
 
 
 # ----------------------------------------------------------------------- parsing

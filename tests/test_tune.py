@@ -282,3 +282,42 @@ def test_fold_indices_gives_keys_that_stand_alone():
                    "controller.K.1": 3.0}
     assert fold_indices({"controller.K": [1.0, 2.0, 3.0], "controller.K.1": 9.0}) == {
         "controller.K": [1.0, 9.0, 3.0]}
+
+
+def test_stability_margin_constraint_counts_joints_below_the_factor():
+    from smcspo.analysis.stability import analyse
+    from smcspo.config import load_scenario
+    from smcspo.tune.run import margin_violations
+
+    spec = {**TINY, "scenarios": ["examples/contact-link2"],
+            "objective": {"link2.max_abs_error_deg": {}}}
+    r = analyse(load_scenario("examples/contact-link2"), joints=["link2"])["link2"]
+    assert r.stable and r.force_scale_max is not None
+    factor = r.force_scale_max / r.force_scale  # the scenario's own margin
+    assert factor > 1.0
+    ok = spec_from_dict({**spec, "constraints": {"stability_margin": max(1.0, 0.5 * factor)}})
+    tight = spec_from_dict({**spec, "constraints": {"stability_margin": 2.0 * factor}})
+    assert margin_violations(ok, {}) == 0
+    assert margin_violations(tight, {}) == 1
+    assert margin_violations(spec_from_dict(spec), {}) == 0  # no margin asked: not analysed
+
+
+def test_reproduce_applies_the_overrides_to_every_run(monkeypatch, tmp_path):
+    import smcspo.experiments.plan as plan
+
+    seen = []
+
+    def fake(sc, **kw):
+        seen.append(sc)
+        raise Stop
+
+    monkeypatch.setattr(plan, "simulate", fake)
+    f = tmp_path / "best.toml"
+    f.write_text('"controller.K.2" = 123.0\n')
+    with pytest.raises(Stop):
+        plan.run_experiments(lambda s: None, overrides=load_overrides(f))
+    assert seen[0].controller.K[2] == 123.0
+    # after the slave model's overrides, so a tuned value cannot undo the model switch
+    with pytest.raises(Stop):
+        plan.run_experiments(lambda s: None, slave="hydraulic", overrides={"controller.c": 20.0})
+    assert seen[1].slave.model == "hydraulic" and seen[1].controller.c == (20.0, 20.0, 20.0)

@@ -143,7 +143,7 @@ def summarize(tuner, study, default: dict[str, Any] | None,
     spec = tuner.spec
     trials = trials_table(tuner, study) if trials is None else trials
     best = best_row(trials)
-    first = tuner.scenarios[spec.scenarios[0]]
+    first = tuner.own
     complete = trials[trials["state"] == "complete"] if len(trials) else trials
     out: dict[str, Any] = {
         "name": spec.name, "file": spec.file, "label": "tuned (smcspo tune), not the paper's gains",
@@ -254,6 +254,9 @@ def pareto_figure(trials: pd.DataFrame, default: dict[str, Any] | None, best: pd
     if default is not None and default.get("part.tracking") is not None:
         ax.plot(default["part.tracking"], default["part.force"], "s", color="C1",
                 label="scenarios' own values")
+    for v, set_scale in ((x, ax.set_xscale), (y, ax.set_yscale)):
+        if len(v) and (v > 0).all() and v.max() / v.min() > 20:
+            set_scale("log")  # a wide spread: the front near the origin stays legible
     ax.set_xlabel("tracking part of the objective (weighted)")
     ax.set_ylabel("force part of the objective (weighted)")
     ax.legend(fontsize=7)

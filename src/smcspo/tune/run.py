@@ -236,6 +236,8 @@ class Tuner:
                         end = f" (at {'low' if values[key] == spec.tune[key].low else 'high'} = {values[key]:g})"
                     raise ScenarioError(spec.file, f'{section}."{owner}"',
                                         f"scenario {s!r}: {exc.message}{end}") from None
+        #: the first scenario with the spec's [set]: what the tuned fields start from
+        self.own = load_scenario(spec.scenarios[0], overrides=dict(spec.fixed))
         names = {f"{j}.{m}" for j, ms in Metrics(first).result(first.dt_s).items() for m in ms}
         for t in spec.objective:
             if t.metric not in names:

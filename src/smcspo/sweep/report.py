@@ -209,9 +209,10 @@ def _cells(table: pd.DataFrame, spec: SweepSpec, field: str) -> tuple[np.ndarray
 
 def heatmap(table: pd.DataFrame, spec: SweepSpec, x: str, y: str, metric: str | None):
     """Two varied fields against each other, one row of panels per value of the first
-    categorical field: the share of runs that diverged in each cell (the stability
-    region) and the worst ``metric`` over the cell's finished runs; a cell in which
-    every run diverged has no value and is hatched, marked "div"."""
+    categorical field: the share of runs in each cell that diverged or were thrown onto
+    an end stop (the stability region; a loop bounded by the end stops is no stable
+    loop) and the worst ``metric`` over the cell's finished runs; a cell in which every
+    run diverged has no value and is hatched, marked "div"."""
     plt = pyplot()
 
     cats = categorical_fields(spec)
@@ -227,7 +228,8 @@ def heatmap(table: pd.DataFrame, spec: SweepSpec, x: str, y: str, metric: str | 
         nd = np.zeros_like(n)
         worst = np.full_like(n, np.nan)
         ok = (g["status"] == STATUS_OK).to_numpy()
-        div = g["diverged"].to_numpy(bool)
+        stops = [c for c in g.columns if c.endswith("end_stop_s") and not c.endswith("first_end_stop_s")]
+        div = g["diverged"].to_numpy(bool) | (g[stops].fillna(0.0).to_numpy(float) > 0).any(axis=1)
         vals = g[metric].to_numpy(float) if metric else None
         for k, j in enumerate(gi):
             a, b = iy[j], ix[j]
@@ -239,7 +241,7 @@ def heatmap(table: pd.DataFrame, spec: SweepSpec, x: str, y: str, metric: str | 
         title = "" if val is None else f"{cats[0]} = {val}: "
         ax = axes[r, 0]
         im = ax.imshow(frac, origin="lower", cmap="Reds", vmin=0, vmax=1, aspect="auto")
-        fig.colorbar(im, ax=ax, label="share diverged")
+        fig.colorbar(im, ax=ax, label="share diverged or in an end stop")
         ax.set_title(f"{title}stability region", fontsize=8)
         if metric:
             ax2 = axes[r, 1]

@@ -321,3 +321,16 @@ def test_reproduce_applies_the_overrides_to_every_run(monkeypatch, tmp_path):
     with pytest.raises(Stop):
         plan.run_experiments(lambda s: None, slave="hydraulic", overrides={"controller.c": 20.0})
     assert seen[1].slave.model == "hydraulic" and seen[1].controller.c == (20.0, 20.0, 20.0)
+
+
+def test_dask_path_scores_the_trials_as_locally():
+    distributed = pytest.importorskip("dask.distributed")
+    spec = {**TINY, "trials": 1}
+    local = Tuner(spec, workers=1).run()
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        remote = Tuner(spec, scheduler=cluster.scheduler_address).run()
+    # the first trial is drawn by the seeded sampler before any result: the same values
+    assert remote["best"] == local["best"]
+    assert remote["best_objective"] == pytest.approx(local["best_objective"], rel=1e-12)
+    assert remote["default_objective"] == pytest.approx(local["default_objective"], rel=1e-12)

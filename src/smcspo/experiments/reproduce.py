@@ -74,7 +74,8 @@ def _write_report(tmp: Path, slave: str, progress: Callable[[str], None],
     hidden sibling, :class:`smcspo.io.OutputFolder`)."""
     import pandas as pd
 
-    runs = run_experiments(progress, slave=slave, overrides=overrides)
+    extra = {"overrides": overrides} if overrides else {}
+    runs = run_experiments(progress, slave=slave, **extra)
     diverged = [k for k, r in runs.items() if k not in EXPECTED_DIVERGENCE
                 and (r.diverged if isinstance(r, Probe) else r.divergence is not None)]
     num = numbers(runs, slave=slave)

@@ -36,7 +36,8 @@ _EXAMPLES = {
               "smcspo gains --table3 --json                # the check of the paper's Table 3"),
     "sweep": ("smcspo sweep robustness-smcspo-vs-pid        # a built-in sweep (see smcspo sweeps)",
               "smcspo sweep my-sweep.toml --out sweeps/mine --workers 2",
-              "smcspo sweep my-sweep.toml --format svg --no-titles   # vector figures"),
+              "smcspo sweep my-sweep.toml --format svg --no-titles   # vector figures",
+              "smcspo sweep robustness-smcspo-vs-pid --overrides tune/smcspo-identified/best.toml"),
     "sweeps": ("smcspo sweeps",),
     "delay-margin": ("smcspo delay-margin paper/link2-contact --joint link2",
                      "smcspo delay-margin paper/link2-contact --joint link2 "
@@ -59,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     from smcspo.logs import export
     from smcspo.sim import cli as sim_cli
     from smcspo.sweep import cli as sweep_cli
+    from smcspo.tune import cli as tune_cli
 
     parser = argparse.ArgumentParser(
         prog="smcspo",
@@ -78,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_cli(sub)
     compare.add_cli(sub)
     sweep_cli.add_cli(sub)
+    tune_cli.add_cli(sub)
     stability.add_cli(sub)
     delay.add_cli(sub)
     runtime_devices.add_cli(sub)

@@ -9,6 +9,7 @@ Markdown (:mod:`smcspo.experiments.figures`) and embedded in the HTML.
 from __future__ import annotations
 
 import base64
+import html
 import re
 from typing import Any, Callable
 
@@ -650,6 +651,12 @@ def report_markdown(num: dict[str, Any], wall_s: float) -> str:
     L += _summary(num)
     L += ["## Imperfections on in every run (unless marked *exact model*)", ""]
     L += [f"- {s}" for s in num["imperfections"]]
+    if num.get("overrides"):
+        ov = num["overrides"]
+        where = f" from `{ov['file']}`" if ov.get("file") else ""
+        L += [f"- **Not the paper's gains**: every run is made with these overrides{where} "
+              "(e.g. gains tuned by `smcspo tune`), not Table 3's: "
+              + ", ".join(f"`{k}` = {v}" for k, v in ov["values"].items()) + "."]
     if num.get("diverged_runs"):
         L += [f"- **Diverged runs**: {', '.join(num['diverged_runs'])}."]
     L += ["", "## Targets", ""]
@@ -794,7 +801,7 @@ def _toc_html(tokens: list[dict]) -> str:
     return f'<nav class="toc"><div><strong>Contents</strong><ul>{items(tokens)}</ul></div></nav>'
 
 
-def report_html(md: str, images: dict[str, bytes]) -> str:
+def report_html(md: str, images: dict[str, bytes], title: str | None = None) -> str:
     """A self-contained HTML page of a report written in Markdown (``reproduce``'s and
     any other's): the Markdown rendered by Python-Markdown (``tables``, ``toc``), each
     figure it names embedded as a base64 PNG ``data:`` URI from ``images`` (file name ->
@@ -806,6 +813,8 @@ def report_html(md: str, images: dict[str, bytes]) -> str:
       so that the page itself never runs off the right edge;
     - ``$...$`` and ``$$...$$`` (TeX, outside code) as MathML (``latex2mathml``), which
       browsers lay out natively: the page loads nothing, no script and no font.
+
+    ``title``: the page's title; by default the text of its first ``#`` heading.
     """
     import markdown
 
@@ -828,8 +837,9 @@ def report_html(md: str, images: dict[str, bytes]) -> str:
         summary = tokens[0]["id"] == "summary" and len(h2) > 1
         at = h2[1] if summary else h2[0]
         body = body[:at] + _toc_html(tokens[1:] if summary else tokens) + "\n" + body[at:]
-    title = re.search(r"<h1[^>]*>(.*?)</h1>", body, re.S)
-    title_text = re.sub(r"<[^>]+>", "", title.group(1)) if title else "smcspo report"
+    h1 = re.search(r"<h1[^>]*>(.*?)</h1>", body, re.S)
+    title_text = (html.escape(title) if title is not None
+                  else re.sub(r"<[^>]+>", "", h1.group(1)) if h1 else "smcspo report")
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
             f"<title>{title_text}</title><style>{_STYLE}</style></head><body>\n{body}\n"

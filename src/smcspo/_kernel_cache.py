@@ -21,15 +21,17 @@ from typing import Callable
 import numba
 
 _PACKAGE = Path(__file__).resolve().parent
-_KERNEL_DIRS = ("models", "control", "world", "sim")
+_KERNEL_DIRS = ("models", "control", "world", "sim", "runtime")
+#: Kernel source files outside those folders.
+_KERNEL_FILES = ("identify.py", "hydraulic_params.py")
 
 
 def source_hash() -> str:
     h = hashlib.sha256(numba.__version__.encode())
-    for d in _KERNEL_DIRS:
-        for f in sorted((_PACKAGE / d).glob("*.py")):
-            h.update(f.name.encode())
-            h.update(f.read_bytes())
+    files = [f for d in _KERNEL_DIRS for f in sorted((_PACKAGE / d).rglob("*.py"))]
+    for f in files + [_PACKAGE / n for n in _KERNEL_FILES]:
+        h.update(str(f.relative_to(_PACKAGE)).encode())
+        h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
 

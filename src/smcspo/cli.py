@@ -85,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     delay.add_cli(sub)
     runtime_devices.add_cli(sub)
     runtime_processes.add_cli(sub)
+    export.add_cli(sub)
     for name, lines in _EXAMPLES.items():
         p = sub.choices[name]
         if not p.epilog:

@@ -275,8 +275,10 @@ def test_adaptive_integrator_refuses_a_tolerance_it_cannot_meet():
 
 def test_adaptive_error_falls_with_the_tolerance_on_a_contact_run():
     """Ideal sensors (no noise or quantisation, so that the integration error alone
-    shows), 2nd-link contact run: the largest ``theta_s`` difference from 40 RK4
-    substeps falls with the tolerance, and at the default tolerance is below that of
+    shows), 2nd-link contact run: the largest ``theta_s`` difference from 640 RK4
+    substeps falls with the tolerance (with the calibrated defaults' stiffer oil columns,
+    40 substeps' own error, about 6e-6 deg, was above the adaptive steps' at 1e-7; 160
+    still limited the tightest tolerance), and at the default tolerance is below that of
     10 RK4 substeps (docs/hydraulic-model.md, "Integration")."""
     ideal = {"sensors.noise_std_deg": 0.0, "sensors.resolution_deg": 0.0}
 
@@ -286,7 +288,7 @@ def test_adaptive_error_falls_with_the_tolerance_on_a_contact_run():
         return np.abs(r.signal("theta_s", "link2") - ref.signal("theta_s", "link2")).max() / DEG
 
     ref = smcspo.simulate("paper/link2-contact", overrides=hydraulic_overrides(
-        {**ideal, "plant_integrator": "rk4", "plant_substeps": 40}))
+        {**ideal, "plant_integrator": "rk4", "plant_substeps": 640}))
     d5, d7, d9 = (dev({"plant_tolerance": tol}) for tol in (1e-5, 1e-7, 1e-9))
     rk4_10 = dev({"plant_integrator": "rk4", "plant_substeps": 10})
     assert d9 < d7 < d5 and d9 < d5 / 10.0, (d5, d7, d9)

@@ -280,23 +280,30 @@ def _check_size(file: str, vary: Mapping[str, Random | Grid], runs: int) -> None
                                       "split the sweep (other seeds)")
 
 
-def load_spec(path: str | Path) -> SweepSpec:
-    """Read a sweep file (a path, or the name of a built-in sweep in
-    ``smcspo/sweep/builtin``)."""
+def read_spec_file(path: str | Path, builtin_dir: Path, missing: str) -> tuple[dict, Path]:
+    """The TOML of a spec file, ``path`` or the name of a built-in one in ``builtin_dir``,
+    and the file read; ``missing`` opens the message when it is neither (the built-in
+    names follow)."""
     p = Path(path)
     if not p.is_file():
-        builtin = BUILTIN_DIR / f"{str(path).removesuffix('.toml')}.toml"
+        builtin = builtin_dir / f"{str(path).removesuffix('.toml')}.toml"
         if not builtin.is_file():
-            names = ", ".join(list_builtin_sweeps()) or "(none)"
-            raise ScenarioError(str(path), "", f"no such sweep file and not a built-in sweep; "
-                                               f"built-in sweeps: {names}")
+            found = sorted(f.stem for f in builtin_dir.glob("*.toml")) if builtin_dir.is_dir() else []
+            raise ScenarioError(str(path), "", f"{missing}: {', '.join(found) or '(none)'}")
         p = builtin
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        return tomllib.loads(p.read_text(encoding="utf-8")), p
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(p), "", f"cannot read the file: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(str(p), "", f"invalid TOML: {exc}") from None
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read a sweep file (a path, or the name of a built-in sweep in
+    ``smcspo/sweep/builtin``)."""
+    data, p = read_spec_file(
+        path, BUILTIN_DIR, "no such sweep file and not a built-in sweep; built-in sweeps")
     return spec_from_dict(data, file=str(p), base_dir=p.parent)
 
 

@@ -40,14 +40,13 @@ import hashlib
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
 from smcspo.errors import ScenarioError
 from smcspo.paper import JOINTS
-from smcspo.sweep.spec import Grid, Random, parse_field
+from smcspo.sweep.spec import Grid, Random, parse_field, read_spec_file
 
 #: Keys a tuning spec may have at top level.
 TOP_KEYS = ("name", "description", "scenarios", "trials", "seed", "draws", "startup_trials",
@@ -371,18 +370,6 @@ def list_builtin_specs() -> list[str]:
 
 def load_spec(path: str | Path) -> TuneSpec:
     """Read a tuning spec (a path, or the name of a built-in spec)."""
-    p = Path(path)
-    if not p.is_file():
-        builtin = BUILTIN_DIR / f"{str(path).removesuffix('.toml')}.toml"
-        if not builtin.is_file():
-            names = ", ".join(list_builtin_specs()) or "(none)"
-            raise ScenarioError(str(path), "", f"no such tuning spec and not a built-in one; "
-                                               f"built-in specs: {names}")
-        p = builtin
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(p), "", f"cannot read the file: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(str(p), "", f"invalid TOML: {exc}") from None
+    data, p = read_spec_file(
+        path, BUILTIN_DIR, "no such tuning spec and not a built-in one; built-in specs")
     return spec_from_dict(data, file=str(p), base_dir=p.parent)

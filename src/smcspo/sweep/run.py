@@ -179,7 +179,8 @@ class Sweep:
             base_dir = str(Path(self.base.source_file).parent)
             args = (raw, self.base.source_file, base_dir, dict(spec.fixed))
             if self.scheduler is not None:
-                _run_dask(self.scheduler, args, chunks, sink)
+                run_on_dask(self.scheduler, run_chunk, ((None, (*args, c)) for c in chunks),
+                            lambda _tag, rows: sink(rows), ahead_per_core=IN_FLIGHT_PER_WORKER)
             elif self.workers == 1 or n_chunks == 1:
                 for chunk in chunks:
                     sink(run_chunk(*args, chunk))
@@ -347,7 +348,15 @@ def check_scheduler_address(address: Any) -> str:
     return address.strip()
 
 
-def _run_dask(scheduler: Any, args: tuple, chunks: Iterator[list], sink) -> None:
+def run_on_dask(scheduler: Any, fn: Callable, jobs: Iterator[tuple[Any, tuple]],
+                sink: Callable[[Any, Any], None], *, ahead_per_core: int = 1) -> None:
+    """``fn(*args)`` for each ``(tag, args)`` of ``jobs`` on a Dask cluster, handing
+    ``sink(tag, result)`` each result as it completes; ``ahead_per_core`` jobs per core
+    of the cluster are in flight at once (a bounded queue, as on local processes).
+
+    ``scheduler`` is an address (a client is made and closed here, waiting at most
+    :data:`SCHEDULER_TIMEOUT_S`) or a ``distributed.Client`` (left open). Sweeps and
+    tuning (:mod:`smcspo.tune.run`) both go through it."""
     try:
         from distributed import Client, as_completed
     except ImportError:  # pragma: no cover - depends on the install
@@ -364,23 +373,21 @@ def _run_dask(scheduler: Any, args: tuple, chunks: Iterator[list], sink) -> None
     else:
         client = scheduler
     try:
-        # a bounded number ahead, as on local processes: one per core of the cluster, times
-        # IN_FLIGHT_PER_WORKER
         cores = sum(client.nthreads().values()) or 1
-        ahead = IN_FLIGHT_PER_WORKER * cores
-        futures = [client.submit(run_chunk, *args, c, pure=False)
-                   for c in itertools.islice(chunks, ahead)]
-        queue = as_completed(futures)
+        tags = {}
+        for tag, args in itertools.islice(jobs, ahead_per_core * cores):
+            tags[client.submit(fn, *args, pure=False)] = tag
+        queue = as_completed(list(tags))
         try:
             for fut in queue:
-                sink(fut.result())
-                futures.remove(fut)
-                for c in itertools.islice(chunks, 1):
-                    nxt = client.submit(run_chunk, *args, c, pure=False)
-                    futures.append(nxt)
+                tag = tags.pop(fut)
+                sink(tag, fut.result())
+                for nxt_tag, nxt_args in itertools.islice(jobs, 1):
+                    nxt = client.submit(fn, *nxt_args, pure=False)
+                    tags[nxt] = nxt_tag
                     queue.add(nxt)
         except BaseException:
-            client.cancel(futures)
+            client.cancel(list(tags))
             raise
     finally:
         if own:

@@ -491,43 +491,10 @@ def _run_local(workers: int, spec: TuneSpec, source, sink) -> None:
 
 def _run_dask(scheduler: Any, spec: TuneSpec, source, sink) -> None:
     """Trials on a Dask cluster, one per core of the cluster at once."""
-    from smcspo.sweep.run import SCHEDULER_TIMEOUT_S
+    from smcspo.sweep.run import run_on_dask
 
-    try:
-        from distributed import Client, as_completed
-    except ImportError:  # pragma: no cover - depends on the install
-        raise ScenarioError("<--scheduler>", "scheduler", "the Dask path needs the 'dask' "
-                            "extra: pip install 'smcspo[dask]'") from None
-    own = not isinstance(scheduler, Client)
-    if own:
-        try:
-            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
-        except (OSError, TimeoutError) as exc:
-            raise ScenarioError("<--scheduler>", "scheduler",
-                                f"no Dask scheduler answered at {scheduler} within "
-                                f"{SCHEDULER_TIMEOUT_S:g} s ({type(exc).__name__})") from None
-    else:
-        client = scheduler
-    try:
-        cores = sum(client.nthreads().values()) or 1
-        jobs = {}
-        for job in itertools.islice(source, cores):
-            jobs[client.submit(evaluate_trial, spec, job[2], pure=False)] = job
-        queue = as_completed(list(jobs))
-        try:
-            for fut in queue:
-                job = jobs.pop(fut)
-                sink(*job, fut.result())
-                for nxt in itertools.islice(source, 1):
-                    f = client.submit(evaluate_trial, spec, nxt[2], pure=False)
-                    jobs[f] = nxt
-                    queue.add(f)
-        except BaseException:
-            client.cancel(list(jobs))
-            raise
-    finally:
-        if own:
-            client.close()
+    run_on_dask(scheduler, evaluate_trial, ((job, (spec, job[2])) for job in source),
+                lambda job, score: sink(*job, score))
 
 
 def tune(spec, *, out=None, workers=None, scheduler=None, restart=False,

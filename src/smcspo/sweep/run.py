@@ -85,17 +85,9 @@ class Sweep:
         self.restart = restart
         #: the figures' file format and whether they have titles (:mod:`smcspo.sweep.report`)
         self.figure_format, self.titles = figure_format, titles
-        cores = os.cpu_count() or 1
-        if workers is None:
-            workers = cores
-        elif isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-            raise ScenarioError("<--workers>", "workers",
-                                f"must be a whole number >= 1 (this machine has {cores} cores), "
-                                f"got {workers!r}")
         #: workers asked for beyond the cores (capped to the cores: more processes than
         #: cores only share them and add start-up), else None
-        self.workers_asked = int(workers) if workers > cores else None
-        self.workers = min(int(workers), cores)
+        self.workers, self.workers_asked = check_workers(workers)
         self.scheduler = (check_scheduler_address(scheduler) if isinstance(scheduler, str)
                           or (scheduler is not None and not hasattr(scheduler, "submit"))
                           else scheduler)
@@ -327,6 +319,21 @@ def _run_local(workers: int, args: tuple, chunks: Iterator[list], sink) -> None:
 SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ws", "wss")
 #: How long the sweep waits for a scheduler to answer [s].
 SCHEDULER_TIMEOUT_S = 10.0
+
+
+def check_workers(workers: Any) -> tuple[int, int | None]:
+    """``(workers, asked)`` of a ``--workers`` value: ``None`` is every core; more than
+    the cores is capped to them (more processes than cores only share them and add
+    start-up), and ``asked`` is then the number asked for, else None. Anything but a
+    whole number >= 1 is refused, naming the cores."""
+    cores = os.cpu_count() or 1
+    if workers is None:
+        return cores, None
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ScenarioError("<--workers>", "workers",
+                            f"must be a whole number >= 1 (this machine has {cores} cores), "
+                            f"got {workers!r}")
+    return min(int(workers), cores), (int(workers) if workers > cores else None)
 
 
 def check_scheduler_address(address: Any) -> str:

@@ -30,7 +30,6 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-import numpy as np
 import pandas as pd
 
 from smcspo.errors import ScenarioError
@@ -167,15 +166,9 @@ class Tuner:
         else:
             self.spec = load_spec(spec)
         self.out = None if out is None else Path(out)
-        cores = os.cpu_count() or 1
-        if workers is None:
-            workers = cores
-        elif isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-            raise ScenarioError("<--workers>", "workers",
-                                f"must be a whole number >= 1 (this machine has {cores} cores), "
-                                f"got {workers!r}")
-        self.workers_asked = int(workers) if workers > cores else None
-        self.workers = min(int(workers), cores)
+        from smcspo.sweep.run import check_workers
+
+        self.workers, self.workers_asked = check_workers(workers)
         if scheduler is not None and isinstance(scheduler, str):
             from smcspo.sweep.run import check_scheduler_address
 

@@ -311,6 +311,11 @@ def _run_local(workers: int, args: tuple, chunks: Iterator[list], sink) -> None:
         except BaseException:
             for fut in pending:
                 fut.cancel()
+            # a kill or Ctrl-C must not wait for the chunks in flight (a cold worker may
+            # be compiling for tens of seconds): they are redone on resume, so the
+            # workers are ended now and the pool's exit only reaps them
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
             pool.shutdown(wait=False, cancel_futures=True)
             raise
 

@@ -71,6 +71,20 @@ def test_the_scenario_reference_gives_ranges_and_preset_values():
     assert '| `side` | one of `"above"`, `"below"` | required |' in text
 
 
+def test_every_scenario_key_has_a_meaning_in_the_reference():
+    """No row of the reference has an empty meaning column: every field of every
+    section (the hydraulic ones included) carries its attribute docstring."""
+    text = reference_markdown()
+    rows = [line for line in text.splitlines() if line.startswith("| `")]
+    assert len(rows) >= len(reference_keys())
+    meaning = {row: row.rstrip().rstrip("|").rsplit("|", 1)[1].strip() for row in rows}
+    empty = [row.split("|")[1].strip() for row, text in meaning.items() if not text]
+    assert not empty, f"keys without a meaning: {empty}"
+    hydraulic = re.search(r"^## `\[hydraulic\.cylinder\]`.*?(?=^## )", text, flags=re.M | re.S)
+    assert hydraulic and "| `piston_mass_kg` |" in hydraulic.group(0)
+    assert "A8's M_p" in hydraulic.group(0)
+
+
 def test_notebook_pages_keep_text_and_code_apart():
     sys.path.insert(0, str(ROOT / "docs"))
     try:

@@ -54,11 +54,15 @@ class CylinderConfig(Section):
     """Differential cylinders (Table 1) and their chambers (A7-A8)."""
 
     piston_diameter_m: PosCyl2 = (_C.d_piston,) * 2
+    """Piston (bore) diameter, m (Table 1: 0.04 m); sets the piston-side area A1."""
     rod_diameter_m: PosCyl2 = (_C.d_rod,) * 2
+    """Rod diameter, m (Table 1: 0.022 m); the rod-side area is A1 minus the rod's."""
     stroke_m: PosCyl2 = (_C.stroke,) * 2
+    """Piston stroke, m (Table 1: 20 cm); end stops at 0 and the stroke."""
     dead_volume_m3: PosCyl2 = (_C.V0,) * 2
     """Hose and port volume per chamber, m^3."""
     bulk_modulus_Pa: PosCyl2 = (_C.beta,) * 2
+    """Effective bulk modulus of the oil, hoses and air, Pa (A7's beta)."""
     bulk_modulus_min_fraction: PosCyl2 = (_C.beta_min_frac,) * 2
     """Bulk modulus at the cavitation floor, fraction of bulk_modulus_Pa."""
     cavitation_bar: PosCyl2 = (_C.p_cav / _BAR,) * 2
@@ -66,12 +70,19 @@ class CylinderConfig(Section):
     air_release_bar: PosCyl2 = (_C.p_air / _BAR,) * 2
     """Pressure band above the floor over which the bulk modulus recovers, bar."""
     cavitation_conductance_m3_per_s_Pa: PosCyl2 = (_C.k_cav,) * 2
+    """Make-up flow conductance into a chamber below ``cavitation_bar``, m^3/(s Pa)."""
     piston_mass_kg: NonNegCyl2 = (_C.M_p,) * 2
+    """Piston and rod mass, kg (A8's M_p)."""
     viscous_friction_Ns_per_m: NonNegCyl2 = (_C.B_p,) * 2
+    """Seal viscous friction, N s/m (A8's B_p)."""
     coulomb_friction_N: NonNegCyl2 = (_C.F_c,) * 2
+    """Seal Coulomb friction, N (part of A8's F_p)."""
     coulomb_width_m_per_s: PosCyl2 = (_C.v_c,) * 2
+    """Piston speed over which the Coulomb friction rises (tanh width), m/s."""
     stop_stiffness_N_per_m: PosCyl2 = (_C.k_stop,) * 2
+    """Stiffness of the end stops at either end of the stroke, N/m."""
     stop_damping_Ns_per_m: NonNegCyl2 = (_C.c_stop,) * 2
+    """Damping of the end stops, N s/m."""
     bypass_conductance_m3_per_s_Pa: NonNegCyl2 = (_C.c_bypass,) * 2
     """Laminar cross-port leakage A -> B through the piston, m^3/(s Pa) (0: none)."""
     port_relief: Literal["tank", "cross", "none"] = _C.port_relief
@@ -82,6 +93,7 @@ class CylinderConfig(Section):
     port_relief_override_bar: PosCyl2 = (_C.dp_port_override / _BAR,) * 2
     """Rise above cracking at which a port relief passes ``port_relief_flow_lpm``, bar."""
     port_relief_flow_lpm: PosCyl2 = (_C.q_port_relief / _LPM,) * 2
+    """Flow a port relief passes at ``port_relief_override_bar`` above cracking, l/min."""
     port_relief_width_bar: PosCyl2 = (_C.dp_port_width / _BAR,) * 2
     """Width of the port relief's smooth opening, bar."""
 
@@ -91,8 +103,11 @@ class LinkageConfig(Section):
     paper; see docs/hydraulic-model.md)."""
 
     a_m: PosCyl2 = (_G.a,) * 2
+    """First side of the mount triangle (joint to one pin), m: ``a`` of L(th)."""
     b_m: PosCyl2 = (_G.b,) * 2
+    """Second side of the mount triangle (joint to the other pin), m: ``b`` of L(th)."""
     phi0_deg: Cyl2 = (math.degrees(_G.phi0),) * 2
+    """Angle offset of the mount triangle, degrees: ``phi0`` of L(th)."""
     retracted_length_m: PosCyl2 = (_G.L0,) * 2
     """Pin-to-pin length with the piston fully retracted, m."""
 
@@ -103,16 +118,20 @@ class LinksConfig(Section):
     ``0.5 M L g sin th`` for the end effector, eq. 4)."""
 
     inertia: PosCyl2 = (_L2.link.J_link, _EE.link.J_link)
-    """kg m^2."""
+    """Link inertia about its joint without the piston, kg m^2."""
     mass_kg: NonNegCyl2 = (_L2.link.M, _EE.link.M)
+    """Link mass that sets the gravity torque, kg (M of eq. 3-4)."""
     length_m: NonNegCyl2 = (_L2.link.L, _EE.link.L)
+    """Link length that sets the gravity torque, m (L of eq. 3-4)."""
 
 
 class SupplyConfig(Section):
     """Pump, relief valve and tank (Table 1; pressures bar absolute)."""
 
     pump_flow_lpm: Pos = _S.q_pump / _LPM
+    """Pump delivery, l/min (Table 1's Q_max: 20 l/min)."""
     pump_max_bar: Pos = _S.p_pump_max / _BAR
+    """Pump pressure limit, bar absolute (Table 1's P_max: 210 bar)."""
     pump_cutoff_bar: Pos = _S.dp_pump_cut / _BAR
     """Band above pump_max_bar over which the pump flow falls to 0, bar."""
     relief_bar: Pos = _S.p_relief / _BAR
@@ -120,29 +139,38 @@ class SupplyConfig(Section):
     relief_override_bar: Pos = _S.dp_override / _BAR
     """Rise above cracking at which the relief passes the whole pump flow, bar."""
     relief_width_bar: Pos = _S.dp_relief / _BAR
+    """Width of the relief valve's smooth opening, bar."""
     compliance_m3_per_Pa: Pos = _S.c_supply
+    """Compliance of the supply node (accumulator and hoses), m^3/Pa."""
     tank_bar: Pos = _S.p_tank / _BAR
+    """Tank (return) pressure, bar absolute."""
 
 
 class BaseDriveConfig(Section):
     """Base: AC servo motor and gear (1 kW class; not in the paper)."""
 
     gear_ratio: Pos = _B.n_gear
+    """Gear ratio, motor turns per joint turn."""
     gear_efficiency: Annotated[Num, Field(gt=0, le=1)] = _B.eta_gear
+    """Gear efficiency, fraction (0 to 1]."""
     rotor_inertia: NonNeg = _B.J_rotor
-    """kg m^2, motor side."""
+    """Motor rotor inertia, kg m^2, motor side."""
     load_inertia: Pos = _B.J_load
-    """kg m^2, joint side."""
+    """Base load inertia about the vertical axis, kg m^2, joint side."""
     motor_damping: NonNeg = _B.B_motor
-    """N m s/rad, motor side."""
+    """Motor viscous friction, N m s/rad, motor side."""
     output_damping: NonNeg = _B.B_out
-    """N m s/rad, joint side (stands for the drive's speed loop)."""
+    """Output viscous friction, N m s/rad, joint side (stands for the drive's speed loop)."""
     coulomb_Nm: NonNeg = _B.T_c_out
+    """Coulomb friction, N m, joint side."""
     coulomb_width_rad_per_s: Pos = _B.om_c
+    """Joint speed over which the Coulomb friction rises (tanh width), rad/s."""
     torque_limit_Nm: Pos = _B.T_motor_max
     """Motor peak torque, N m, motor side."""
     rated_speed_rpm: Pos = _B.w_motor_knee * 60.0 / (2.0 * math.pi)
+    """Motor rated speed, rpm, motor side: the end of the flat peak torque."""
     max_speed_rpm: Pos = _B.w_motor_max * 60.0 / (2.0 * math.pi)
+    """Motor speed at which the available torque falls to 0, rpm, motor side."""
 
 
 class InterfaceModelConfig(Section):
@@ -152,24 +180,38 @@ class InterfaceModelConfig(Section):
     (``[hydraulic.*]``), which is the machine's datasheet in the default scenario."""
 
     rated_flow_lpm: Optional[PosCyl2] = None
+    """Believed valve rated flow, l/min (``[hydraulic.valve]``'s key)."""
     rated_drop_bar: Optional[PosCyl2] = None
+    """Believed valve rated drop per land, bar (``[hydraulic.valve]``'s key)."""
     leakage_m3_per_s_Pa: Optional[PosCyl2] = None
+    """Believed valve leakage per land, m^3/(s Pa) (``[hydraulic.valve]``'s key)."""
     command_limit_V: Optional[PosCyl2] = None
+    """Believed valve command saturation, V (``[hydraulic.valve]``'s key)."""
     piston_diameter_m: Optional[PosCyl2] = None
+    """Believed piston diameter, m (``[hydraulic.cylinder]``'s key)."""
     rod_diameter_m: Optional[PosCyl2] = None
+    """Believed rod diameter, m (``[hydraulic.cylinder]``'s key)."""
     viscous_friction_Ns_per_m: Optional[NonNegCyl2] = None
+    """Believed seal viscous friction B_p, N s/m (``[hydraulic.cylinder]``'s key)."""
     coulomb_friction_N: Optional[NonNegCyl2] = None
+    """Believed seal Coulomb friction, N (``[hydraulic.cylinder]``'s key)."""
     coulomb_width_m_per_s: Optional[PosCyl2] = None
+    """Believed Coulomb tanh width, m/s (``[hydraulic.cylinder]``'s key)."""
     a_m: Optional[PosCyl2] = None
+    """Believed mount side ``a``, m (``[hydraulic.linkage]``'s key)."""
     b_m: Optional[PosCyl2] = None
+    """Believed mount side ``b``, m (``[hydraulic.linkage]``'s key)."""
     phi0_deg: Optional[Cyl2] = None
+    """Believed mount angle offset ``phi0``, degrees (``[hydraulic.linkage]``'s key)."""
     link_mass_kg: Optional[NonNegCyl2] = None
     """The links' masses in the SPO's gravity model (eq. 3-4, 34-37), kg."""
     link_length_m: Optional[NonNegCyl2] = None
+    """The links' lengths in the SPO's gravity model (eq. 3-4, 34-37), m."""
     supply_bar: Optional[Pos] = None
     """The supply pressure the bridge inversion assumes, bar abs (default: the plant's
     relief pressure plus its override, where the pump's whole flow passes)."""
     tank_bar: Optional[Pos] = None
+    """The tank pressure the bridge inversion assumes, bar abs (default: the plant's)."""
 
 
 class InterfaceConfig(Section):
@@ -187,11 +229,15 @@ class InterfaceConfig(Section):
     """
 
     gravity_compensation: Bool = True
+    """Include the links' gravity (eq. 3-4) in the controllers' model (see above)."""
     null_adjust: Bool = True
+    """Add the valve null ``null_V`` that holds the unloaded piston (false: 0 V)."""
     arm_compensation: Bool = False
     """Scale the valve command by ``r(mid-stroke) / r(y_s)`` (the linkage's moment arm at
     the measured angle), so that ``u_s`` is the same torque over the whole stroke."""
     valve_gain_Nm_per_V: Optional[PosCyl2] = None
+    """``K_u``, joint torque per valve volt, N m/V (default: the linearised valve's at
+    mid-stroke)."""
     command: Literal["linear", "bridge"] = "bridge"
     """How ``u_s`` becomes valve volts: ``"bridge"`` (default), the inverse of the
     valve-cylinder bridge in steady flow at the measured angle and the slave SPO's rate

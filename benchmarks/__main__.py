@@ -4,6 +4,8 @@ python-control, on the paper's scenarios; then the sweep rate beside the single-
 rate (:mod:`benchmarks.sweep_rate`, ``--no-sweep`` to skip); prints the tables and writes the results as
 JSON to ``--out``, by default a fresh file ``benchmark-results-<UTC time>.json`` in the
 current folder (the tracked ``benchmarks/results.json`` only when given as ``--out``).
+``--cold-start N`` adds the first run in a fresh kernel cache against the warm run
+(:mod:`benchmarks.cold_start`, also runnable alone: ``python -m benchmarks.cold_start``).
 
 Run it from the repository's root (``python -m benchmarks``) or, from any folder, as
 ``python PATH/TO/REPO/benchmarks``. The python-control engine needs the ``bench`` extra
@@ -70,6 +72,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep", type=int, nargs=2, default=(400, 4000), metavar=("SHORT", "LONG"),
                     help="runs of the short and the long identified-slave sweep (marginal rate)")
     ap.add_argument("--no-sweep", action="store_true", help="skip the sweep rate")
+    ap.add_argument("--cold-start", type=int, default=0, metavar="REPEATS",
+                    help="also time a first simulate in a fresh kernel cache against the "
+                         "warm run, REPEATS times (benchmarks.cold_start; minutes each)")
     a = ap.parse_args(argv)
     out = a.out if a.out is not None else default_out()
     engines, notes = available_engines([e for e in a.engines.split(",") if e])
@@ -88,6 +93,14 @@ def main(argv=None) -> int:
         width = max(map(len, res["sweep"]))
         for k, v in res["sweep"].items():
             print(f"{k:{width}s} {v:10.4g}")
+    if a.cold_start > 0:
+        import json
+
+        from benchmarks import cold_start
+
+        res["cold_start"] = cold_start.measure(repeats=a.cold_start, progress=True)
+        out.write_text(json.dumps(res, indent=2) + "\n")
+        print(cold_start.format_table(res["cold_start"]))
     print(f"wrote {out} ({res['total_s']:.0f} s)", file=sys.stderr)
     bad = [(r["scenario"], n) for r in res["scenarios"] for n, e in r["engines"].items()
            if not e.get("agrees", True)]

@@ -4,7 +4,8 @@ the options of the hot kernels.
 Numba's ``cache=True`` revalidates a cached function against its *own* file only, so a
 kernel in ``sim/loop.py`` would keep running an old ``control/spo.py`` after an edit.
 Keying the cache folder by a hash of every kernel source file makes any edit start a
-fresh cache. Imported by :mod:`smcspo.models`, :mod:`smcspo.control` and
+fresh cache; inside it, a file's cache is found by its path in the package, not on
+disk, so that installs of the same source share it (:func:`_install_locator`). Imported by :mod:`smcspo.models`, :mod:`smcspo.control` and
 :mod:`smcspo.world` before any kernel is defined; a ``NUMBA_CACHE_DIR`` set by the user is
 respected.
 """
@@ -40,15 +41,73 @@ _BASE: Path | None = None
 
 
 def configure() -> None:
-    global _BASE
+    global _BASE, _SOURCE
+    _SOURCE = source_hash()
+    _install_locator()
     if os.environ.get("NUMBA_CACHE_DIR"):
         _BASE = Path(os.environ["NUMBA_CACHE_DIR"])
         return
     _BASE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "smcspo" / "numba"
-    numba.config.CACHE_DIR = str(_BASE / source_hash())
+    numba.config.CACHE_DIR = str(_BASE / _SOURCE)
+
+
+#: :func:`source_hash` of this install, set by :func:`configure`.
+_SOURCE = ""
+
+
+def _install_locator() -> None:
+    """Put :class:`_PackageLocator` first among Numba's cache locators (once)."""
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    UserProvidedCacheLocator = (getattr(caching, "UserProvidedCacheLocator", None)
+                                or getattr(caching, "_UserProvidedCacheLocator", None))
+    if impl is None or UserProvidedCacheLocator is None:
+        return  # Numba's internals differ: its own path-keyed cache stays
+
+    class _PackageLocator(UserProvidedCacheLocator):
+        """The cache folder of a kernel file of this package, keyed by the file's path
+        inside the package rather than by its absolute path (Numba's own locator hashes
+        the folder's absolute path), so that every install of the same source (another
+        virtual environment, a reinstall, another checkout) shares one compile.
+
+        The cache stays correct: the folder is :func:`source_hash`'s (every kernel
+        file's content and Numba's version), Numba checks each file's content hash
+        (its source stamp) and keys each overload by its signature, the CPU's name
+        and features and the function's bytecode; the index file's name holds the
+        Python version.
+        """
+
+        def __init__(self, py_func, py_file):
+            super().__init__(py_func, py_file)
+            rel = Path(py_file).resolve().relative_to(_PACKAGE).parent
+            where = "_".join(("smcspo",) + rel.parts)
+            # a user's NUMBA_CACHE_DIR has no source-keyed folder: add one
+            base = numba.config.CACHE_DIR
+            if os.environ.get("NUMBA_CACHE_DIR"):
+                base = os.path.join(base, f"smcspo-{_SOURCE}")
+            self._cache_path = os.path.join(base, where)
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            try:
+                Path(py_file).resolve().relative_to(_PACKAGE)
+            except (ValueError, OSError):
+                return None  # not this package's: Numba's locators decide
+            return super().from_function(py_func, py_file)
+
+    classes = impl._locator_classes
+    if not any(getattr(c, "__qualname__", "").endswith("_PackageLocator") for c in classes):
+        classes.insert(0, _PackageLocator)
 
 
 configure()
+
+
+def cache_dir() -> str:
+    """The folder Numba caches the kernels in (this source's, or the user's
+    ``NUMBA_CACHE_DIR``)."""
+    return str(numba.config.CACHE_DIR or _BASE)
 
 #: Numba options of the per-period kernels, which allocate nothing: no NRT reference
 #: counting. Numba increfs and decrefs (atomically) every array it passes to a function

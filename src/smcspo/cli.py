@@ -59,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     from smcspo.runtime import devices as runtime_devices, processes as runtime_processes
     from smcspo.logs import export
     from smcspo.sim import cli as sim_cli
+    from smcspo import warmup
     from smcspo.sweep import cli as sweep_cli
     from smcspo.tune import cli as tune_cli
 
@@ -86,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     runtime_devices.add_cli(sub)
     runtime_processes.add_cli(sub)
     export.add_cli(sub)
+    warmup.add_cli(sub)
     for name, lines in _EXAMPLES.items():
         p = sub.choices[name]
         if not p.epilog:

@@ -1,0 +1,212 @@
+"""Cold start: the first ``smcspo simulate`` of a fresh install against the warm run.
+
+``python -m benchmarks.cold_start [--scenario NAME] [--repeats N] [--set KEY=VALUE]``
+(or ``python -m benchmarks --cold-start N``). Each repeat runs, in subprocesses:
+
+``cold``
+    ``smcspo simulate SCENARIO`` with an empty kernel cache (``NUMBA_CACHE_DIR`` a
+    fresh temporary folder): a fresh install;
+``warm``
+    the same command again on that cache;
+``other install``
+    the same command from a copy of the package at another path (another virtual
+    environment or checkout of the same version), on that cache: loads, does not
+    compile (:mod:`smcspo._kernel_cache`'s locator);
+``import``
+    ``python -c "import smcspo.cli"`` alone.
+
+Each is timed in wall-clock and CPU seconds (the child's user + system time, which a
+loaded machine inflates less than the wall). The cold run also reports where its time
+went: the compile and the kernel as the command prints them, and every Numba compile
+by function (``numba.core.event``'s ``numba:compile`` events, nested ones included;
+the top-level entries sum to the compile). Medians over the repeats; the numbers
+depend on the machine and its load: quote them with both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):  # python PATH/TO/REPO/benchmarks/cold_start.py
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+#: The child of the cold run: records every Numba compile (function, seconds, depth)
+#: into the JSON file named by its first argument, then runs the command.
+_CHILD = r"""
+import json, sys, time
+from numba.core import event
+t_start = time.perf_counter()
+compiles, stack = [], []
+class Listener(event.Listener):
+    def on_start(self, ev):
+        stack.append(time.perf_counter())
+    def on_end(self, ev):
+        t0 = stack.pop()
+        f = ev.data["dispatcher"].py_func
+        compiles.append({"function": f"{f.__module__}.{f.__qualname__}",
+                         "seconds": time.perf_counter() - t0, "depth": len(stack)})
+event.register("numba:compile", Listener())
+t0 = time.perf_counter()
+import smcspo.cli
+t_import = time.perf_counter() - t0
+try:
+    status = smcspo.cli.main(sys.argv[2:])
+finally:
+    with open(sys.argv[1], "w") as fh:
+        json.dump({"import_s": t_import, "compiles": compiles,
+                   "total_s": time.perf_counter() - t_start}, fh)
+sys.exit(status)
+"""
+
+_TIMING = re.compile(r"kernel ([\d.]+) s(?:; compile ([\d.]+) s|; kernels loaded from the "
+                     r"cache in ([\d.]+) s)?")
+
+
+def _package_dir() -> Path:
+    import smcspo
+
+    return Path(smcspo.__file__).resolve().parent
+
+
+def _timed(cmd: list[str], env: dict) -> tuple[float, float, str]:
+    """``(wall, cpu, stderr)`` of a child process; cpu is its user + system time."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if out.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd[:4])} ... failed ({out.returncode}):\n{out.stderr[-2000:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, out.stderr
+
+
+def _printed(stderr: str) -> dict:
+    """The kernel and compile (or cache load) seconds the command printed."""
+    m = _TIMING.search(stderr)
+    if not m:
+        return {}
+    return {"kernel_s": float(m.group(1)), "compile_s": float(m.group(2) or 0.0),
+            "cache_load_s": float(m.group(3) or 0.0),
+            "announced": "compiling kernels, first run only" in stderr}
+
+
+def one_repeat(scenario: str, sets: list[str], progress=None) -> dict:
+    """One cold, warm, other-install and import measurement in a fresh cache."""
+    say = progress or (lambda m: None)
+    with tempfile.TemporaryDirectory(prefix="smcspo-cold-") as tmp:
+        tmp = Path(tmp)
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp / "cache"),
+               "PYTHONPATH": os.pathsep.join([str(_package_dir().parent),
+                                              os.environ.get("PYTHONPATH", "")])}
+        args = ["simulate", scenario, *[x for s in sets for x in ("--set", s)]]
+        res = {}
+        say("cold run (empty kernel cache)")
+        rec = tmp / "compiles.json"
+        wall, cpu, err = _timed([sys.executable, "-c", _CHILD, str(rec), *args,
+                                 "--out", str(tmp / "cold")], env)
+        detail = json.loads(rec.read_text())
+        top = [c for c in detail["compiles"] if c["depth"] == 0]
+        res["cold"] = {"wall_s": wall, "cpu_s": cpu, **_printed(err),
+                       "import_s": detail["import_s"],
+                       "numba_compile_s": sum(c["seconds"] for c in top),
+                       "compiles": sorted(detail["compiles"], key=lambda c: -c["seconds"])}
+        say("warm run")
+        wall, cpu, err = _timed([sys.executable, "-m", "smcspo", *args,
+                                 "--out", str(tmp / "warm")], env)
+        res["warm"] = {"wall_s": wall, "cpu_s": cpu, **_printed(err)}
+        say("other install of the same source, same cache")
+        other = tmp / "other" / "smcspo"
+        shutil.copytree(_package_dir(), other, ignore=shutil.ignore_patterns("__pycache__"))
+        env_other = {**env, "PYTHONPATH": os.pathsep.join([str(other.parent),
+                                                           os.environ.get("PYTHONPATH", "")])}
+        wall, cpu, err = _timed([sys.executable, "-m", "smcspo", *args,
+                                 "--out", str(tmp / "other-run")], env_other)
+        res["other_install"] = {"wall_s": wall, "cpu_s": cpu, **_printed(err)}
+        say("import alone")
+        wall, cpu, _ = _timed([sys.executable, "-c", "import smcspo.cli"], env)
+        res["import"] = {"wall_s": wall, "cpu_s": cpu}
+    return res
+
+
+def _median(rows: list[dict], run: str, key: str) -> float | None:
+    vals = [r[run][key] for r in rows if key in r[run]]
+    return statistics.median(vals) if vals else None
+
+
+def measure(scenario: str = "paper/end-effector", repeats: int = 3, sets: list[str] | None = None,
+            progress: bool = False) -> dict:
+    """Medians over ``repeats`` of :func:`one_repeat`, the repeats themselves, and the
+    machine's load average at the start and the end."""
+    t0 = time.perf_counter()
+    load0 = os.getloadavg()
+    rows = []
+    for i in range(repeats):
+        def say(m, i=i):
+            if progress:
+                print(f"[{time.perf_counter() - t0:7.1f} s] cold start {i + 1}/{repeats}: {m}",
+                      file=sys.stderr, flush=True)
+        rows.append(one_repeat(scenario, sets or [], say))
+    runs = ("cold", "warm", "other_install", "import")
+    keys = ("wall_s", "cpu_s", "kernel_s", "compile_s", "cache_load_s", "import_s",
+            "numba_compile_s")
+    median = {run: {k: v for k in keys if (v := _median(rows, run, k)) is not None}
+              for run in runs}
+    return {"scenario": scenario, "sets": sets or [], "repeats": repeats,
+            "cpus": os.cpu_count(), "load_avg_start": load0, "load_avg_end": os.getloadavg(),
+            "median": median, "runs": rows, "total_s": time.perf_counter() - t0}
+
+
+def format_table(res: dict) -> str:
+    m = res["median"]
+    lines = [f"cold start of 'smcspo simulate {res['scenario']}'"
+             + (f" --set {' --set '.join(res['sets'])}" if res["sets"] else "")
+             + f": median of {res['repeats']}, {res['cpus']} CPUs, load average "
+             f"{res['load_avg_start'][0]:.1f} -> {res['load_avg_end'][0]:.1f}",
+             f"{'run':15s} {'wall s':>8s} {'CPU s':>8s} {'compile s':>10s} {'kernel s':>9s}"]
+    for run in ("cold", "warm", "other_install", "import"):
+        r = m[run]
+        comp = r.get("compile_s") or r.get("cache_load_s")
+        comp_text = "" if comp is None else f"{comp:.1f}"
+        kernel_text = "" if "kernel_s" not in r else f"{r['kernel_s']:.3f}"
+        lines.append(f"{run:15s} {r['wall_s']:8.1f} {r['cpu_s']:8.1f} {comp_text:>10s} "
+                     f"{kernel_text:>9s}")
+    if m["warm"].get("cpu_s"):
+        lines.append(f"cold / warm CPU: {m['cold']['cpu_s'] / m['warm']['cpu_s']:.1f}x")
+    first = res["runs"][0]["cold"]["compiles"]
+    lines.append("Numba compiles of the first cold run (seconds wall; nested ones indented):")
+    for c in first[:12]:
+        lines.append(f"  {'  ' * c['depth']}{c['seconds']:8.2f}  {c['function']}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.cold_start", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="paper/end-effector")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help='a scenario override, repeatable (e.g. slave.model="hydraulic")')
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+    a = ap.parse_args(argv)
+    res = measure(a.scenario, a.repeats, a.set, progress=True)
+    print(format_table(res))
+    if a.out is not None:
+        a.out.write_text(json.dumps(res, indent=2) + "\n")
+        print(f"wrote {a.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

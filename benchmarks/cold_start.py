@@ -146,9 +146,10 @@ def _median(rows: list[dict], run: str, key: str) -> float | None:
 
 
 def measure(scenario: str = "paper/end-effector", repeats: int = 3, sets: list[str] | None = None,
-            progress: bool = False) -> dict:
+            progress: bool = False, partial: Path | None = None) -> dict:
     """Medians over ``repeats`` of :func:`one_repeat`, the repeats themselves, and the
-    machine's load average at the start and the end."""
+    machine's load average at the start and the end. ``partial``: a file the results
+    so far are written to after each repeat (a cold repeat takes minutes)."""
     t0 = time.perf_counter()
     load0 = os.getloadavg()
     rows = []
@@ -158,6 +159,13 @@ def measure(scenario: str = "paper/end-effector", repeats: int = 3, sets: list[s
                 print(f"[{time.perf_counter() - t0:7.1f} s] cold start {i + 1}/{repeats}: {m}",
                       file=sys.stderr, flush=True)
         rows.append(one_repeat(scenario, sets or [], say))
+        if partial is not None:
+            partial.write_text(json.dumps(_summarise(scenario, sets, rows, load0, t0), indent=2))
+    return _summarise(scenario, sets, rows, load0, t0)
+
+
+def _summarise(scenario, sets, rows, load0, t0) -> dict:
+    repeats = len(rows)
     runs = ("cold", "warm", "other_install", "import")
     keys = ("wall_s", "cpu_s", "kernel_s", "compile_s", "cache_load_s", "import_s",
             "numba_compile_s")
@@ -200,7 +208,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     a = ap.parse_args(argv)
-    res = measure(a.scenario, a.repeats, a.set, progress=True)
+    res = measure(a.scenario, a.repeats, a.set, progress=True, partial=a.out)
     print(format_table(res))
     if a.out is not None:
         a.out.write_text(json.dumps(res, indent=2) + "\n")

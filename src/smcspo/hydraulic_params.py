@@ -33,7 +33,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from smcspo.models.linkage import joint_angle_at_length, moment_arm
-from smcspo.paper import JOINTS, TABLE1, TABLE2
+from smcspo.paper import CYLINDER_JOINTS, JOINTS, TABLE1, TABLE2
 
 G = 9.81  # gravity [m/s^2]
 LPM = 1.0e-3 / 60.0  # one litre per minute [m^3/s]
@@ -71,6 +71,10 @@ CYL_PARAMS = np.dtype([
     ("p_port", "f8"),             # port relief cracking pressure [Pa abs]
     ("k_port", "f8"),             # port relief conductance above cracking [m^3/(s Pa)]
     ("dp_port", "f8"),            # softplus width of the port relief's opening [Pa]
+    ("load_holding", "f8"),       # LOAD_HOLDING_NONE / _COUNTERBALANCE
+    ("p_cb", "f8"),               # counterbalance setting (cracking, pilot at 0) [Pa]
+    ("psi_cb", "f8"),             # counterbalance pilot ratio [-]
+    ("dp_cb", "f8"),              # counterbalance: rise from cracking to full opening [Pa]
     ("M_p", "f8"),                # piston + rod mass [kg]
     ("B_p", "f8"),                # viscous friction [N s/m]
     ("F_c", "f8"), ("v_c", "f8"), # Coulomb friction [N] and its tanh width [m/s]
@@ -145,6 +149,13 @@ PORT_RELIEF_KINDS = ("none", "tank", "cross")
 PORT_RELIEF_NONE, PORT_RELIEF_TANK, PORT_RELIEF_CROSS = range(3)
 
 
+#: Load-holding valves (``CylinderParams.load_holding``): none; a counterbalance valve in
+#: each cylinder line, piloted by the other line (:func:`smcspo.world.hydraulics.
+#: counterbalance_opening`).
+LOAD_HOLDING_KINDS = ("none", "counterbalance")
+LOAD_HOLDING_NONE, LOAD_HOLDING_COUNTERBALANCE = range(2)
+
+
 @dataclass(frozen=True)
 class CylinderParams:
     """Differential cylinder of Table 1 and its chamber model (A7-A8)."""
@@ -186,6 +197,21 @@ class CylinderParams:
     #: the piston side) lifts the pressure some 20 bar above cracking
     q_port_relief: float = 40.0 * LPM  # [m^3/s] at dp_port_override
     dp_port_width: float = 0.5 * BAR  # [Pa], softplus width of the opening
+    #: load-holding valves (issue 18, part 5): "none" (the default) or "counterbalance",
+    #: one counterbalance valve at each cylinder port, piloted by the other line: a
+    #: chamber's oil leaves only when ``p_chamber + psi_cb p_other >= p_cb`` (the
+    #: standard counterbalance characteristic; the oil enters freely through its check).
+    load_holding: str = "none"
+    #: setting: at least 1.3 times the highest pressure the load alone induces in a
+    #: chamber, the usual rule (so that the valve reseats); here above the 100-120 bar a
+    #: chamber holds at rest with the supply on (centred on (ps + pt)/2), far above the
+    #: 10-20 bar the links' gravity induces, so that only the pilot opens it
+    p_cb: float = 130.0 * BAR  # [Pa]
+    #: pilot ratio 3:1, the common one for a load that does not change sign fast
+    #: (the manufacturers' series: 1.5, 3, 4.5, 10:1)
+    psi_cb: float = 3.0  # [-]
+    #: the opening pressure rises this much from cracking to full opening
+    dp_cb: float = 20.0 * BAR  # [Pa]
 
     @property
     def A1(self) -> float:
@@ -406,6 +432,8 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
         r["port_relief"] = PORT_RELIEF_KINDS.index(cy.port_relief)
         r["p_port"], r["dp_port"] = cy.p_port_relief, cy.dp_port_width
         r["k_port"] = cy.q_port_relief / cy.dp_port_override
+        r["load_holding"] = LOAD_HOLDING_KINDS.index(cy.load_holding)
+        r["p_cb"], r["psi_cb"], r["dp_cb"] = cy.p_cb, cy.psi_cb, cy.dp_cb
         r["M_p"], r["B_p"], r["F_c"], r["v_c"] = cy.M_p, cy.B_p, cy.F_c, cy.v_c
         r["k_stop"], r["c_stop"] = cy.k_stop, cy.c_stop
         r["a"], r["b"], r["phi0"], r["L0"] = g.a, g.b, g.phi0, g.L0
@@ -554,12 +582,128 @@ def base_torque_per_motor_torque(p: HydraulicSlaveParams) -> float:
     return p.base.eta_gear * p.base.n_gear
 
 
+# ------------------------------------------------- the machine as built (issue 18)
+
+#: Oil temperatures at which the two viscosities of the Walther law are given [deg C]
+#: (ASTM D341 takes its two points there; ISO 3448 grades oils by the 40 deg C one).
+T_NU_LO_C, T_NU_HI_C = 40.0, 100.0
+#: deg C to K
+KELVIN = 273.15
+
+
+@dataclass(frozen=True)
+class OilParams:
+    """The hydraulic oil and its temperature.
+
+    Default: an ISO VG 46 mineral oil (HLP 46), 46 mm^2/s at 40 deg C (ISO 3448's
+    midpoint of the grade) and 6.8 mm^2/s at 100 deg C (viscosity index about 100, a
+    typical HLP 46 datasheet value), with the laminar coefficients of the valve and
+    cylinder (leakage, bypass, seal viscous friction) taken to hold at
+    ``reference_temperature`` = 40 deg C, the temperature the grade is rated at and the
+    one servo valve datasheets quote their leakage at (Moog's catalogues: "HLP 46 at
+    40 deg C"). :func:`oil_viscosity` gives the viscosity in between.
+    """
+
+    temperature: float = 40.0  # [deg C]
+    reference_temperature: float = 40.0  # [deg C]
+    nu_40: float = 46.0  # [mm^2/s]
+    nu_100: float = 6.8  # [mm^2/s]
+
+
+def oil_viscosity(temperature_C: float, nu_40: float, nu_100: float) -> float:
+    """Kinematic viscosity [mm^2/s] at ``temperature_C`` [deg C] of an oil with the
+    viscosities ``nu_40`` and ``nu_100`` [mm^2/s] at 40 and 100 deg C, by the Walther
+    equation of ASTM D341:
+
+        log10(log10(nu + 0.7)) = A - B log10(T),   T in K
+
+    with ``A`` and ``B`` through the two points. ASTM D341 states it for ``nu >= 2``
+    mm^2/s (a VG 46 oil is above that up to about 150 deg C)."""
+    if not nu_40 > nu_100 > 0.0:
+        raise ValueError(f"oil viscosities: need nu_40 > nu_100 > 0, got {nu_40}, {nu_100}")
+    z_lo = math.log10(math.log10(nu_40 + 0.7))
+    z_hi = math.log10(math.log10(nu_100 + 0.7))
+    t_lo, t_hi = math.log10(T_NU_LO_C + KELVIN), math.log10(T_NU_HI_C + KELVIN)
+    B = (z_lo - z_hi) / (t_hi - t_lo)
+    A = z_lo + B * t_lo
+    return 10.0 ** (10.0 ** (A - B * math.log10(temperature_C + KELVIN))) - 0.7
+
+
+def viscosity_ratio(oil: OilParams) -> float:
+    """``nu(temperature) / nu(reference_temperature)`` (:func:`oil_viscosity`); exactly 1
+    at the reference temperature."""
+    if oil.temperature == oil.reference_temperature:
+        return 1.0
+    return (oil_viscosity(oil.temperature, oil.nu_40, oil.nu_100)
+            / oil_viscosity(oil.reference_temperature, oil.nu_40, oil.nu_100))
+
+
+@dataclass(frozen=True)
+class UnitVariation:
+    """One cylinder's servo valve as built against its datasheet (the valve's own
+    record, :class:`ValveParams`, is the datasheet).
+
+    ``null_drift``: added to the datasheet null ``xv_bias`` [fraction of full opening]
+    (thermal and pressure null shift of a D633 class valve: under 1.5 % over its
+    range, the datasheet's); ``flow_gain_factor``: times the rated flow (the series'
+    rated flow tolerance, +-10 %); ``leakage_factor``: times the laminar leakage
+    (unit-to-unit spread and wear; a datasheet gives the new valve's leakage).
+    """
+
+    null_drift: float = 0.0  # [-]
+    flow_gain_factor: float = 1.0  # [-]
+    leakage_factor: float = 1.0  # [-]
+
+
+@dataclass(frozen=True)
+class PlantVariation:
+    """How the machine as built differs from its datasheet: the oil's temperature and
+    each valve's unit variation ``(link2, end_effector)``. The default is none."""
+
+    oil: OilParams = field(default_factory=OilParams)
+    units: tuple[UnitVariation, UnitVariation] = (UnitVariation(), UnitVariation())
+
+
+def as_built(p: HydraulicSlaveParams, var: PlantVariation) -> HydraulicSlaveParams:
+    """The machine as built: the datasheet ``p`` with the variations ``var``.
+
+    Per cylinder joint, with ``r = nu(T) / nu(T_ref)`` (:func:`viscosity_ratio`):
+
+        c_leak   -> c_leak * leakage_factor / r   (laminar: Q = (h^3 w / 12 mu L) dp)
+        c_bypass -> c_bypass / r                  (laminar too)
+        B_p      -> B_p * r                       (viscous: F = mu A v / h)
+        q_rated  -> q_rated * flow_gain_factor    (the metering orifices' turbulent flow
+                                                   does not depend on viscosity: Merritt,
+                                                   Hydraulic Control Systems, 1967, ch. 3)
+        xv_bias  -> xv_bias + null_drift
+
+    The dynamic viscosity goes as the kinematic one (the density changes by under 4 %
+    over 20-60 deg C); the bulk modulus's temperature dependence is left out. With no
+    variation ``p`` comes back unchanged (the same floats).
+    """
+    r = viscosity_ratio(var.oil)
+    joints = {}
+    for name, u in zip(CYLINDER_JOINTS, var.units):
+        jp: CylinderJointParams = getattr(p, name)
+        v, cy = jp.valve, jp.cylinder
+        joints[name] = replace(
+            jp,
+            valve=replace(v, c_leak=v.c_leak * u.leakage_factor / r,
+                          q_rated=v.q_rated * u.flow_gain_factor,
+                          xv_bias=v.xv_bias + u.null_drift),
+            cylinder=replace(cy, c_bypass=cy.c_bypass / r, B_p=cy.B_p * r))
+    return replace(p, **joints)
+
+
 # ------------------------------------------------------------------ from a scenario
 
 
 def from_scenario(sc) -> HydraulicSlaveParams:
-    """The physical slave of a scenario's ``[hydraulic.*]`` sections, in SI units
-    (defaults when the scenario has none)."""
+    """The datasheet of a scenario's physical slave: its ``[hydraulic.*]`` sections
+    without ``[hydraulic.oil]`` and ``[hydraulic.variation]``, in SI units (defaults when
+    the scenario has none). What the controllers' model starts from
+    (:class:`smcspo.config.hydraulic.InterfaceModelConfig`); the plant that runs is
+    :func:`as_built_from_scenario`."""
     h = sc.hydraulic
     if h is None:
         return HydraulicSlaveParams()
@@ -588,7 +732,9 @@ def from_scenario(sc) -> HydraulicSlaveParams:
                 port_relief=cy.port_relief, p_port_relief=cy.port_relief_bar[k] * bar,
                 dp_port_override=cy.port_relief_override_bar[k] * bar,
                 q_port_relief=cy.port_relief_flow_lpm[k] * lpm,
-                dp_port_width=cy.port_relief_width_bar[k] * bar),
+                dp_port_width=cy.port_relief_width_bar[k] * bar,
+                load_holding=cy.load_holding, p_cb=cy.load_holding_bar[k] * bar,
+                psi_cb=cy.load_holding_pilot_ratio[k], dp_cb=cy.load_holding_open_bar[k] * bar),
             linkage=LinkageParams(a=g.a_m[k], b=g.b_m[k], phi0=math.radians(g.phi0_deg[k]),
                                      L0=g.retracted_length_m[k])))
     rpm = 2.0 * math.pi / 60.0
@@ -605,3 +751,23 @@ def from_scenario(sc) -> HydraulicSlaveParams:
             dp_pump_cut=su.pump_cutoff_bar * bar, p_relief=su.relief_bar * bar,
             dp_override=su.relief_override_bar * bar, dp_relief=su.relief_width_bar * bar,
             c_supply=su.compliance_m3_per_Pa, p_tank=su.tank_bar * bar))
+
+
+def variation_from_scenario(sc) -> PlantVariation:
+    """A scenario's ``[hydraulic.oil]`` and ``[hydraulic.variation]`` (none when the
+    scenario has no ``[hydraulic]``)."""
+    h = sc.hydraulic
+    if h is None:
+        return PlantVariation()
+    o, v = h.oil, h.variation
+    return PlantVariation(
+        oil=OilParams(temperature=o.temperature_C, reference_temperature=o.reference_temperature_C,
+                      nu_40=o.viscosity_40C_mm2_per_s, nu_100=o.viscosity_100C_mm2_per_s),
+        units=tuple(UnitVariation(null_drift=v.null_drift[k], flow_gain_factor=v.flow_gain_factor[k],
+                                  leakage_factor=v.leakage_factor[k]) for k in range(N_CYL)))
+
+
+def as_built_from_scenario(sc) -> HydraulicSlaveParams:
+    """The physical slave that runs: the datasheet (:func:`from_scenario`) with the
+    scenario's variations (:func:`as_built`, :func:`variation_from_scenario`)."""
+    return as_built(from_scenario(sc), variation_from_scenario(sc))

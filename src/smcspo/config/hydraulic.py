@@ -13,10 +13,12 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal, Optional
 
-from pydantic import Field
+from pydantic import BeforeValidator, Field, model_validator
 
 from smcspo import hydraulic_params as _hp
-from smcspo.config.fields import Bool, Cyl2, NonNeg, NonNegCyl2, Num, Pos, PosCyl2, Section
+from smcspo.config.fields import (
+    Bool, Cyl2, NonNeg, NonNegCyl2, Num, Pos, PosCyl2, Section, broadcast_per_cylinder,
+)
 
 _V = _hp.ValveParams()
 _C = _hp.CylinderParams()
@@ -84,6 +86,17 @@ class CylinderConfig(Section):
     port_relief_flow_lpm: PosCyl2 = (_C.q_port_relief / _LPM,) * 2
     port_relief_width_bar: PosCyl2 = (_C.dp_port_width / _BAR,) * 2
     """Width of the port relief's smooth opening, bar."""
+    load_holding: Literal["none", "counterbalance"] = _C.load_holding
+    """Load-holding valves: ``"counterbalance"``, one at each cylinder port, piloted by the
+    other line (a chamber's oil leaves only when its pressure plus
+    ``load_holding_pilot_ratio`` times the other's reaches ``load_holding_bar``), or
+    ``"none"``."""
+    load_holding_bar: PosCyl2 = (_C.p_cb / _BAR,) * 2
+    """Counterbalance setting: its opening pressure at which it cracks, bar."""
+    load_holding_pilot_ratio: PosCyl2 = (_C.psi_cb,) * 2
+    """Counterbalance pilot ratio (area ratio of pilot to load side)."""
+    load_holding_open_bar: PosCyl2 = (_C.dp_cb / _BAR,) * 2
+    """Rise of the opening pressure from cracking to full opening, bar."""
 
 
 class LinkageConfig(Section):
@@ -147,9 +160,16 @@ class BaseDriveConfig(Section):
 
 class InterfaceModelConfig(Section):
     """The machine as the slave station believes it: the valve, cylinder, linkage, links
-    and supply of its actuator interface and of its SPO's gravity model. A real
-    controller does not know the plant; every key left out takes the plant's value
-    (``[hydraulic.*]``), which is the machine's datasheet in the default scenario."""
+    and supply of its actuator interface and of its SPO's gravity model.
+
+    A real controller does not know the plant. Every key left out takes the machine's
+    **datasheet** value, the one ``[hydraulic.valve]``, ``[hydraulic.cylinder]``,
+    ``[hydraulic.linkage]``, ``[hydraulic.links]`` and ``[hydraulic.supply]`` give
+    (:func:`smcspo.hydraulic_params.from_scenario`), never the machine as built: the oil's
+    temperature (``[hydraulic.oil]``) and each valve's null drift, flow-gain tolerance
+    and leakage spread (``[hydraulic.variation]``) act on the plant only
+    (:func:`smcspo.hydraulic_params.as_built`). What the machine is really like the
+    controller learns by commissioning, into the keys below."""
 
     rated_flow_lpm: Optional[PosCyl2] = None
     rated_drop_bar: Optional[PosCyl2] = None
@@ -203,6 +223,56 @@ class InterfaceConfig(Section):
     """What the interface believes of the machine (``[hydraulic.interface.model]``)."""
 
 
+_OIL = _hp.OilParams()
+Celsius = Annotated[Num, Field(ge=-20, le=150)]
+NullDrift = Annotated[Num, Field(ge=-1, le=1)]
+Factor = Annotated[Num, Field(gt=0, le=10)]
+
+
+class OilConfig(Section):
+    """The oil and its temperature (the plant as built; the controllers' model does not
+    see it). The laminar coefficients of ``[hydraulic.valve]`` and ``[hydraulic.cylinder]``
+    (leakage, bypass, seal viscous friction) hold at ``reference_temperature_C``; at
+    ``temperature_C`` the plant's leakage and bypass go as ``1/nu`` and its viscous
+    friction as ``nu``, the viscosity ``nu`` of the Walther law (ASTM D341) through the
+    two viscosities below (:func:`smcspo.hydraulic_params.oil_viscosity`). Default: ISO VG
+    46 at its 40 deg C rating, the plant as calibrated."""
+
+    temperature_C: Celsius = _OIL.temperature
+    """Oil temperature, deg C (a rig's oil runs at 20-60 deg C)."""
+    reference_temperature_C: Celsius = _OIL.reference_temperature
+    """Temperature at which the valve's and cylinder's laminar coefficients hold, deg C."""
+    viscosity_40C_mm2_per_s: Pos = _OIL.nu_40
+    """Kinematic viscosity at 40 deg C, mm^2/s (ISO VG 46: 46)."""
+    viscosity_100C_mm2_per_s: Pos = _OIL.nu_100
+    """Kinematic viscosity at 100 deg C, mm^2/s (below the 40 deg C one)."""
+
+    @model_validator(mode="after")
+    def _viscosity_falls_with_temperature(self) -> "OilConfig":
+        if not self.viscosity_100C_mm2_per_s < self.viscosity_40C_mm2_per_s:
+            raise ValueError(
+                "viscosity_100C_mm2_per_s must be below viscosity_40C_mm2_per_s (got "
+                f"{self.viscosity_100C_mm2_per_s:g} and {self.viscosity_40C_mm2_per_s:g})")
+        return self
+
+
+class VariationConfig(Section):
+    """Each servo valve as built against its datasheet (``[hydraulic.valve]``), per
+    cylinder ``[link2, end_effector]``; the controllers' model does not see it
+    (:class:`InterfaceModelConfig`). Default: none."""
+
+    null_drift: Annotated[tuple[NullDrift, NullDrift], BeforeValidator(broadcast_per_cylinder)] = (
+        0.0, 0.0)
+    """Null drift added to the datasheet's ``null_offset``, fraction of full opening
+    (a D633 class valve's null shift: about +-1 %)."""
+    flow_gain_factor: Annotated[tuple[Factor, Factor], BeforeValidator(broadcast_per_cylinder)] = (
+        1.0, 1.0)
+    """Factor on the rated flow (the series' rated flow tolerance: +-10 %)."""
+    leakage_factor: Annotated[tuple[Factor, Factor], BeforeValidator(broadcast_per_cylinder)] = (
+        1.0, 1.0)
+    """Factor on the valve's leakage at the reference temperature (unit spread, wear)."""
+
+
 class HydraulicConfig(Section):
     """The physical slave (``slave.model = "hydraulic"``); every sub-section defaults."""
 
@@ -213,3 +283,5 @@ class HydraulicConfig(Section):
     supply: SupplyConfig = SupplyConfig()
     base: BaseDriveConfig = BaseDriveConfig()
     interface: InterfaceConfig = InterfaceConfig()
+    oil: OilConfig = OilConfig()
+    variation: VariationConfig = VariationConfig()

@@ -3,7 +3,8 @@ operator's intention, the environment, the sensors' noise draws and the initial 
 
 Degrees from the file become radians here. The world's numbers are the truth the
 controllers estimate: the identified plants are the controllers' models times the
-scenario's ``[mismatch]``, the hydraulic slave is ``[hydraulic.*]``.
+scenario's ``[mismatch]``, the hydraulic slave is ``[hydraulic.*]`` as built (the
+datasheet sections with ``[hydraulic.oil]`` and ``[hydraulic.variation]``).
 """
 
 from __future__ import annotations
@@ -159,10 +160,12 @@ def end_stops(sc) -> np.ndarray:
 
 
 def hydraulic_records(sc) -> tuple[np.ndarray, np.ndarray]:
-    """``(cyl, sup)`` of a scenario's hydraulic slave: plain structured arrays of the
-    module's own dtypes (a ``np.recarray``, or a fresh dtype object per run, misses
-    Numba's fast argument dispatch)."""
-    cyl, sup = hp.compile_hydraulic_params(hp.from_scenario(sc))
+    """``(cyl, sup)`` of a scenario's hydraulic slave as built (its datasheet with the
+    oil's temperature and the valves' variations, :func:`smcspo.hydraulic_params.
+    as_built_from_scenario`): plain structured arrays of the module's own dtypes (a
+    ``np.recarray``, or a fresh dtype object per run, misses Numba's fast argument
+    dispatch)."""
+    cyl, sup = hp.compile_hydraulic_params(hp.as_built_from_scenario(sc))
     return (cyl.view(np.ndarray).view(hp.CYL_PARAMS), sup.view(np.ndarray).view(hp.SUP_PARAMS))
 
 

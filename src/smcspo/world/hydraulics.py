@@ -99,6 +99,24 @@ def orifice_flow(cy, xv_abs, dp):
     return cy.k_orifice * xv_abs * sqrt_reg(dp, cy.dp0)
 
 
+@njit(cache=True, inline="always")
+def counterbalance_opening(cy, p_load, p_pilot):
+    """Opening [0-1] of a counterbalance valve on a chamber at ``p_load`` piloted by the
+    other line at ``p_pilot`` [Pa abs]: the standard counterbalance characteristic, closed
+    while ``p_load + psi_cb p_pilot < p_cb`` and fully open ``dp_cb`` above it, a
+    smoothstep ``3 s^2 - 2 s^3`` between (the valve's flow area against its opening
+    pressure). That is the standard counterbalance characteristic: a pilot-assisted relief
+    from the load port to the valve port, the pilot lowering the effective setting by
+    the pilot ratio (e.g. Sun Hydraulics' CBEA, 3:1), with a check in parallel for free
+    flow into the load (:func:`valve_flows`)."""
+    s_ = (p_load + cy.psi_cb * p_pilot - cy.p_cb) / cy.dp_cb
+    if s_ <= 0.0:
+        return 0.0
+    if s_ >= 1.0:
+        return 1.0
+    return s_ * s_ * (3.0 - 2.0 * s_)
+
+
 @njit(cache=True, **NO_REFCOUNT)
 def valve_flows(cy, ps, pt, p1, p2, xv):
     """Flows of a 4/3 proportional valve, A1-A2 for both spool directions plus
@@ -106,6 +124,12 @@ def valve_flows(cy, ps, pt, p1, p2, xv):
 
     ``xv > 0``: P->A, B->T; ``xv < 0``: P->B, A->T (``xv`` clipped to [-1, 1], the
     spool's mechanical travel). Leakage ``c_leak * dp`` on P->A, A->T, P->B, B->T.
+
+    With load-holding valves (``cy.load_holding``), each flow that leaves a chamber is
+    times its counterbalance valve's opening (:func:`counterbalance_opening`, piloted
+    by the other chamber), a flow into it passes the valve's check freely. The line
+    between servo valve and counterbalance valve has no volume of its own and an open
+    counterbalance valve no pressure drop: the lands see the chamber pressures.
 
     Returns ``(qa, qb, qs, qt)`` [m^3/s]: net flow into chamber A, net flow out of
     chamber B, flow drawn from the supply, flow returned to the tank. Identity:
@@ -127,6 +151,18 @@ def valve_flows(cy, ps, pt, p1, p2, xv):
         qbt = 0.0
         qpb = orifice_flow(cy, -x, ps - p2)
         qat = orifice_flow(cy, -x, p1 - pt)
+    if cy.load_holding != 0.0:
+        oa = counterbalance_opening(cy, p1, p2)
+        ob = counterbalance_opening(cy, p2, p1)
+        # out of A: A -> T, and P -> A reversed; out of B: B -> T, and P -> B reversed
+        qat = qat * oa if qat > 0.0 else qat
+        lat = lat * oa if lat > 0.0 else lat
+        qpa = qpa * oa if qpa < 0.0 else qpa
+        lpa = lpa * oa if lpa < 0.0 else lpa
+        qbt = qbt * ob if qbt > 0.0 else qbt
+        lbt = lbt * ob if lbt > 0.0 else lbt
+        qpb = qpb * ob if qpb < 0.0 else qpb
+        lpb = lpb * ob if lpb < 0.0 else lpb
     qa = qpa + lpa - qat - lat
     qb = qbt + lbt - qpb - lpb
     qs = qpa + qpb + lpa + lpb

@@ -638,3 +638,42 @@ def test_no_chamber_pressure_goes_below_zero_absolute():
                  for q in (p, params(cylinder__port_relief="none")))
     assert lowest < p.end_effector.cylinder.p_cav  # the floor was reached
     assert lowest >= 0.0
+
+
+# ---------------------------------------------------------------- load-holding valves
+
+#: Drift of a joint held by counterbalance valves after the supply is lost [rad]: the
+#: trapped oil's compression as the chambers fall from ~100 bar to the valves'
+#: closing (~30 bar) is about 1 mm of rod, under 0.05 deg here.
+HELD_DRIFT_MAX = math.radians(0.1)
+#: What the same joints sag without them in the same second [rad] (link2, end
+#: effector): the valve's leakage drains the loaded chamber to the tank.
+SAG_MIN = (math.radians(1.0), math.radians(0.05))
+
+
+def _supply_lost(load_holding):
+    """Both joints from rest at mid-stroke, valves commanded to null (0 V), supply line at
+    tank pressure and the pump stopped: ``(final Y, start angles)`` after 1 s."""
+    p = params(cylinder__load_holding=load_holding)
+    p = dataclasses.replace(p, supply=dataclasses.replace(p.supply, q_pump=1e-12))
+    cyl, sup = compile_hydraulic_params(HydraulicSlaveParams())
+    z0 = np.zeros(hy.N_Z)
+    hy.hydraulic_slave_rest_state(cyl, sup, np.array(TH0), z0)
+    z0[hy.Z_PS] = sup[0].p_tank
+    Y, _, _, _ = simulate(p, TH0, T=1.0, dt=2e-4, z0=z0)
+    return Y
+
+
+def test_counterbalance_valves_hold_the_load_when_the_supply_is_lost():
+    """Issue 18, part 5: with the valve at null and the supply lost, counterbalance
+    valves (``load_holding = "counterbalance"``) hold both joints: drift below
+    HELD_DRIFT_MAX and the joints at rest; without them (the default) the valve's
+    leakage lets the links sag under gravity, still moving at the end."""
+    held = _supply_lost("counterbalance")
+    sag = _supply_lost("none")
+    for k in range(2):
+        j = k + 1
+        assert abs(held[j] - TH0[j]) < HELD_DRIFT_MAX, j
+        assert abs(held[3 + j]) < 1e-4, j
+        assert TH0[j] - sag[j] > SAG_MIN[k], j  # sags: gravity lowers the link
+        assert sag[3 + j] < -1e-3, j  # and is still going

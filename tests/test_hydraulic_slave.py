@@ -73,7 +73,8 @@ def test_positive_command_moves_each_joint_positively():
         exc[:, j] = 0.5 * c.slave["spo"]["B"][j] * 0.1  # 0.05 rad/s worth of u_s
         ylog, ulog = np.zeros((n, 3)), np.zeros((n, 3))
         # kp = 0 everywhere; the other joints get only their gravity model
-        excite(w.P, c.slave, w.cyl, w.sup, np.zeros((0, 5)), x, th0, np.zeros(3), exc,
+        excite(w.P, c.slave, w.cyl, w.sup, np.zeros((0, 5)), x, np.tile(th0, (n, 1)),
+               np.zeros(3), exc,
                np.zeros((n, 3)), c.dt, c.nsub, c.tol, ylog, ulog)
         assert ulog[-1, j] > 0.0
         assert c.slave["interface"]["cmd_gain"][j] > 0.0

@@ -124,7 +124,10 @@ def test_centred_calibration_is_far_from_table2_in_identification():
         "slave.model": "hydraulic",
         "hydraulic.links.inertia": [c.link2.link.J_link, c.end_effector.link.J_link],
         "hydraulic.valve.leakage_m3_per_s_Pa": [c.link2.valve.c_leak,
-                                                c.end_effector.valve.c_leak]})
+                                                c.end_effector.valve.c_leak],
+        # that calibration's datasheet: the interface believes its leakage
+        "hydraulic.interface.model.leakage_m3_per_s_Pa": [c.link2.valve.c_leak,
+                                                          c.end_effector.valve.c_leak]})
     assert fits["end_effector"].J > 1.5 * TABLE2_J_S[2]
 
 

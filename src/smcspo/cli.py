@@ -52,7 +52,7 @@ _DESCRIPTIONS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from smcspo import __version__, gains, identify
+    from smcspo import __version__, commission, gains, identify
     from smcspo.analysis import delay, stability
     from smcspo.config import cli as config_cli
     from smcspo.experiments import compare, reproduce
@@ -77,6 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     config_cli.add_cli(sub)
     gains.add_cli(sub)
     identify.add_cli(sub)
+    commission.add_cli(sub)
     reproduce.add_cli(sub)
     compare.add_cli(sub)
     sweep_cli.add_cli(sub)

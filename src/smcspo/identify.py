@@ -107,10 +107,11 @@ class JointFit:
 def excite(Pw, Ps, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, tol, ylog, ulog):
     """Run the closed-loop excitation in place; returns the periods completed.
 
-    ``u_j = tau_g(y_j) + kp_j (th0_j - y_j) + exc[k, j]`` saturated at the slave's input
+    ``u_j = tau_g(y_j) + kp_j (th0[k, j] - y_j) + exc[k, j]`` saturated at the slave's input
     limit, held over the period, with the slave station's gravity model and actuator
     interface (``Ps``, linear map: no rate estimate); the world ``Pw``, ``cyl``, ``sup``;
-    the master is left at rest (no hand motion, no input).
+    the master is left at rest (no hand motion, no input). ``th0`` (n, 3): the hold
+    angle of each period [rad].
     """
     n = exc.shape[0]
     stage, work = period_scratch(nsub, x.shape[0])  # zeros: the hand rests
@@ -124,7 +125,8 @@ def excite(Pw, Ps, cyl, sup, obstacles, x, th0, kp, exc, noise, dt, nsub, tol, y
             p = Pw[j]
             ps = Ps[j]
             y = measure(x[X_TH_S + j], p.noise_std, p.resolution, noise[k, j])
-            u = gravity_torque(ps.spo.g_amp, ps.spo.g_phase, y) + kp[j] * (th0[j] - y) + exc[k, j]
+            u = (gravity_torque(ps.spo.g_amp, ps.spo.g_phase, y) + kp[j] * (th0[k, j] - y)
+                 + exc[k, j])
             u = saturate(u, ps.u_max)
             u_s[j] = u
             cmd[j] = actuator_command(ps.interface, u, y)
@@ -328,7 +330,8 @@ def identify(scenario, *, joint: str | None = None, overrides: Mapping[str, Any]
         noise = rng.standard_normal((n, N_JOINTS))
         ylog = np.zeros((n, N_JOINTS))
         ulog = np.zeros((n, N_JOINTS))
-        done = excite(w.P, run.slave, w.cyl, w.sup, np.zeros((0, 5)), x, th0, kp, exc,
+        done = excite(w.P, run.slave, w.cyl, w.sup, np.zeros((0, 5)), x,
+                      np.tile(th0, (n, 1)), kp, exc,
                       noise, run.dt, run.nsub, run.tol, ylog, ulog)
         if done < n:
             raise ScenarioError(sc.source_file, "slave", f"identification of {name} diverged "
@@ -372,6 +375,8 @@ def calibrate_to_table2(scenario="examples/free-motion", *, iterations: int = 6,
         fits = identify(sc, duration_s=duration_s, overrides={
             "hydraulic.links.inertia": list(J_link),
             "hydraulic.valve.leakage_m3_per_s_Pa": list(c_leak),
+            # the interface's K_u follows the leakage being calibrated (the datasheet's)
+            "hydraulic.interface.model.leakage_m3_per_s_Pa": list(c_leak),
             "hydraulic.base.output_damping": B_out})
         history.append({k: (f.J, f.D) for k, f in fits.items()})
         B_out -= fits["base"].D - D_s[0]

@@ -154,6 +154,10 @@ class InterfaceModelConfig(Section):
     rated_flow_lpm: Optional[PosCyl2] = None
     rated_drop_bar: Optional[PosCyl2] = None
     leakage_m3_per_s_Pa: Optional[PosCyl2] = None
+    """The valves' leakage as the interface believes it, m^3/(s Pa). Default: the
+    datasheet's (the default of ``[hydraulic.valve] leakage_m3_per_s_Pa``), not the
+    plant's: a leakage changed on the plant is unknown to the controller until
+    ``smcspo commission`` measures it."""
     command_limit_V: Optional[PosCyl2] = None
     piston_diameter_m: Optional[PosCyl2] = None
     rod_diameter_m: Optional[PosCyl2] = None
@@ -170,6 +174,11 @@ class InterfaceModelConfig(Section):
     """The supply pressure the bridge inversion assumes, bar abs (default: the plant's
     relief pressure plus its override, where the pump's whole flow passes)."""
     tank_bar: Optional[Pos] = None
+    null_offset: Optional[Cyl2] = None
+    """The valves' null as the interface believes it, fraction of full opening (-1 to
+    1): the interface commands the spool this much less than its bridge inversion wants
+    (with ``null_adjust``). Default 0, the datasheet's centred null, not the plant's
+    ``[hydraulic.valve] null_offset``; ``smcspo commission`` measures it."""
 
 
 class InterfaceConfig(Section):
@@ -180,7 +189,8 @@ class InterfaceConfig(Section):
     ``arm_compensation``) and the base motor torque ``u_s / (eta n)``.
     ``K_u`` [N m/V] is computed from the linearised valve at mid-stroke unless
     ``valve_gain_Nm_per_V`` gives it; ``null_V`` is the amplifier's null adjustment that
-    holds the unloaded piston (``null_adjust = false``: 0 V).
+    holds the unloaded piston, less the valve's null as the interface believes it
+    (``[hydraulic.interface.model] null_offset``; ``null_adjust = false``: 0 V).
     ``gravity_compensation``: the controllers' model includes the link gravity
     (``tau_g`` of eq. 3-4 from ``[hydraulic.links]``), so that the reaction-torque
     estimate excludes it (eq. 34-37); ``false`` leaves gravity to the perturbation.

@@ -177,8 +177,12 @@ def interface_machine(sc: Scenario) -> tuple[hp.HydraulicSlaveParams, float, flo
     """The machine as the slave station's interface and gravity model believe it, and the
     supply and tank pressures [Pa abs] its bridge inversion assumes: the plant's
     ``[hydraulic.*]`` parameters (:func:`smcspo.hydraulic_params.from_scenario`) with the
-    keys of ``[hydraulic.interface.model]`` in their place."""
+    keys of ``[hydraulic.interface.model]`` in their place, except the valves' leakage
+    and null, which default to the datasheet's (``hydraulic_params`` defaults; a centred
+    null), not the plant's: a controller does not know how the machine as built departs
+    from them (issue 18) until it is commissioned (:mod:`smcspo.commission`)."""
     plant = hp.from_scenario(sc)
+    datasheet = hp.HydraulicSlaveParams()
     mdl = sc.hydraulic.interface.model
     joints = {}
     for k, name in enumerate(CYLINDER_JOINTS):
@@ -194,7 +198,9 @@ def interface_machine(sc: Scenario) -> tuple[hp.HydraulicSlaveParams, float, flo
             valve=dataclasses.replace(
                 v, q_rated=pick("rated_flow_lpm", v.q_rated, hp.LPM),
                 dp_rated=pick("rated_drop_bar", v.dp_rated, hp.BAR),
-                c_leak=pick("leakage_m3_per_s_Pa", v.c_leak),
+                # the leakage, not a datasheet key of the plant's: the datasheet's
+                c_leak=pick("leakage_m3_per_s_Pa", getattr(datasheet, name).valve.c_leak),
+                xv_bias=pick("null_offset", 0.0),
                 u_max=pick("command_limit_V", v.u_max)),
             cylinder=dataclasses.replace(
                 cy, d_piston=pick("piston_diameter_m", cy.d_piston),
@@ -231,7 +237,10 @@ def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
         K_u = (itf_cfg.valve_gain_Nm_per_V[k] if itf_cfg.valve_gain_Nm_per_V is not None
                else hp.valve_torque_gain(m, name))
         rec["cmd_gain"] = 1.0 / K_u
-        rec["cmd_offset"] = hp.null_adjust_volts(m, name) if itf_cfg.null_adjust else 0.0
+        # the believed null (valve.xv_bias of the belief) is part of the null adjustment
+        rec["xv_null"] = v.xv_bias if itf_cfg.null_adjust else 0.0
+        rec["cmd_offset"] = ((hp.null_adjust_volts(m, name) - v.xv_bias * v.u_max)
+                             if itf_cfg.null_adjust else 0.0)
         if itf_cfg.arm_compensation:
             rec["arm_ref"] = moment_arm(g.a, g.b, g.phi0, hp.mid_stroke_angle(jp))
         rec["k_orifice"] = v.k_orifice

@@ -2,10 +2,11 @@
 commands, with the interface's *own* model of the valve, cylinder and linkage.
 
 A real controller does not know the plant; what it believes about the valve (orifice
-coefficient, leakage, areas, friction, linkage, supply pressure) is a record of its own,
-:data:`smcspo.control.params.INTERFACE_PARAMS`. By default a scenario compiles it from
-the same numbers as the plant (``[hydraulic.*]``); ``[hydraulic.interface.model]``
-makes them differ.
+coefficient, leakage, null, areas, friction, linkage, supply pressure) is a record of its
+own, :data:`smcspo.control.params.INTERFACE_PARAMS`. By default a scenario compiles it
+from the plant's datasheet keys (``[hydraulic.*]``), with the datasheet's leakage and a
+centred null whatever the plant has; ``[hydraulic.interface.model]`` (e.g. the file
+``smcspo commission`` writes) makes them differ.
 
 Three kinds (``kind``):
 
@@ -14,7 +15,8 @@ Three kinds (``kind``):
   torque ``u_s / (eta n)``; or valve volts ``u_s / K_u + null_V``, the arm factor only
   with ``arm_ref > 0``);
 - ``ITF_BRIDGE``: the volts whose steady joint torque at the measured angle and the
-  slave SPO's rate is eq. 48's ``u_s - D_s th'`` (:func:`bridge_command_volts`).
+  slave SPO's rate is eq. 48's ``u_s - D_s th'`` (:func:`bridge_command_volts`), less
+  the valve's null as the interface believes it (``xv_null``, 0 unless commissioned).
 
 References: paper Appendix A (A1-A2, A7, A12-A13); docs/hydraulic-model.md.
 """
@@ -39,8 +41,10 @@ def actuator_command(itf, u_s, y_s, om_s=np.nan, previous=np.nan):
     if itf.kind == ITF_TORQUE:
         return u_s
     if itf.kind == ITF_BRIDGE and om_s == om_s:
+        # the inversion is in spool; the valve's believed null shifts it to volts
+        v0 = itf.u_max * itf.xv_null
         return bridge_command_volts(itf, u_s - itf.D_s * om_s, y_s, om_s, itf.ps, itf.pt,
-                                    previous)
+                                    previous + v0) - v0
     g = itf.cmd_gain
     if itf.arm_ref > 0.0:
         g *= itf.arm_ref / moment_arm(itf.a, itf.b, itf.phi0, y_s)
@@ -70,8 +74,11 @@ def actuator_range(itf, y_s, om):
         return -np.inf, np.inf
     if itf.kind == ITF_BRIDGE:
         d = itf.D_s * om
-        a = steady_joint_torque(itf, -1.0, y_s, 0.0, itf.ps, itf.pt) + d
-        b = steady_joint_torque(itf, 1.0, y_s, 0.0, itf.ps, itf.pt) + d
+        # the command's +-u_max moves the spool over [-1, 1] shifted by the believed null
+        a = steady_joint_torque(itf, max(-1.0, itf.xv_null - 1.0), y_s, 0.0, itf.ps,
+                                itf.pt) + d
+        b = steady_joint_torque(itf, min(1.0, itf.xv_null + 1.0), y_s, 0.0, itf.ps,
+                                itf.pt) + d
     else:
         g = itf.cmd_gain
         if itf.arm_ref > 0.0:

@@ -54,14 +54,15 @@ ITF_BRIDGE = 2.0  # the inverse of the interface's own steady valve-cylinder bri
 #: leakage ``c_leak`` [m^3/(s Pa)], command range ``u_max`` [V, or the base motor's N m;
 #: 0: unbounded] (:func:`smcspo.control.interface.actuator_range`), areas ``A1``, ``A2``
 #: [m^2], seal friction ``B_p`` [N s/m], ``F_c`` [N], ``v_c`` [m/s], linkage ``a``,
-#: ``b`` [m], ``phi0`` [rad], and the supply and tank pressures it assumes ``ps``,
-#: ``pt`` [Pa abs].
+#: ``b`` [m], ``phi0`` [rad], the supply and tank pressures it assumes ``ps``,
+#: ``pt`` [Pa abs], and the valve's null it believes ``xv_null`` [-, normalised spool;
+#: the bridge commands ``xv - xv_null``].
 INTERFACE_PARAMS = np.dtype([
     ("kind", "f8"), ("cmd_gain", "f8"), ("cmd_offset", "f8"), ("arm_ref", "f8"),
     ("D_s", "f8"),
     ("k_orifice", "f8"), ("c_leak", "f8"), ("u_max", "f8"), ("A1", "f8"), ("A2", "f8"),
     ("B_p", "f8"), ("F_c", "f8"), ("v_c", "f8"), ("a", "f8"), ("b", "f8"), ("phi0", "f8"),
-    ("ps", "f8"), ("pt", "f8"),
+    ("ps", "f8"), ("pt", "f8"), ("xv_null", "f8"),
 ])
 
 #: Torque estimators a station can report (``MASTER_PARAMS.estimator``,

@@ -30,10 +30,11 @@ Table 1's rig does not measure):
    time constant ``J/D`` goes as the leakage ``c_leak`` (``D = r^2 (A1^2 + A2^2)/(2
    c_leak)`` plus the seal friction) and its speed per volt ``1/D`` (input ``u``) as the
    land's flow gain ``k_q``, independently of the leakage (``x'/xv = k_q (A1 + A2)/(A1^2 +
-   A2^2)``). So ``c_leak <- c_leak tau_meas/tau_model`` and ``q_rated <- q_rated
-   D_model/D_meas``, repeated (``ITERATIONS``) until the model's steps look like the
-   machine's. The model error of eq. 48 on the oil column is the same in both fits and
-   cancels.
+   A2^2)``). So ``(log c_leak, log q_rated)`` is moved until the model's
+   ``(log J/D, log D)`` equal the machine's: Broyden's method from that Jacobian
+   (``STEP_TAU_EXPONENT``), ``ITERATIONS`` model runs, the null and mass of step 3
+   refitted before each. The model error of eq. 48 on the oil column is the same in both
+   fits and cancels; what the iteration fits is the machine's own valve-cylinder model.
 3. **Null and gravity, from the holds.** Standing still, the bridge is in steady flow
    with the piston at rest (A7 with ``p' = x' = 0``, friction 0), so that the spool holds
    the link's gravity: ``F(V/u_max + xv_null) r(th) = M g L f(th)`` (eq. 3-4; ``F`` the
@@ -77,7 +78,7 @@ HOLD_S = 5.0
 HOLD_RAMP_S = 1.0
 HOLD_AVERAGE_S = 1.5
 #: Iterations of step 2 (each runs the experiment once on the model).
-ITERATIONS = 6
+ITERATIONS = 12
 #: Start of the iteration's slope ``d log tau / d log c_leak`` of the step fit: 0.5,
 #: measured on the default slave (the hold's spool is off-centre, so tau does not go
 #: as c_leak itself); the iteration (Broyden) corrects it. Largest step, log units.

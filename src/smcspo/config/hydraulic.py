@@ -196,15 +196,21 @@ class InterfaceModelConfig(Section):
     (:func:`smcspo.hydraulic_params.from_scenario`), never the machine as built: the oil's
     temperature (``[hydraulic.oil]``) and each valve's null drift, flow-gain tolerance
     and leakage spread (``[hydraulic.variation]``) act on the plant only
-    (:func:`smcspo.hydraulic_params.as_built`). What the machine is really like the
-    controller learns by commissioning, into the keys below."""
+    (:func:`smcspo.hydraulic_params.as_built`). The valves' leakage and null are not
+    taken even from ``[hydraulic.valve]``: they default to the datasheet constants (the
+    keys' defaults; a centred null), since a changed leakage or null there is the plant
+    departing from its datasheet. What the machine is really like the controller learns
+    by commissioning (``smcspo commission``), into the keys below."""
 
     rated_flow_lpm: Optional[PosCyl2] = None
     """Believed valve rated flow, l/min (``[hydraulic.valve]``'s key)."""
     rated_drop_bar: Optional[PosCyl2] = None
     """Believed valve rated drop per land, bar (``[hydraulic.valve]``'s key)."""
     leakage_m3_per_s_Pa: Optional[PosCyl2] = None
-    """Believed valve leakage per land, m^3/(s Pa) (``[hydraulic.valve]``'s key)."""
+    """The valves' leakage as the interface believes it, m^3/(s Pa). Default: the
+    datasheet's (the default of ``[hydraulic.valve] leakage_m3_per_s_Pa``), not the
+    plant's: a leakage changed on the plant is unknown to the controller until
+    ``smcspo commission`` measures it."""
     command_limit_V: Optional[PosCyl2] = None
     """Believed valve command saturation, V (``[hydraulic.valve]``'s key)."""
     piston_diameter_m: Optional[PosCyl2] = None
@@ -232,6 +238,11 @@ class InterfaceModelConfig(Section):
     relief pressure plus its override, where the pump's whole flow passes)."""
     tank_bar: Optional[Pos] = None
     """The tank pressure the bridge inversion assumes, bar abs (default: the plant's)."""
+    null_offset: Optional[Cyl2] = None
+    """The valves' null as the interface believes it, fraction of full opening (-1 to
+    1): the interface commands the spool this much less than its bridge inversion wants
+    (with ``null_adjust``). Default 0, the datasheet's centred null, not the plant's
+    ``[hydraulic.valve] null_offset``; ``smcspo commission`` measures it."""
 
 
 class InterfaceConfig(Section):
@@ -242,7 +253,8 @@ class InterfaceConfig(Section):
     ``arm_compensation``) and the base motor torque ``u_s / (eta n)``.
     ``K_u`` [N m/V] is computed from the linearised valve at mid-stroke unless
     ``valve_gain_Nm_per_V`` gives it; ``null_V`` is the amplifier's null adjustment that
-    holds the unloaded piston (``null_adjust = false``: 0 V).
+    holds the unloaded piston, less the valve's null as the interface believes it
+    (``[hydraulic.interface.model] null_offset``; ``null_adjust = false``: 0 V).
     ``gravity_compensation``: the controllers' model includes the link gravity
     (``tau_g`` of eq. 3-4 from ``[hydraulic.links]``), so that the reaction-torque
     estimate excludes it (eq. 34-37); ``false`` leaves gravity to the perturbation.

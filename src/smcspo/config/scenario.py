@@ -28,6 +28,7 @@ from smcspo.config.control import (
 )
 from smcspo.config.fields import Int, Num, Section, Str
 from smcspo.config.hydraulic import HydraulicConfig
+from smcspo.config.runtime import PARTS, RuntimeConfig
 from smcspo.config.world import (
     Disturbance,
     EnvironmentConfig,
@@ -90,6 +91,10 @@ class Scenario(Section):
     """Physical slave parameters; filled with defaults when ``slave.model = "hydraulic"``."""
     channel: Optional[ChannelConfig] = None
     """The network between the stations; none: an ideal channel (no delay, no loss)."""
+    runtime: Optional[RuntimeConfig] = None
+    """The real-time runtime's parts (``smcspo teleop``, ``master``, ``slave``,
+    ``device``): addresses, ports, clock, watchdog, key; none: their defaults, on
+    loopback. ``smcspo simulate`` ignores it."""
 
     source_file: str = "<unknown>"
     raw: dict[str, Any] = Field(default_factory=dict, repr=False)
@@ -101,6 +106,8 @@ class Scenario(Section):
             exclude.add("hydraulic")
         if self.channel is None:
             exclude.add("channel")
+        if self.runtime is None:
+            exclude.add("runtime")
         return self.model_dump(mode="json", exclude=exclude or None)
 
     def model_copy(self, *, update: Mapping[str, Any] | None = None,
@@ -229,7 +236,22 @@ class Scenario(Section):
                 fail(f"{key}.end_s", f"must be > start_s ({d.start_s:g}), got {d.end_s:g}")
         self._check_hydraulic(fail)
         self._check_channel(fail)
+        self._check_runtime(fail)
         return self
+
+    def _check_runtime(self, fail: Any) -> None:
+        """Two parts on one host cannot listen on one port."""
+        rt = self.runtime
+        if rt is None:
+            return
+        seen: dict[tuple[str, int], str] = {}
+        for part in PARTS:
+            where = (getattr(rt.hosts, part), getattr(rt.ports, part))
+            if where in seen:
+                fail(f"runtime.ports.{part}",
+                     f"{where[1]} is already runtime.ports.{seen[where]} on host {where[0]}; "
+                     "give each part on a host its own port")
+            seen[where] = part
 
     def _check_channel(self, fail: Any) -> None:
         """Delays in whole control periods, loss bursts of at least a period that the

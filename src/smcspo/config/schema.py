@@ -13,6 +13,8 @@ it holds:
 - :mod:`smcspo.config.hydraulic`: the ``[hydraulic.*]`` sections of the physical slave;
 - :mod:`smcspo.config.channel`: ``[channel]`` and its ``[channel.to_slave]``,
   ``[channel.to_master]``, the network between the stations;
+- :mod:`smcspo.config.runtime`: ``[runtime]``, ``[runtime.hosts]``, ``[runtime.ports]``,
+  the real-time runtime's parts;
 - :mod:`smcspo.config.scenario`: the :class:`Scenario` that holds them, with the checks
   that span sections.
 """
@@ -45,6 +47,7 @@ from smcspo.config.hydraulic import (
     ValveConfig,
 )
 from smcspo.config.keys import allowed_keys
+from smcspo.config.runtime import HostsConfig, PortsConfig, RuntimeConfig
 from smcspo.config.scenario import Scenario
 from smcspo.config.world import (
     Disturbance,
@@ -75,6 +78,7 @@ __all__ = [
     "CylinderConfig",
     "Disturbance",
     "EnvironmentConfig",
+    "HostsConfig",
     "HydraulicConfig",
     "ImpedanceConfig",
     "InterfaceConfig",
@@ -93,7 +97,9 @@ __all__ = [
     "Obstacle",
     "OperatorConfig",
     "PidConfig",
+    "PortsConfig",
     "Replay",
+    "RuntimeConfig",
     "Scenario",
     "SensorsConfig",
     "SlaveConfig",

@@ -27,12 +27,13 @@ import numpy as np
 
 
 class MonotonicClock:
-    """``time.monotonic`` (CLOCK_MONOTONIC, shared by the processes of one machine);
+    """``time.monotonic`` (CLOCK_MONOTONIC, shared by the processes of one machine), or
+    the ``source`` given (``time.time`` between machines synchronised by PTP);
     :meth:`sleep_until` sleeps until ``spin_s`` before the deadline, then spins."""
 
-    def __init__(self, spin_s: float = 2e-4):
+    def __init__(self, spin_s: float = 2e-4, source: Callable[[], float] = time.monotonic):
         self.spin_s = spin_s
-        self.now = time.monotonic
+        self.now = source
 
     def sleep_until(self, deadline: float) -> None:
         now = self.now

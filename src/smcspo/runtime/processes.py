@@ -1,12 +1,21 @@
-"""``smcspo teleop``: the master station, the slave station and a simulated device for
-each, every one in a process of its own, linked by signed UDP packets on loopback.
+"""The runtime's parts as processes: ``smcspo master``, ``smcspo slave``, ``smcspo
+device {master|slave}``, each alone (for separate machines), and ``smcspo teleop``, the
+four of them started on this machine and linked by signed UDP packets on loopback.
 
-The console (the ``teleop`` process) makes a key file (mode 0600) in the output
-folder, starts the four processes (``python -m smcspo.runtime.processes ROLE CONFIG``),
-waits until each has loaded its kernels and bound its socket, gives them a common start
-time on CLOCK_MONOTONIC, asks the stations to align and to engage once aligned, injects
-the ``kill-*`` faults (SIGKILL of that process) at their times, asks everything to shut
-down at the end, and merges what the processes wrote:
+Each part reads the scenario and its ``[runtime]`` section
+(:mod:`smcspo.config.runtime`: hosts, ports, clock, watchdog, key file), binds its UDP
+port (loopback unless ``--bind ADDR`` is given, which needs a key file), loads its
+kernels, prints ``ready`` and starts at a common time zero on the runtime's clock:
+``--start-at T``, or the ``start T`` line it then reads on its standard input. It runs
+at the scenario's control rate until told to shut down (or ``runtime.end_wait_s``
+past the duration) and writes, in its output folder, ``timing-ROLE.json``,
+``log-ROLE.npy`` and its lines of ``events.jsonl``.
+
+The master part also runs the session, as the operator's station: it asks both
+stations to align ``runtime.startup_s`` after the start (again 0.1 and 0.2 s later: a
+refusal is logged and retried), the slave to engage once aligned, and every part to
+shut down at the end of the duration; it then waits (at most ``runtime.end_wait_s``)
+for the other parts' files and merges the run (:func:`merge`) into its output folder:
 
 - ``log.parquet``, ``summary.json``, ``scenario.json``: the columns of ``smcspo
   simulate``, each signal from the process that has it (angles and true torques from
@@ -18,13 +27,23 @@ down at the end, and merges what the processes wrote:
 - ``events.jsonl``: every process appends its events (one ``write`` a line, flushed and
   fsynced).
 
-Processes that are still running when the console ends are terminated, then killed.
-The other faults (link cut, loss, delay, replay, forgery, clock steps) are injected in
-simulated time (:mod:`smcspo.runtime.system`); the wire needs no process to be tested.
+On separate machines, copy the other parts' ``timing-*.json`` and ``log-*.npy`` into
+the master's folder and run ``smcspo master SCENARIO --out DIR --merge-only``.
+
+``smcspo teleop`` (the console) is the composition of the four: it writes a key file
+(mode 0600) in the output folder, starts ``smcspo master``, ``slave``, ``device
+master``, ``device slave`` as processes on free loopback ports, waits until each is
+ready, gives them a common start time on CLOCK_MONOTONIC, injects the ``kill-*``
+faults (SIGKILL of that process) at their times, asks everything to shut down at the
+end, and merges. Processes still running when the console ends are terminated, then
+killed. The other faults (link cut, loss, delay, replay, forgery, clock steps) are
+injected in simulated time (:mod:`smcspo.runtime.system`); the wire needs no process to
+be tested.
 """
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import os
 import signal
@@ -36,12 +55,20 @@ from pathlib import Path
 
 import numpy as np
 
+from smcspo.errors import RuntimeSetupError
 from smcspo.paper import N_JOINTS
 
 ROLES = ("master", "slave", "device-master", "device-slave")
 LOOPBACK = "127.0.0.1"
 #: Console requests are sent from this fake role's port.
 CONSOLE = "console"
+#: The session's requests of the master part, seconds after ``runtime.startup_s``.
+ALIGN_AT = (0.0, 0.1, 0.2)
+ENGAGE_AT = 0.3
+#: Periods the master part repeats its shutdown request for (a datagram may be lost, or
+#: refused as stale by a part that lags); a part not told ends by itself
+#: ``runtime.end_wait_s`` after the duration.
+SHUTDOWN_PERIODS = 50
 
 
 def _free_ports(n: int) -> list[int]:
@@ -55,19 +82,77 @@ def _free_ports(n: int) -> list[int]:
             s.close()
 
 
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is ``localhost`` or an IPv4 loopback address (127.0.0.0/8)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback and ipaddress.ip_address(host).version == 4
+    except ValueError:
+        return False
+
+
+def part_config(sc, role: str, *, out, bind: str | None = None, key_file=None,
+                start_at: float | None = None, merge: bool = True) -> dict:
+    """What one part needs to run, from the scenario ``sc`` (its ``[runtime]`` section,
+    or the defaults) and the command line's options; refuses (``RuntimeSetupError``) a
+    bind beyond loopback or a host elsewhere without a key file, naming the option.
+
+    Without a key file, on loopback, the parts share ``out/key``: the first to start
+    writes it (mode 0600), the others read it (:func:`smcspo.runtime.wire.shared_key`)."""
+    from smcspo.config.runtime import PARTS, RuntimeConfig
+    from smcspo.runtime.wire import load_key, shared_key
+
+    rt = sc.runtime or RuntimeConfig()
+    out = Path(out)
+    bind = bind or LOOPBACK
+    key = key_file or rt.key_file
+    remote = [k for k in rt.remote_hosts() if not is_loopback(getattr(rt.hosts, k.split(".")[-1]))]
+    if not is_loopback(bind) and key is None:
+        raise RuntimeSetupError(f"--bind {bind}: listening beyond loopback needs a key file "
+                                "(--key FILE or runtime.key_file, mode 0600)")
+    if remote and is_loopback(bind):
+        k = remote[0]
+        raise RuntimeSetupError(f"{k} = {getattr(rt.hosts, k.split('.')[-1])!r} is not on "
+                                "loopback, but this part listens on loopback only: give "
+                                "--bind ADDR (this machine's address on that network) and "
+                                "a key file")
+    if remote and key is None:
+        raise RuntimeSetupError(f"{remote[0]}: talking to another host needs a key file "
+                                "(--key FILE or runtime.key_file, mode 0600)")
+    out.mkdir(parents=True, exist_ok=True)
+    for old in (f"timing-{role}.json", f"log-{role}.npy"):  # a merge must not see them
+        (out / old).unlink(missing_ok=True)
+    if key is None:
+        key = out / "key"
+        shared_key(key)
+    else:
+        load_key(key)  # refused now, with its reason, rather than in the loop
+    names = {p: p.replace("_", "-") for p in PARTS}
+    return {"role": role, "duration_s": float(sc.duration_s), "watchdog_s": rt.watchdog_s,
+            "key_file": str(key), "out": str(out), "bind": bind, "clock": rt.clock,
+            "ports": {names[p]: getattr(rt.ports, p) for p in PARTS},
+            "hosts": {names[p]: getattr(rt.hosts, p) for p in PARTS},
+            "realtime": rt.realtime, "start_at": start_at, "merge": merge,
+            "startup_s": rt.startup_s, "end_wait_s": rt.end_wait_s}
+
+
+def _clock_source(name: str):
+    return time.monotonic if name == "monotonic" else time.time
+
+
 # ------------------------------------------------------------------ one process
 
 class _Part:
     """What every role's process shares: its socket, receiver, sender, clock, log."""
 
-    def __init__(self, cfg: dict):
-        from smcspo.config import load_scenario
+    def __init__(self, cfg: dict, sc):
         from smcspo.runtime.safety import EventLog, SafetyLimits
         from smcspo.runtime.wire import SOURCES, Receiver, Sender, load_key
 
         self.cfg = cfg
         self.role = cfg["role"]
-        self.sc = load_scenario(cfg["scenario"], overrides={"duration_s": cfg["duration_s"]})
+        self.sc = sc
         self.dt = self.sc.dt_s
         self.limits = SafetyLimits.for_scenario(self.sc, watchdog_s=cfg["watchdog_s"])
         key = load_key(cfg["key_file"])
@@ -75,21 +160,35 @@ class _Part:
         self.rx = Receiver(key, self.limits.watchdog_s, on_reject=self._rejected)
         self.tx = Sender(key, source=SOURCES[self.role])
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((cfg["bind"], cfg["ports"][self.role]))
+        try:
+            self.sock.bind((cfg["bind"], cfg["ports"][self.role]))
+        except OSError as e:
+            raise RuntimeSetupError(f"{self.role}: cannot listen on {cfg['bind']} port "
+                                    f"{cfg['ports'][self.role]} ({e.strerror}); see "
+                                    f"runtime.ports.{self.role.replace('-', '_')}") from None
         self.sock.setblocking(False)
-        self.addr = {r: (LOOPBACK if cfg["bind"] == LOOPBACK else cfg["hosts"].get(r, LOOPBACK),
-                         p) for r, p in cfg["ports"].items()}
-        self.n = int(round((cfg["duration_s"] + 5.0) / self.dt))
+        try:  # resolved once: no name look-up in the loop
+            self.addr = {r: (socket.gethostbyname(cfg["hosts"][r]), port)
+                         for r, port in cfg["ports"].items()}
+        except OSError as e:
+            raise RuntimeSetupError(f"runtime.hosts: cannot resolve a host ({e})") from None
+        self.n = int(round((cfg["duration_s"] + cfg["end_wait_s"]) / self.dt))
         self.latency = np.zeros(self.n * 4)
         self.n_latency = 0
         self.shutdown = False
         self.t0 = 0.0
+        self._source = _clock_source(cfg["clock"])
 
     def _rejected(self, reason, count, now):
         self.events.write(now, "rejected", reason=reason, count=count)
 
     def now(self) -> float:
-        return time.monotonic() - self.t0
+        return self._source() - self.t0
+
+    def over(self, now: float) -> bool:
+        """Whether the part should end: told to shut down, or ``end_wait_s`` past the
+        duration (on the clock: overruns skip periods, so counting them would not do)."""
+        return self.shutdown or now >= self.cfg["duration_s"] + self.cfg["end_wait_s"]
 
     def drain(self, now: float):
         """Accept what arrived; yields the kinds accepted. Each packet is judged at the
@@ -123,17 +222,23 @@ class _Part:
 
         rt = realtime_setup() if self.cfg.get("realtime") else {
             "sched_fifo": False, "affinity": sorted(os.sched_getaffinity(0)),
-            "notes": ["SCHED_FIFO not asked for (smcspo teleop --realtime)"]}
+            "notes": ["SCHED_FIFO not asked for (runtime.realtime = true)"]}
         print("ready", flush=True)
-        line = sys.stdin.readline().split()  # "start T0"
-        self.t0 = float(line[1])
-        clock = MonotonicClock()
+        if self.cfg.get("start_at") is None:
+            line = sys.stdin.readline().split()  # "start T0"
+            if len(line) != 2 or line[0] != "start":
+                raise RuntimeSetupError(f"{self.role}: expected 'start T0' on standard input "
+                                        f"(or --start-at T0), got {' '.join(line)!r}")
+            self.t0 = float(line[1])
+        else:
+            self.t0 = float(self.cfg["start_at"])
+        clock = MonotonicClock(source=self._source)
         clock.sleep_until(self.t0)
-        t0 = self.t0
+        t0, source = self.t0, self._source
 
         class _Clock:
             def now(self_inner):
-                return time.monotonic() - t0
+                return source() - t0
 
             def sleep_until(self_inner, d):
                 clock.sleep_until(d + t0)
@@ -150,18 +255,23 @@ class _Part:
             q = np.percentile(lat, [50, 99]) * 1e6
             timing["latency_us"] = {"p50": float(q[0]), "p99": float(q[1]),
                                     "max": float(lat.max() * 1e6), "n": int(lat.size)}
-        (out / f"timing-{self.role}.json").write_text(json.dumps(timing, indent=1))
         np.save(out / f"log-{self.role}.npy", self.log[:self.k])
+        # the timing file last: a merge that sees it finds the log complete
+        tmp = out / f".timing-{self.role}.json"
+        tmp.write_text(json.dumps(timing, indent=1))
+        os.replace(tmp, out / f"timing-{self.role}.json")
         self.events.close()
 
 
 class _Station(_Part):
-    def __init__(self, cfg):
+    def __init__(self, cfg, sc):
         from smcspo.control import MasterStation, SlaveStation
-        from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_COMMAND
+        from smcspo.runtime.records import (
+            CONTROL_REQUEST, DEVICE_COMMAND, REQ_ALIGN, REQ_ENGAGE, REQ_SHUTDOWN,
+        )
         from smcspo.runtime.safety import MasterGuard, SlaveGuard
 
-        super().__init__(cfg)
+        super().__init__(cfg, sc)
         self.master_side = self.role == "master"
         self.station = (MasterStation if self.master_side else SlaveStation)(self.sc)
         self.guard = (MasterGuard if self.master_side else SlaveGuard)(
@@ -173,6 +283,38 @@ class _Station(_Part):
         # slave: perturbation_s, u_s
         self.log = np.full((self.n, 1 + (4 if self.master_side else 2) * N_JOINTS), np.nan)
         self.k = 0
+        # the master part runs the session (module docstring): (time, request) pairs
+        t1, end = cfg["startup_s"], cfg["duration_s"]
+        self.plan = ([(t1 + a, REQ_ALIGN) for a in ALIGN_AT] + [(t1 + ENGAGE_AT, REQ_ENGAGE)]
+                     + [(end + i * self.dt, REQ_SHUTDOWN) for i in range(SHUTDOWN_PERIODS)]
+                     if self.master_side else [])
+        self.next_plan = 0
+        self.late = None
+        self.session = np.zeros(1, CONTROL_REQUEST)
+
+    def _session(self, now: float) -> None:
+        """The master part's requests that are due (module docstring)."""
+        from smcspo.runtime.records import REQ_ALIGN, REQ_ENGAGE, REQ_SHUTDOWN
+        from smcspo.runtime.wire import KIND_CONTROL, KIND_READING, KIND_SLAVE
+
+        rx = self.rx
+        if self.late is None:  # a master that starts late keeps the requests' spacing
+            self.late = max(0.0, now - self.plan[0][0])
+        t, req = self.plan[self.next_plan]
+        if t + (self.late if req != REQ_SHUTDOWN else 0.0) <= now:
+            self.next_plan += 1
+            self.session[0]["request"] = req
+            if req == REQ_ALIGN:
+                self.guard.request(req, now, rx.records[KIND_READING][0]["angles"],
+                                   rx.received_at[KIND_SLAVE])
+                self.send("slave", KIND_CONTROL, self.session, now)
+            elif req == REQ_ENGAGE:
+                self.send("slave", KIND_CONTROL, self.session, now)
+            else:
+                for role in ("slave", "device-master", "device-slave"):
+                    self.send(role, KIND_CONTROL, self.session, now)
+                if self.next_plan == len(self.plan):
+                    self.shutdown = True
 
     def step(self, now: float):
         from smcspo.runtime.records import REQ_ENGAGE, REQ_SHUTDOWN, REQ_STOP
@@ -182,6 +324,8 @@ class _Station(_Part):
         )
 
         g, rx = self.guard, self.rx
+        if self.next_plan < len(self.plan):
+            self._session(now)
         for kind in self.drain(now):
             if kind == KIND_CONTROL:
                 req = int(rx.records[KIND_CONTROL][0]["request"])
@@ -233,15 +377,15 @@ class _Station(_Part):
         if self.k < self.n:
             self.log[self.k] = row
             self.k += 1
-        return self.shutdown
+        return self.over(now)
 
 
 class _DeviceProcess(_Part):
-    def __init__(self, cfg):
+    def __init__(self, cfg, sc):
         from smcspo.runtime.devices import MASTER, SLAVE, SimulatedDevice
         from smcspo.runtime.records import DEVICE_READING
 
-        super().__init__(cfg)
+        super().__init__(cfg, sc)
         self.side = MASTER if self.role == "device-master" else SLAVE
         self.device = SimulatedDevice(self.side, self.sc, clock=self.now,
                                       watchdog_s=self.limits.watchdog_s)
@@ -286,28 +430,44 @@ class _DeviceProcess(_Part):
                 row = (w.t, *x[6:9], *tr[T_TAU_E], *tr[T_TAU_CONTACT], *tr[T_TAU_DIST])
             self.log[self.k] = row
             self.k += 1
-        return self.shutdown
+        return self.over(now)
 
 
-def part_main(argv=None) -> int:
-    """``python -m smcspo.runtime.processes CONFIG.json ROLE``: one part."""
-    argv = sys.argv[1:] if argv is None else argv
-    cfg = json.loads(Path(argv[0]).read_text())
-    cfg["role"] = argv[1]
-    part = (_DeviceProcess if cfg["role"].startswith("device") else _Station)(cfg)
+def run_part(cfg: dict, sc) -> None:
+    """Run one part (:func:`part_config`) to its end; the master part then merges the
+    run unless ``cfg["merge"]`` is false (module docstring)."""
+    part = (_DeviceProcess if cfg["role"].startswith("device") else _Station)(cfg, sc)
     part.run()
-    return 0
+    if cfg["role"] == "master" and cfg["merge"]:
+        out = Path(cfg["out"])
+        deadline = time.monotonic() + cfg["end_wait_s"] + 1.0
+        others = [out / f"timing-{r}.json" for r in ROLES if r != "master"]
+        while time.monotonic() < deadline and not all(f.exists() for f in others):
+            time.sleep(0.05)
+        merge(out, sc)
 
 
 # ------------------------------------------------------------------ the console
 
+#: The command of each role (``smcspo ...``).
+PART_COMMANDS = {"master": ("master",), "slave": ("slave",),
+                 "device-master": ("device", "master"), "device-slave": ("device", "slave")}
+
+
+def part_command(role: str, scenario: str, out, *args: str) -> list[str]:
+    """The command line that runs ``role`` alone (``python -m smcspo master ...``)."""
+    return [sys.executable, "-m", "smcspo", *PART_COMMANDS[role], str(scenario),
+            "--out", str(out), *args]
+
+
 def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
            watchdog_s: float = 0.02, realtime: bool = False,
            startup_timeout_s: float = 600.0, progress=None) -> dict:
-    """Run the four processes (module docstring) and write ``out``; returns the
-    merged timing."""
+    """Run the four parts as processes on loopback (module docstring) and write
+    ``out``; returns the merged timing."""
     from smcspo.config import load_scenario
-    from smcspo.runtime.records import CONTROL_REQUEST, REQ_ALIGN, REQ_ENGAGE, REQ_SHUTDOWN
+    from smcspo.config.runtime import PARTS
+    from smcspo.runtime.records import CONTROL_REQUEST, REQ_SHUTDOWN
     from smcspo.runtime.wire import KIND_CONTROL, SOURCES, Sender, write_key
 
     sc = load_scenario(scenario, overrides={"duration_s": duration_s})
@@ -318,18 +478,19 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
             f.unlink()
     key = write_key(out / "key")
     ports = dict(zip((*ROLES, CONSOLE), _free_ports(len(ROLES) + 1)))
-    cfg = {"scenario": scenario, "duration_s": duration_s, "watchdog_s": watchdog_s,
-           "key_file": str(out / "key"), "out": str(out), "ports": ports, "bind": LOOPBACK,
-           "hosts": {}, "realtime": realtime}
-    (out / "config.json").write_text(json.dumps(cfg, indent=1))
-    env = dict(os.environ)
+    sets = [f"duration_s={duration_s!r}", f"runtime.watchdog_s={watchdog_s!r}",
+            f"runtime.realtime={'true' if realtime else 'false'}", 'runtime.clock="monotonic"',
+            *(f"runtime.ports.{p}={ports[p.replace('_', '-')]}" for p in PARTS),
+            *(f'runtime.hosts.{p}="{LOOPBACK}"' for p in PARTS)]
+    args = ["--key", str(out / "key"), *(x for s in sets for x in ("--set", s))]
     procs: dict[str, subprocess.Popen] = {}
     say = progress or (lambda s: None)
     try:
         for role in ROLES:
-            procs[role] = subprocess.Popen(
-                [sys.executable, "-m", "smcspo.runtime.processes", str(out / "config.json"), role],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+            extra = ["--no-merge"] if role == "master" else []
+            procs[role] = subprocess.Popen(part_command(role, scenario, out, *args, *extra),
+                                           stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                           text=True)
         say("started the processes; waiting until each has loaded its kernels")
         deadline = time.monotonic() + startup_timeout_s
         for role, p in procs.items():
@@ -337,7 +498,8 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
             while time.monotonic() < deadline and "ready" not in line:
                 line = p.stdout.readline()
                 if not line and p.poll() is not None:
-                    raise RuntimeError(f"{role} exited with {p.returncode} before it was ready")
+                    raise RuntimeSetupError(f"{role} exited with {p.returncode} before it "
+                                            "was ready")
         t0 = time.monotonic() + 0.5
         for p in procs.values():
             p.stdin.write(f"start {t0!r}\n")
@@ -354,28 +516,22 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
                     pkt = tx.seal(KIND_CONTROL, req, time.monotonic() - t0)
                     sock.sendto(pkt, (LOOPBACK, ports[role]))
 
-        # align once both stations hear each other (a refusal is logged and retried)
-        plan = sorted([(0.3, "align"), (0.4, "align"), (0.5, "align"), (0.6, "engage"),
-                       *[(i.t, i) for i in injections]], key=lambda x: x[0])
+        # the master part aligns and engages (run_part); the console injects the kills
         say(f"running {duration_s:g} s")
-        for t, what in plan:
-            _sleep_to(t0 + t)
-            if what == "align":
-                tell(("master", "slave"), REQ_ALIGN)
-            elif what == "engage":
-                tell(("slave",), REQ_ENGAGE)
-            else:
-                role = {"kill-master": "master", "kill-slave": "slave",
-                        "kill-device-slave": "device-slave"}[what.kind]
-                procs[role].send_signal(signal.SIGKILL)
-                _event(out, time.monotonic() - t0, "inject", kind=what.kind)
-        _sleep_to(t0 + duration_s)
-        tell(ROLES, REQ_SHUTDOWN)
-        for p in procs.values():
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                pass
+        for i in sorted(injections, key=lambda i: i.t):
+            _sleep_to(t0 + i.t)
+            role = {"kill-master": "master", "kill-slave": "slave",
+                    "kill-device-slave": "device-slave"}[i.kind]
+            procs[role].send_signal(signal.SIGKILL)
+            _event(out, time.monotonic() - t0, "inject", kind=i.kind)
+        _sleep_to(t0 + duration_s + 0.05)
+        # the master part asked already, unless it was killed; a part that lags refuses
+        # a request as stale, so ask again until all have ended (they end by themselves
+        # runtime.end_wait_s after the duration)
+        limit = time.monotonic() + 30.0
+        while time.monotonic() < limit and any(p.poll() is None for p in procs.values()):
+            tell(ROLES, REQ_SHUTDOWN)
+            time.sleep(0.05)
         sock.close()
     finally:
         for p in procs.values():
@@ -452,13 +608,40 @@ def merge(out: Path, sc) -> dict:
     return timing
 
 
+def _add_part_options(p, *, merge: bool = False) -> None:
+    from smcspo.config.cli import add_overrides_option, add_set_option
+
+    p.add_argument("scenario")
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds to run [s] (default: the scenario's duration_s)")
+    p.add_argument("--out", type=Path, default=Path("teleop-out"), metavar="DIR",
+                   help="where the part writes its files (the parts of one machine share it)")
+    p.add_argument("--bind", metavar="ADDR", default=None,
+                   help=f"listen on ADDR instead of {LOOPBACK} (needs a key file: --key or "
+                        "runtime.key_file, mode 0600)")
+    p.add_argument("--key", metavar="FILE", default=None,
+                   help="the pre-shared key file, mode 0600 (default: runtime.key_file; on "
+                        "loopback without one, DIR/key, written by the first part)")
+    p.add_argument("--start-at", type=float, default=None, metavar="T0",
+                   help="the run's time zero on the runtime's clock [s] (runtime.clock; "
+                        "default: read 'start T0' on standard input once ready)")
+    if merge:
+        p.add_argument("--no-merge", action="store_true",
+                       help="do not wait for the other parts' files and merge the run")
+        p.add_argument("--merge-only", action="store_true",
+                       help="only merge the parts' files already in DIR into the run")
+    add_set_option(p)
+    add_overrides_option(p)
+
+
 def add_cli(sub) -> None:
     from smcspo.cli import examples
 
     p = sub.add_parser(
         "teleop", help="run master, slave and their simulated devices as processes",
         description="Start the master station, the slave station and a simulated device "
-                    "for each, every one in its own process, linked by signed UDP packets "
+                    "for each, every one in its own process ('smcspo master', 'slave', "
+                    "'device master', 'device slave'), linked by signed UDP packets "
                     "on loopback; align, engage, run for --duration seconds, stop them and "
                     "write DIR: log.parquet (the columns of 'smcspo simulate'), "
                     "summary.json, timing.json, events.jsonl.",
@@ -477,9 +660,68 @@ def add_cli(sub) -> None:
                         "shared machine this takes the CPUs from everything else)")
     p.set_defaults(handler=_main)
 
+    about = ("Configured by the scenario and its [runtime] section (hosts, ports, clock, "
+             "watchdog_s, key_file); binds loopback unless --bind is given. Prints "
+             "'ready' once its kernels are loaded, then starts at --start-at T0 or at the "
+             "'start T0' line read on standard input; writes timing-ROLE.json, "
+             "log-ROLE.npy and its events.jsonl lines in DIR.")
+    p = sub.add_parser(
+        "master", help="run the master station alone (the session's console too)",
+        description="Run the master station at the control rate against the master "
+                    "device, over signed UDP packets to the slave station. It runs the "
+                    "session: asks both stations to align and the slave to engage, "
+                    "tells every part to shut down at the end, then waits for the other "
+                    "parts' files in DIR and merges the run (log.parquet, summary.json, "
+                    "timing.json) as 'smcspo teleop' does. " + about,
+        **examples("smcspo master examples/free-motion --duration 10 --out runs/rt",
+                   "smcspo master site.toml --bind 10.0.0.1 --key /etc/smcspo/key "
+                   "--start-at 1767000000",
+                   "smcspo master site.toml --out runs/rt --merge-only"))
+    _add_part_options(p, merge=True)
+    p.set_defaults(handler=_part_main, role="master")
+    p = sub.add_parser(
+        "slave", help="run the slave station alone",
+        description="Run the slave station at the control rate against the slave device, "
+                    "over signed UDP packets to the master station. " + about,
+        **examples("smcspo slave examples/free-motion --duration 10 --out runs/rt",
+                   "smcspo slave site.toml --bind 10.0.0.2 --key /etc/smcspo/key "
+                   "--start-at 1767000000"))
+    _add_part_options(p)
+    p.set_defaults(handler=_part_main, role="slave")
+    p = sub.add_parser(
+        "device", help="run a simulated device (master or slave) alone",
+        description="Run the simulated master or slave device (the world's kernels paced "
+                    "by the clock) for its station. " + about,
+        **examples("smcspo device slave examples/free-motion --duration 10 --out runs/rt",
+                   "smcspo device master site.toml --start-at 1767000000"))
+    p.add_argument("side", choices=("master", "slave"))
+    _add_part_options(p)
+    p.set_defaults(handler=_part_main, role=None)
+
+
+def _part_main(a) -> int:
+    from smcspo.config.cli import load_with_overrides
+
+    role = a.role or f"device-{a.side}"
+    if a.duration is not None:
+        if not a.duration > 0:
+            raise RuntimeSetupError("--duration: must be > 0 s")
+        a.set = [f"duration_s={a.duration!r}", *(a.set or [])]
+    sc = load_with_overrides(a.scenario, a)
+    if getattr(a, "merge_only", False):
+        _print_timing(merge(a.out, sc))
+        print(f"wrote {a.out}")
+        return 0
+    cfg = part_config(sc, role, out=a.out, bind=a.bind, key_file=a.key,
+                      start_at=a.start_at, merge=not getattr(a, "no_merge", True))
+    run_part(cfg, sc)
+    if role == "master" and cfg["merge"]:
+        _print_timing(json.loads((Path(a.out) / "timing.json").read_text()))
+        print(f"wrote {a.out}")
+    return 0
+
 
 def _main(a) -> int:
-    from smcspo.errors import RuntimeSetupError
     from smcspo.runtime.system import Injection
 
     inj = [Injection.parse(s) for s in a.inject]
@@ -492,6 +734,12 @@ def _main(a) -> int:
         raise RuntimeSetupError("--duration: must be > 0 s")
     timing = teleop(a.scenario, duration_s=a.duration, out=a.out, injections=inj,
                     watchdog_s=a.watchdog, realtime=a.realtime, progress=lambda s: print(s, file=sys.stderr))
+    _print_timing(timing)
+    print(f"wrote {a.out}")
+    return 0
+
+
+def _print_timing(timing: dict) -> None:
     for role, t in timing.items():
         if t.get("missing"):
             print(f"{role:14s} no timing (killed?)")
@@ -501,9 +749,5 @@ def _main(a) -> int:
               f"{p.get('p99', float('nan')):8.1f} us  max {p.get('max', float('nan')):8.1f} us  "
               f"overruns {t['overruns']:5d}/{t['periods']}  latency p50 "
               f"{lat.get('p50', float('nan')):6.1f} us p99 {lat.get('p99', float('nan')):8.1f} us")
-    print(f"wrote {a.out}")
-    return 0
 
 
-if __name__ == "__main__":
-    sys.exit(part_main())

@@ -24,7 +24,7 @@ from smcspo.world.environment import contact_torque
 from smcspo.world.hydraulic import integrate_hydraulic_world
 from smcspo.world.identified import integrate_world
 from smcspo.world.inputs import world_inputs
-from smcspo.world.operator import hand_torque
+from smcspo.world.operator import LINEAR, hand_torque
 from smcspo.world.params import X_OM_M, X_OM_S, X_TH_M, X_TH_S
 from smcspo.world.sensors import sense_angles
 from smcspo.control.state import flush_tiny
@@ -90,6 +90,27 @@ class SimulatedWorld:
         self._tail = (c.dt, c.nsub, c.tol, self._stage, self._work, self.truth)
         self._step = entry_point(world_period, (*self._head, 0.0, *self._tail))
         self._sense = entry_point(sense, (w.P, self.x, w.noise[0], self._y))
+
+    def live_intention(self) -> None:
+        """Replace the scenario's intended motion (the operator's moves) by one that the
+        caller sets period by period with :meth:`intend` (a virtual master's input
+        device): two knots per joint, joined linearly; held at the current angles."""
+        q = self.x[X_TH_M:X_TH_M + N_JOINTS].copy()
+        self.knot_t = np.zeros((N_JOINTS, 2))
+        self.knot_t[:, 1] = self.dt
+        self.knot_q = np.stack([q, q], axis=1)
+        self.knot_n = np.full(N_JOINTS, 2, np.int64)
+        self.knot_kind = np.full(N_JOINTS, LINEAR, np.int64)
+        self._head = (*self._head[:3], self.knot_t, self.knot_q, self.knot_n, self.knot_kind,
+                      *self._head[7:])
+
+    def intend(self, q_start, q_end) -> None:
+        """Over the next period ``[t, t + dt)``: the intended angles go linearly from
+        ``q_start`` to ``q_end`` [rad] (after :meth:`live_intention`)."""
+        self.knot_t[:, 0] = self.t
+        self.knot_t[:, 1] = self.t + self.dt
+        self.knot_q[:, 0] = q_start
+        self.knot_q[:, 1] = q_end
 
     def reset(self) -> None:
         """Back to the scenario's initial state, at ``t = 0``."""

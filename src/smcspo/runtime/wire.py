@@ -127,6 +127,23 @@ def write_key(path: str | Path) -> bytes:
     return key
 
 
+def shared_key(path: str | Path) -> bytes:
+    """The key in ``path``, written there first (mode 0600) if nobody has: several
+    processes may call this at once, and none reads a half-written key (the new key is
+    written to a file of its own, then hard-linked to ``path``, which is atomic)."""
+    p = Path(path)
+    if not p.exists():
+        tmp = p.with_name(f".{p.name}.{os.getpid()}")
+        write_key(tmp)
+        try:
+            os.link(tmp, p)
+        except FileExistsError:
+            pass
+        finally:
+            tmp.unlink()
+    return load_key(p)
+
+
 def packet_size(kind: int) -> int:
     """Bytes of a packet of ``kind``."""
     return HEADER_SIZE + KIND_RECORDS[kind].itemsize + TAG_SIZE

@@ -1,0 +1,145 @@
+"""``smcspo master``, ``smcspo slave``, ``smcspo device {master|slave}``: each part alone,
+configured by the scenario's ``[runtime]`` section, and the refusals of a bind or a host
+beyond loopback without a key.
+
+The multi-process test starts the four parts as separate commands on free loopback
+ports (no console: the master part runs the session and merges), bounded in time, and
+kills whatever is left. As in tests/test_runtime_processes.py, it checks the run's
+contract (the same files as ``smcspo teleop``), not real-time performance, which the
+shared machine does not give."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+import smcspo
+from smcspo.config import load_scenario
+from smcspo.config.runtime import PARTS
+from smcspo.errors import RuntimeSetupError, ScenarioError
+from smcspo.runtime.processes import ROLES, _free_ports, part_command, part_config
+
+#: The run's length [s], and how long the parts may take to load their kernels and to
+#: end on this loaded machine [s] before the test gives up on them.
+DURATION_S = 1.5
+STARTUP_LIMIT_S = 600.0
+END_LIMIT_S = 120.0
+
+
+def _env():
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+
+
+@pytest.fixture(scope="module")
+def parts_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("parts")
+    ports = dict(zip(PARTS, _free_ports(len(PARTS))))
+    sets = [x for p, port in ports.items() for x in ("--set", f"runtime.ports.{p}={port}")]
+    procs = {}
+    try:
+        for role in ROLES:
+            procs[role] = subprocess.Popen(
+                part_command(role, "examples/free-motion", out, "--duration", str(DURATION_S),
+                             *sets),
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                text=True, env=_env())
+        limit = time.monotonic() + STARTUP_LIMIT_S
+        for role, p in procs.items():
+            line = ""
+            while "ready" not in line:
+                assert time.monotonic() < limit, f"{role} not ready in {STARTUP_LIMIT_S} s"
+                line = p.stdout.readline()
+                assert line or p.poll() is None, f"{role} exited: {p.stderr.read()}"
+        t0 = time.monotonic() + 0.5
+        for p in procs.values():
+            p.stdin.write(f"start {t0!r}\n")
+            p.stdin.flush()
+        codes, errors = {}, {}
+        for role, p in procs.items():
+            left = max(1.0, t0 + DURATION_S + END_LIMIT_S - time.monotonic())
+            _, errors[role] = p.communicate(timeout=left)
+            codes[role] = p.returncode
+        pids = [p.pid for p in procs.values()]
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    return out, codes, errors, pids
+
+
+def test_four_separate_parts_write_what_teleop_writes(parts_run):
+    out, codes, errors, _ = parts_run
+    assert codes == {r: 0 for r in ROLES}, errors
+    for name in ("log.parquet", "summary.json", "timing.json", "events.jsonl", "key"):
+        assert (out / name).exists(), name
+    # no key file given on loopback: the parts shared one they wrote, owner-only
+    assert os.stat(out / "key").st_mode & 0o777 == 0o600
+    df = pd.read_parquet(out / "log.parquet")
+    ref = smcspo.simulate("examples/free-motion", overrides={"duration_s": 0.01}).to_pandas()
+    assert list(df.columns) == list(ref.columns)
+    assert len(df) == round(DURATION_S * 1000)
+    timing = json.loads((out / "timing.json").read_text())
+    assert set(timing) == set(ROLES)
+    for role in ROLES:
+        t = timing[role]
+        assert not t.get("missing"), role
+        assert t["periods"] > 0 and t["packets"]["accepted"] > 0, role
+        assert t["packets"]["forged"] == 0
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    assert {e["source"] for e in events} <= set(ROLES)
+
+
+def test_the_parts_end_and_leave_no_process(parts_run):
+    *_, pids = parts_run
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+# ------------------------------------------------------------------ configuration
+
+def test_a_bind_beyond_loopback_needs_a_key(tmp_path):
+    sc = load_scenario("examples/free-motion")
+    with pytest.raises(RuntimeSetupError, match="--bind 0.0.0.0: listening beyond loopback"):
+        part_config(sc, "slave", out=tmp_path, bind="0.0.0.0")
+    key = tmp_path / "k"
+    key.write_text("0123456789abcdef0123456789abcdef")
+    key.chmod(0o644)
+    with pytest.raises(RuntimeSetupError, match="chmod 600"):
+        part_config(sc, "slave", out=tmp_path, bind="0.0.0.0", key_file=key)
+    key.chmod(0o600)
+    cfg = part_config(sc, "slave", out=tmp_path, bind="0.0.0.0", key_file=key)
+    assert cfg["bind"] == "0.0.0.0" and cfg["key_file"] == str(key)
+
+
+def test_a_remote_host_needs_a_bind_and_a_key(tmp_path):
+    sc = load_scenario("examples/free-motion", overrides={"runtime.hosts.slave": "10.0.0.2"})
+    with pytest.raises(RuntimeSetupError, match="runtime.hosts.slave = '10.0.0.2' is not on loopback"):
+        part_config(sc, "master", out=tmp_path)
+    with pytest.raises(RuntimeSetupError, match="runtime.hosts.slave: talking to another host"):
+        part_config(sc, "master", out=tmp_path, bind="10.0.0.1")
+
+
+def test_the_runtime_section_is_validated():
+    with pytest.raises(ScenarioError, match="runtime.ports.slave.*already runtime.ports.master"):
+        load_scenario("examples/free-motion", overrides={"runtime.ports.slave": 47110})
+    with pytest.raises(ScenarioError, match="runtime.watchdog_s"):
+        load_scenario("examples/free-motion", overrides={"runtime.watchdog_s": 0})
+    with pytest.raises(ScenarioError, match="runtime.clock"):
+        load_scenario("examples/free-motion", overrides={"runtime.clock": "sundial"})
+    # on another host the same port is allowed
+    sc = load_scenario("examples/free-motion", overrides={"runtime.ports.slave": 47110,
+                                                          "runtime.hosts.slave": "10.0.0.2"})
+    assert sc.runtime.port("slave") == 47110 and sc.runtime.host("device-slave") == "127.0.0.1"
+
+
+def test_a_part_refuses_a_bad_bind_without_a_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "smcspo", "slave", "examples/free-motion",
+                        "--out", str(tmp_path), "--bind", "0.0.0.0"],
+                       capture_output=True, text=True, env=_env(), timeout=300)
+    assert r.returncode == 2 and "needs a key file" in r.stderr and "Traceback" not in r.stderr

@@ -387,8 +387,14 @@ class _DeviceProcess(_Part):
 
         super().__init__(cfg, sc)
         self.side = MASTER if self.role == "device-master" else SLAVE
-        self.device = SimulatedDevice(self.side, self.sc, clock=self.now,
-                                      watchdog_s=self.limits.watchdog_s)
+        if cfg.get("virtual"):
+            from smcspo.runtime.virtual_master import VirtualMasterDevice
+
+            self.device = VirtualMasterDevice(self.sc, clock=self.now,
+                                              watchdog_s=self.limits.watchdog_s)
+        else:
+            self.device = SimulatedDevice(self.side, self.sc, clock=self.now,
+                                          watchdog_s=self.limits.watchdog_s)
         self.device.open()
         self.reading = np.zeros(1, DEVICE_READING)
         self.enabled_flag = 0
@@ -693,9 +699,14 @@ def add_cli(sub) -> None:
         description="Run the simulated master or slave device (the world's kernels paced "
                     "by the clock) for its station. " + about,
         **examples("smcspo device slave examples/free-motion --duration 10 --out runs/rt",
-                   "smcspo device master site.toml --start-at 1767000000"))
+                   "smcspo device master site.toml --start-at 1767000000",
+                   "smcspo device master examples/free-motion --virtual --duration 60"))
     p.add_argument("side", choices=("master", "slave"))
     _add_part_options(p)
+    p.add_argument("--virtual", action="store_true",
+                   help="master only: the virtual master, whose hand follows keyboard "
+                        "(arrows, S/W), mouse drags or a gamepad instead of the "
+                        "scenario's moves (pygame-ce: pip install 'smcspo[virtual-master]')")
     p.set_defaults(handler=_part_main, role=None)
 
 
@@ -712,8 +723,12 @@ def _part_main(a) -> int:
         _print_timing(merge(a.out, sc))
         print(f"wrote {a.out}")
         return 0
+    if getattr(a, "virtual", False) and role != "device-master":
+        raise RuntimeSetupError("--virtual: only the master device can be virtual "
+                                "(smcspo device master --virtual)")
     cfg = part_config(sc, role, out=a.out, bind=a.bind, key_file=a.key,
                       start_at=a.start_at, merge=not getattr(a, "no_merge", True))
+    cfg["virtual"] = bool(getattr(a, "virtual", False))
     run_part(cfg, sc)
     if role == "master" and cfg["merge"]:
         _print_timing(json.loads((Path(a.out) / "timing.json").read_text()))

@@ -368,6 +368,25 @@ class System:
         return {"master": STATE_NAMES[self.mguard.state], "slave": STATE_NAMES[self.sguard.state]}
 
 
+def simulate_safely(scenario, *, injections=(), limits: SafetyLimits | None = None):
+    """``smcspo simulate --safety``: the scenario run offline, in simulated time, under
+    the runtime's safety layer: :class:`System` (the stations, their guards' state
+    machine, watchdogs and limits on every period, signed packets, the simulated
+    devices), aligned and engaged by its console, with ``injections`` (:class:`Injection`)
+    at their times; the watchdog is ``runtime.watchdog_s`` when the scenario has a
+    ``[runtime]`` section. Returns ``(result, system)``: the log as
+    :func:`smcspo.simulate`'s :class:`~smcspo.sim.result.Result`, and the system, whose
+    ``events.events`` are the state changes, faults and refusals."""
+    sc = as_scenario(scenario)
+    if limits is None:
+        kw = {"watchdog_s": sc.runtime.watchdog_s} if sc.runtime is not None else {}
+        limits = SafetyLimits.for_scenario(sc, **kw)
+    system = System(sc, limits=limits)
+    system.restart(injections)
+    system.run(sc.duration_s)
+    return system.result(), system
+
+
 #: Attributes a snapshot leaves alone: the compiled parameters (read-only) and the log.
 _UNSAVED = frozenset({"params", "_log"})
 _PLAIN = (int, float, bool, str, type(None), np.generic)
@@ -412,3 +431,28 @@ def _load(obj, saved: dict) -> None:
             setattr(obj, k, copy.copy(v))
         else:
             setattr(obj, k, v)
+
+
+def run_safety_cli(sc, out, args) -> int:
+    """``smcspo simulate --safety [--inject FAULT@T ...]``: :func:`simulate_safely`, its
+    run written as ``simulate`` writes one, and its events as ``events.jsonl``."""
+    import json
+    import sys
+
+    from smcspo.io import OutputFolder, write_run
+
+    injections = [Injection.parse(s) for s in args.inject]
+    with OutputFolder(out) as tmp:
+        print(f"simulating {sc.name!r} under the safety layer: {sc.duration_s:g} s at "
+              f"{sc.control_rate_hz:g} Hz in simulated time ...", file=sys.stderr)
+        result, system = simulate_safely(sc, injections=injections)
+        write_run(result, tmp, csv=args.csv, figures=not args.no_figures)
+        with open(tmp / "events.jsonl", "w", encoding="utf-8") as f:
+            for e in system.events.events:
+                f.write(json.dumps(e) + "\n")
+    names = system.state_names()
+    print(f"  ended: master {names['master']}, slave {names['slave']}"
+          + (f" (stopped at {system.sguard.stopped_at:.3f} s: {system.sguard.stop_reason})"
+             if system.sguard.state == STOPPED else ""), file=sys.stderr)
+    print(f"wrote {out}/", file=sys.stderr)
+    return 0

@@ -153,10 +153,11 @@ class VirtualMasterDevice(SimulatedDevice):
         want = self.velocity * step_max + self._pending
         step = np.clip(want, -step_max, step_max)
         start = self.intention.copy()
-        np.clip(start + step, self.lo, self.hi, out=self.intention)
-        taken = self.intention - start
-        # what the mouse asked beyond the rate waits; against a limit it is dropped
-        self._pending = np.where(taken == step, want - step, 0.0) if self._pending.any() else self._pending
+        moved = start + step
+        np.clip(moved, self.lo, self.hi, out=self.intention)
+        if self._pending.any():
+            # what the mouse asked beyond the rate waits; against a limit it is dropped
+            self._pending = np.where(moved == self.intention, want - step, 0.0)
         self.world.intend(start, self.intention)
 
     def read(self):

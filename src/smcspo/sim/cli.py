@@ -17,6 +17,10 @@ def _simulate(args: argparse.Namespace) -> int:
 
     sc = load_with_overrides(args.scenario, args)
     out = Path(args.out) if args.out else default_out("runs", sc.name)
+    if args.safety or args.inject:
+        from smcspo.runtime.system import run_safety_cli  # the runtime's safety layer, offline
+
+        return run_safety_cli(sc, out, args)
     with OutputFolder(out) as tmp:  # checked and locked before the run
         periods = round(sc.duration_s * sc.control_rate_hz)
         chunks = f", streamed in chunks of {CHUNK_PERIODS:,} periods" if periods > CHUNK_PERIODS else ""
@@ -82,6 +86,12 @@ def add_cli(sub) -> None:
     p.add_argument("--mcap", action="store_true",
                    help="also write log.mcap (Foxglove, Lichtblick; needs smcspo[mcap])")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--safety", action="store_true",
+                   help="run under the real-time runtime's safety layer, in simulated time "
+                        "(state machine, watchdogs, limits, signed packets; + events.jsonl)")
+    p.add_argument("--inject", action="append", default=[], metavar="FAULT@T",
+                   help="a fault at T seconds, under --safety (implied): link-cut, nan-measurement, "
+                        "loss-burst:D, ... (docs/safety.md)")
     add_figure_options(p)
     add_set_option(p)
     add_overrides_option(p)

@@ -63,7 +63,8 @@ def test_compare_writes_the_contract_on_a_small_configuration(tmp_path):
     out = tmp_path / "cmp"
     lines = []
     table = compare(out, experiments=["exp1", "exp2", "exp4"], robust=(1.0, 2.0),
-                    extra={"duration_s": 1.5}, workers=2, progress=lines.append)
+                    extra={"duration_s": 1.5}, workers=2, figure_format="svg", titles=False,
+                    progress=lines.append)
     df = pd.read_csv(out / "compare.csv")
     assert tuple(df.columns) == COLUMNS
     assert len(df) == len(METHODS) * len(JOINTS)
@@ -72,8 +73,10 @@ def test_compare_writes_the_contract_on_a_small_configuration(tmp_path):
     ee = df[(df["joint"] == "end_effector")]
     assert np.isfinite(ee["max_abs_error_deg"]).all()
     np.testing.assert_allclose(table["max_abs_error_deg"], df["max_abs_error_deg"], rtol=1e-12)
-    for f in ("transparency.png", "robustness.png", "report.md", "report.html"):
+    for f in ("transparency.png", "robustness.png", "transparency.svg", "robustness.svg",
+              "report.md", "report.html"):
         assert (out / f).stat().st_size > 0
+    assert "Mismatch robustness" not in (out / "robustness.svg").read_text()  # --no-titles
     md = (out / "report.md").read_text()
     for m in METHODS:
         assert m.source.split(",")[0] in md
@@ -84,6 +87,7 @@ def test_compare_writes_the_contract_on_a_small_configuration(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["--workers", "0"], "workers: must be a whole number >= 1"),
     (["--slave", "rigid"], "invalid choice: 'rigid'"),
+    (["--format", "tiff"], "invalid choice: 'tiff'"),
 ])
 def test_compare_refuses_bad_arguments(tmp_path, args, message):
     p = subprocess.run([sys.executable, "-m", "smcspo", "compare", "--out",

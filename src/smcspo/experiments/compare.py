@@ -456,14 +456,20 @@ def report_markdown(table, methods: Sequence[Method], slave: str, wall: float,
 def compare(out: str | Path = "compare", *, slave: str = "identified",
             methods: Sequence[Method] = METHODS, experiments=None,
             robust: Sequence[float] | None = None, extra: Mapping[str, Any] | None = None,
-            workers: int | None = None,
+            workers: int | None = None, figure_format: str = "png", titles: bool = True,
             progress: Callable[[str], None] = print):
     """Run every method (module docstring) and write ``compare.csv``, the figures,
     ``report.md`` and ``report.html`` into ``out`` (written whole,
     :class:`smcspo.io.OutputFolder`); returns the table. ``experiments``, ``robust``,
-    ``extra``: see :func:`plan_jobs`."""
-    slave_overrides(slave)  # refuse an unknown model or worker count before running
+    ``extra``: see :func:`plan_jobs`. The figures are PNG, and also ``figure_format``
+    (``"svg"`` or ``"pdf"``, :data:`smcspo.analysis.plots.FORMATS`) when it is not
+    ``"png"``; ``titles=False`` drops each figure's title (its suptitle; the subplots'
+    own labels stay), as ``smcspo reproduce --no-titles`` does."""
+    from smcspo.analysis.plots import check_format
+
+    slave_overrides(slave)  # refuse an unknown model, worker count or format before running
     _check_workers(workers)
+    check_format(figure_format)
     t0 = time.perf_counter()
     out = Path(out)
     with OutputFolder(out) as tmp:
@@ -483,7 +489,10 @@ def compare(out: str | Path = "compare", *, slave: str = "identified",
         figs.update(delay_figures(methods, slave))
         images = {}
         for stem, fig in figs.items():
-            images[f"{stem}.png"] = write_figure(tmp / f"{stem}.png", fig).read_bytes()
+            if not titles:
+                fig.suptitle("")
+            images[f"{stem}.png"] = write_figure(tmp / f"{stem}.png", fig,
+                                                 also=(figure_format,)).read_bytes()
         progress("[3/3] report")
         from smcspo.experiments.report import report_html
 
@@ -501,13 +510,16 @@ def compare(out: str | Path = "compare", *, slave: str = "identified",
 
 def _cli(args: argparse.Namespace) -> int:
     table = compare(args.out, slave=args.slave, workers=args.workers,
+                    figure_format=args.figure_format, titles=args.titles,
                     progress=lambda s: print(s, file=sys.stderr, flush=True))
     print(table.to_string(index=False))
     return 0
 
 
 def add_cli(sub) -> None:
-    """Register ``smcspo compare [--out DIR] [--slave MODEL] [--workers N]``."""
+    """Register ``smcspo compare [--out DIR] [--slave MODEL] [--workers N]
+    [--format F] [--no-titles]``."""
+    from smcspo.analysis.plots import add_figure_options
     from smcspo.cli import examples
 
     p = sub.add_parser("compare", help="compare SMCSPO with other observers and architectures",
@@ -516,10 +528,12 @@ def add_cli(sub) -> None:
                                    "one fairness rule; write compare.csv, figures and "
                                    "report.md/.html.",
                        **examples("smcspo compare --out compare/",
-                                  "smcspo compare --slave hydraulic --out compare-hydraulic/"))
+                                  "smcspo compare --slave hydraulic --out compare-hydraulic/",
+                                  "smcspo compare --format svg --no-titles   # figures for a paper"))
     p.add_argument("--out", default="compare", help="output folder (default compare/)")
     p.add_argument("--slave", default="identified", choices=sorted(SLAVE_MODELS),
                    help="slave plant model every run uses (default identified)")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: all cores)")
+    add_figure_options(p)
     p.set_defaults(handler=_cli)

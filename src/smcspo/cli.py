@@ -61,6 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     from smcspo.sim import cli as sim_cli
     from smcspo.sweep import cli as sweep_cli
     from smcspo.tune import cli as tune_cli
+    from smcspo.view import cli as view_cli
 
     parser = argparse.ArgumentParser(
         prog="smcspo",
@@ -86,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     runtime_devices.add_cli(sub)
     runtime_processes.add_cli(sub)
     export.add_cli(sub)
+    view_cli.add_cli(sub)
     for name, lines in _EXAMPLES.items():
         p = sub.choices[name]
         if not p.epilog:

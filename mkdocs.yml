@@ -56,6 +56,7 @@ nav:
       - Tuning the gains: howto/tuning.md
       - The stability analysis: howto/stability.md
       - Plugging in a device: howto/device.md
+      - The operator console: console.md
   - Worked examples:
       - The paper's end-effector experiment: examples/paper_end_effector.md
       - A contact, estimate against truth: examples/contact_estimate.md

@@ -30,6 +30,8 @@ SKIP = {
                                     "tests/test_benchmarks.py",
     ("python", "-m", "benchmarks.compare_revisions"): "needs two checkouts (OLD, NEW) and "
                                                       "is a timing benchmark",
+    ("smcspo", "view"): "serves the console until stopped; tests/test_view.py starts it on "
+                        "a run and drives the page in a browser",
 }
 #: Words that mark a command needing a Dask cluster or the network.
 NEEDS_CLUSTER = ("--scheduler", "dask", "tcp://", "tls://")

@@ -28,10 +28,7 @@ import pytest
 from helpers import CHROMIUM
 from smcspo.view import scene
 
-playwright_api = pytest.importorskip("playwright.sync_api",
-                                     reason="no playwright (pip install 'smcspo[test]')")
-pytest.importorskip("viser", reason="no viser (pip install 'smcspo[view]')")
-pytestmark = pytest.mark.skipif(
+needs_browser = pytest.mark.skipif(
     CHROMIUM is None, reason="no Chromium on this machine (Debian: apt-get install chromium)")
 
 #: Longest wait for the server to print its address, the page to load, a redraw [s].
@@ -102,6 +99,7 @@ def run_dir(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def server(run_dir):
     """``smcspo view RUN --port P`` in its own process; the URL it prints."""
+    pytest.importorskip("viser", reason="no viser (pip install 'smcspo[view]')")
     port = _free_port()
     proc = subprocess.Popen([sys.executable, "-m", "smcspo", "view", str(run_dir),
                              "--port", str(port)], stdout=subprocess.PIPE,
@@ -132,6 +130,8 @@ def server(run_dir):
 
 @pytest.fixture(scope="module")
 def page(server):
+    playwright_api = pytest.importorskip("playwright.sync_api",
+                                         reason="no playwright (pip install 'smcspo[test]')")
     requests: list[str] = []
     with playwright_api.sync_playwright() as pw:
         browser = pw.chromium.launch(
@@ -159,10 +159,15 @@ def page(server):
 
 
 def _pixels(pg, path: Path) -> np.ndarray:
+    """The 3-D canvas as RGB, cut left of the GUI panel (which floats over it: its red
+    stop button is not the arm)."""
     from PIL import Image
 
     pg.locator("canvas[data-smcspo=scene]").screenshot(path=str(path), timeout=LOAD_S * 1000)
-    return np.asarray(Image.open(path).convert("RGB")).astype(int)
+    a = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    canvas = pg.locator("canvas[data-smcspo=scene]").bounding_box()
+    panel_left = pg.get_by_role("button", name="stop", exact=True).bounding_box()["x"] - 40
+    return a[:, : int(panel_left - canvas["x"])]
 
 
 def _slave_mask(a: np.ndarray) -> np.ndarray:
@@ -216,13 +221,19 @@ def test_the_kinematics_put_the_links_where_the_angles_say():
         move = scene.forward(g, th2)[end] - scene.forward(g, th)[end]
         _, d = scene.tangent(g, th, j)
         np.testing.assert_allclose(d, move / np.linalg.norm(move), atol=1e-5)
+        # and it is the joint's axis crossed with the lever from the joint to that end
+        lever = scene.forward(g, th)[end] - scene.forward(g, th)[(0, 1, 2)[k]]
+        turn = np.cross(scene.joint_axis(th, j), lever)
+        np.testing.assert_allclose(d, turn / np.linalg.norm(turn), atol=1e-12)
 
 
+@needs_browser
 def test_the_scene_renders_the_arm(page, artifacts):
     a = _wait_for_arm(page, artifacts / "view-start.png")
     assert _slave_mask(a).sum() >= MIN_ARM_PIXELS, "no slave-coloured pixels in the 3-D view"
 
 
+@needs_browser
 def test_the_slider_moves_the_arm_and_the_plots_update(page, artifacts):
     _slider_to(page, "Home")
     start = _wait_for_arm(page, artifacts / "view-slider-start.png")
@@ -246,6 +257,7 @@ def test_the_slider_moves_the_arm_and_the_plots_update(page, artifacts):
                     timeout=LOAD_S * 1000)
 
 
+@needs_browser
 def test_stop_shows_the_protective_stop_and_reset_clears_it(page, artifacts):
     state = page.locator(".smcspo-state")
     assert state.get_attribute("data-slave") == "engaged"  # simulate: engaged throughout
@@ -258,6 +270,7 @@ def test_stop_shows_the_protective_stop_and_reset_clears_it(page, artifacts):
     page.wait_for_function("document.querySelector('.smcspo-state').dataset.slave === 'engaged'")
 
 
+@needs_browser
 def test_nothing_is_requested_from_outside(page, server):
     outside = [u for u in page.requests
                if not u.startswith((server, server.replace("http", "ws"), "blob:", "data:"))]

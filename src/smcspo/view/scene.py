@@ -93,11 +93,24 @@ def tangent(g: ArmGeometry, theta_rad, joint: str) -> tuple[np.ndarray, np.ndarr
     raise ValueError(f"joint {joint!r}: expected one of {', '.join(JOINTS)}")
 
 
+def joint_axis(theta_rad, joint: str) -> np.ndarray:
+    """Unit vector of ``joint``'s axis of rotation (right-handed: the angle grows
+    counter-clockwise seen from its tip)."""
+    th1 = float(theta_rad[0])
+    if joint == "base":
+        return np.array([0.0, 0.0, 1.0])
+    # link2 and end effector turn in the vertical plane through the base's azimuth, both
+    # growing upward/outward: about minus the plane's normal z x r
+    return np.array([math.sin(th1), -math.cos(th1), 0.0])
+
+
 def torque_arrow(g: ArmGeometry, theta_rad, joint: str, tau: float,
-                 tau_max: float) -> np.ndarray:
+                 tau_max: float, offset_m: float = 0.0) -> np.ndarray:
     """The arrow of a torque ``tau`` [N m] on ``joint``, shape (2, 3): from the link's
-    end (:func:`tangent`), ``ARROW_MAX_M * tau / tau_max`` long."""
+    end (:func:`tangent`), moved ``offset_m`` along the joint's axis (so that the true
+    torque and its estimate are side by side), ``ARROW_MAX_M * tau / tau_max`` long."""
     p, d = tangent(g, theta_rad, joint)
+    p = p + offset_m * joint_axis(theta_rad, joint)
     length = ARROW_MAX_M * (tau / tau_max if tau_max > 0 else 0.0)
     return np.stack([p, p + length * d])
 

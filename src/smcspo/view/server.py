@@ -40,6 +40,8 @@ TAU_E_RGB = (0, 114, 178)       # blue
 TAU_E_HAT_RGB = (204, 121, 167)  # reddish purple
 OBSTACLE_RGB = (110, 110, 110)
 CONTACT_RGB = (0, 0, 0)
+#: How far the estimate's arrow is drawn beside the true torque's, along the joint's axis [m].
+ESTIMATE_OFFSET_M = 0.07
 #: Playback speeds offered, times real time.
 SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "5", "10")
 #: Screen updates per second while playing.
@@ -293,9 +295,11 @@ class Console:
                 h.colors = np.array(CONTACT_RGB if touching else OBSTACLE_RGB, np.uint8)
                 h.thickness = 0.05 if touching else 0.02
             for j in range(3):
-                for h, name in ((self.h_tau_e[j], "tau_e_Nm"), (self.h_tau_e_hat[j], "tau_e_hat_Nm")):
+                for h, name, off in ((self.h_tau_e[j], "tau_e_Nm", 0.0),
+                                     (self.h_tau_e_hat[j], "tau_e_hat_Nm", ESTIMATE_OFFSET_M)):
                     tau = float(s[name][j])
-                    arrow = scene.torque_arrow(self.geom, th_s, JOINTS[j], tau, self.tau_max[j])
+                    arrow = scene.torque_arrow(self.geom, th_s, JOINTS[j], tau, self.tau_max[j],
+                                               offset_m=off)
                     big = np.linalg.norm(arrow[1] - arrow[0]) > 0.01
                     h.visible = bool(big)
                     if big:

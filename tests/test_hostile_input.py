@@ -260,6 +260,27 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def test_an_interrupt_lost_in_a_c_callback_is_delivered_again_not_printed(capsys):
+    # Numba compiling in the parent: SIGTERM raised KeyboardInterrupt inside llvmlite's
+    # ctypes callback, where Python prints it ("Exception ignored", a traceback) and drops it
+    import signal
+    import types
+
+    from smcspo.cli import _unraisable
+
+    args = types.SimpleNamespace(exc_type=KeyboardInterrupt, exc_value=KeyboardInterrupt(),
+                                 exc_traceback=None, err_msg=None, object=None)
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _unraisable(args)
+            for _ in range(1000):  # the interpreter raises it between these bytecodes
+                pass
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert "Traceback" not in capsys.readouterr().err
+
+
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads the process table in /proc")
 @pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM"])
 def test_killing_a_sweep_ends_its_workers(tmp_path, sig):

@@ -104,11 +104,25 @@ def _terminate(signum, frame):  # noqa: ARG001
     raise KeyboardInterrupt
 
 
+def _unraisable(args) -> None:
+    """``sys.unraisablehook``: a KeyboardInterrupt (Ctrl-C, or SIGTERM by
+    :func:`_terminate`) that lands in a callback from C, where Python cannot raise it
+    (llvmlite's object-cache callback while Numba compiles), would be printed as an
+    ignored exception with its traceback, and lost. It is delivered again instead, as a
+    SIGINT that the interpreter raises as soon as the callback has returned."""
+    if args.exc_type is not None and issubclass(args.exc_type, KeyboardInterrupt):
+        signal.raise_signal(signal.SIGINT)
+        return
+    sys.__unraisablehook__(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     # SIGTERM ends a command as Ctrl-C does: flushed rows kept, partial output removed
     signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    sys.unraisablehook = _unraisable
     try:
         return int(args.handler(args) or 0)
     except SmcspoError as exc:

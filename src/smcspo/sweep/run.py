@@ -309,14 +309,14 @@ def _run_local(workers: int, args: tuple, chunks: Iterator[list], sink) -> None:
                 pending |= {pool.submit(run_chunk, *args, c)
                             for c in itertools.islice(chunks, ahead - len(pending))}
         except BaseException:
-            for fut in pending:
-                fut.cancel()
             # a kill or Ctrl-C must not wait for the chunks in flight (a cold worker may
             # be compiling for tens of seconds): they are redone on resume, so the
-            # workers are ended now and the pool's exit only reaps them
+            # workers are killed now (they write nothing) and the pool's exit reaps them.
+            # The pending futures are left to the broken pool, not cancelled: Python
+            # 3.11's pool thread fails on a cancelled future when its workers die
             for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                proc.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
+                proc.kill()
+            pool.shutdown(wait=False)
             raise
 
 

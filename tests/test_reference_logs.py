@@ -3,7 +3,7 @@
 ``tests/reference/log_fingerprints.npz`` was written by that code
 (``tests/reference/log_fingerprints.py``): per case the SHA-256 of the log's bytes, each
 column's peak and every 50th row. A log is expected bit-identical; where it is not, every
-stored row must agree within ``REL_TOL`` of its column's peak.
+stored row must agree within ``REL_TOL`` of its column's peak, plus ``ABS_TOL``.
 """
 
 from __future__ import annotations
@@ -20,6 +20,12 @@ import log_fingerprints as lf  # noqa: E402
 STORE = Path(__file__).parent / "reference" / "log_fingerprints.npz"
 #: Largest difference of a stored row from the reference, relative to its column's peak.
 REL_TOL = 1e-7
+#: Plus this absolute difference [SI units of the log: rad, N m]: the round-off of a
+#: column that is zero but for it (a master at rest with no reflected force:
+#: ``tau_h`` peaks at 3e-12 N m in ``examples/disturbance-pole-placement``, and another
+#: CPU's code generation moves it by 7e-14). 1e-10 is the round-off of a 500 N m torque
+#: summed over some 1e4 periods, and far below any physical signal of the logs.
+ABS_TOL = 1e-10
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +43,8 @@ def test_log_is_the_reference(store, label):
     assert tuple(fp["shape"]) == tuple(ref["shape"])
     if str(fp["sha256"]) == str(ref["sha256"]):
         return
-    peak = np.where(ref["peak"] > 0, ref["peak"], 1.0)
-    dev = np.nanmax(np.abs(fp["rows"] - ref["rows"]) / peak)
     assert np.array_equal(np.isnan(fp["rows"]), np.isnan(ref["rows"]))
-    assert dev <= REL_TOL, f"{label}: not bit-identical, largest deviation {dev:.2e} of the peak"
+    # each row's difference in units of what it may differ by (REL_TOL of the peak + ABS_TOL)
+    dev = np.nanmax(np.abs(fp["rows"] - ref["rows"]) / (REL_TOL * ref["peak"] + ABS_TOL))
+    assert dev <= 1.0, (f"{label}: not bit-identical, largest deviation {dev:.2g} times "
+                        f"REL_TOL of the peak + ABS_TOL")

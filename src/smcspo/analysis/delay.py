@@ -34,10 +34,37 @@ from smcspo.paper import JOINTS
 #: The press runs' length [s]: the press ends at 2.2 s, and the summary judges a limit
 #: cycle over the final 3 s with the operator still.
 DURATION_S = 8.0
+#: The least object stiffness of a *hard* contact [N m/rad] (issue 13), which
+#: ``delay_max_s`` of ``smcspo compare`` is measured on.
+HARD_CONTACT_NM_PER_RAD = 5.0e4
 #: Search defaults [s]: the largest delay tried, the scan's step and the bracket's width.
 MAX_DELAY_S = 0.5
 SCAN_S = 0.05
 RESOLUTION_S = 0.005
+
+
+def _boundary(hi: int, resolution: int, scan: int | None):
+    """The search of :func:`bisect_periods` as a generator: it yields the number of
+    periods to try next, is sent back whether that delay was stable, and returns
+    ``(largest found stable, smallest found unstable)``. One algorithm for the serial
+    search (:func:`bisect_periods`) and the batched one (:func:`bisect_batch`)."""
+    if not (yield 0):
+        return None, 0
+    a, b = 0, hi
+    if scan:
+        for n in list(range(scan, hi, scan)) + [hi]:
+            if not (yield n):
+                b = n
+                break
+            a = n
+        else:
+            return hi, None
+    elif (yield hi):
+        return hi, None
+    while b - a > max(resolution, 1):
+        m = (a + b) // 2
+        a, b = (m, b) if (yield m) else (a, m)
+    return a, b
 
 
 def bisect_periods(stable: Callable[[int], bool], hi: int, resolution: int = 1,
@@ -48,32 +75,61 @@ def bisect_periods(stable: Callable[[int], bool], hi: int, resolution: int = 1,
     ``scan``, the grid ``0, scan, 2 scan, ..., hi`` is tried first, from 0 up, and the
     bisection made between the first unstable point and the one before; without, a
     bisection on ``[0, hi]``."""
-    if not stable(0):
-        return None, 0
-    a, b = 0, hi
-    if scan:
-        grid = list(range(scan, hi, scan)) + [hi]
-        for n in grid:
-            if not stable(n):
-                b = n
-                break
-            a = n
-        else:
-            return hi, None
-    elif stable(hi):
-        return hi, None
-    while b - a > max(resolution, 1):
-        m = (a + b) // 2
-        a, b = (m, b) if stable(m) else (a, m)
-    return a, b
+    search = _boundary(hi, resolution, scan)
+    try:
+        n = next(search)
+        while True:
+            n = search.send(bool(stable(n)))
+    except StopIteration as done:
+        return done.value
+
+
+def bisect_batch(keys, stable_many: Callable[[list[tuple[Any, int]]], Mapping[tuple[Any, int], bool]],
+                 hi: int, resolution: int = 1, scan: int | None = None,
+                 grid: tuple[int, ...] = ()) -> dict[Any, tuple[int | None, int | None]]:
+    """:func:`bisect_periods` for several searches at once, by rounds: each round asks
+    ``stable_many`` for every search's next delay together (``[(key, n), ...]`` ->
+    ``{(key, n): stable}``), so that a pool of workers runs them side by side. ``grid``:
+    delays [periods] tried for every search in the first round (e.g. the scan's whole
+    grid, which a figure wants anyway); a delay already tried is not run again. Each
+    search's result is the one :func:`bisect_periods` gives with the same verdicts."""
+    known: dict[tuple[Any, int], bool] = {}
+    if grid:
+        known.update(stable_many([(k, n) for k in keys for n in grid]))
+    searches = {k: _boundary(hi, resolution, scan) for k in keys}
+    want = {k: next(g) for k, g in searches.items()}
+    out: dict[Any, tuple[int | None, int | None]] = {}
+    while want:
+        missing = [(k, n) for k, n in want.items() if (k, n) not in known]
+        if missing:
+            known.update(stable_many(missing))
+        nxt = {}
+        for k, n in want.items():
+            try:
+                nxt[k] = searches[k].send(bool(known[(k, n)]))
+            except StopIteration as done:
+                out[k] = done.value
+        want = nxt
+    return out
 
 
 def contact_verdict(result) -> tuple[bool, str]:
     """``(stable, why)`` of a run from its summary: diverged, an end stop, a limit
-    cycle, else stable."""
+    cycle, else stable (:func:`summary_verdict`)."""
     s = result.summary()
     if s["diverged"]:
         return False, str(result.divergence)
+    return summary_verdict(s)
+
+
+def summary_verdict(s: Mapping[str, Any]) -> tuple[bool, str]:
+    """``(stable, why)`` from a run's summary (``Result.summary()`` or
+    :func:`smcspo.sim.engine.simulate_summary`'s, the same dict): diverged, an end stop,
+    a limit cycle, else stable."""
+    if s["diverged"]:
+        from smcspo.sim.engine import Divergence
+
+        return False, str(Divergence(**s["divergence"]))
     for joint in JOINTS:
         for key, who in (("end_stop_s", "slave"), ("master_end_stop_s", "master")):
             if s[joint][key]:
@@ -83,6 +139,30 @@ def contact_verdict(result) -> tuple[bool, str]:
             return False, (f"{joint}: limit cycle of {s[joint]['final_pp_deg']:.3g} deg at "
                            f"{s[joint]['final_hz']:.3g} Hz")
     return True, "settled"
+
+
+#: The metrics of a press run kept by :func:`press_run` (of the joint pressed).
+PRESS_METRICS = ("max_abs_error_deg", "rms_tau_e_error_contact_pct",
+                 "transparency_rms_error_pct")
+
+
+def press_run(raw: Mapping[str, Any], source: str, base_dir: str | None,
+              overrides: Mapping[str, Any], joint: str) -> dict[str, Any]:
+    """One press run on a worker (a picklable function of the scenario's merged raw
+    dict, like :func:`smcspo.sweep.worker.run_one`): ``stable`` and ``why``
+    (:func:`summary_verdict`) and ``joint``'s :data:`PRESS_METRICS`, from the run's
+    summary without a log (:func:`smcspo.sim.engine.simulate_summary`)."""
+    from smcspo.config import validate_raw
+    from smcspo.sim.engine import simulate_summary
+
+    s = simulate_summary(validate_raw(raw, file=source, base_dir=base_dir,
+                                      overrides=overrides))
+    ok, why = summary_verdict(s)
+    row: dict[str, Any] = {"stable": ok, "why": why}
+    for k in PRESS_METRICS:
+        v = s[joint].get(k)
+        row[k] = math.nan if v is None else float(v)
+    return row
 
 
 @dataclass(frozen=True)

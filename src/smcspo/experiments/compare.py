@@ -8,10 +8,17 @@ the reaction-torque observer of both stations (``[estimator.*]``), the architect
    contact runs among them) for every method, and on the identified slave a mismatch
    sweep of the slave's inertia on the 2nd-link contact run, all on the sweep engine's
    workers (:func:`smcspo.sweep.worker.run_one`, on all cores);
-2. ``compare.csv``: one row per method and joint (:data:`COLUMNS`);
-3. figures: the transmitted impedance against the environment's over frequency
-   (:func:`transparency_figure`) and the robustness sweep (:func:`robustness_figure`);
-4. ``report.md`` and ``report.html`` (:func:`smcspo.experiments.report.report_html`).
+2. the delay margins (:func:`delay_columns`): each method's hard press of each contact
+   joint (:mod:`smcspo.analysis.delay`) on the scan's grid of one-way delays (0 to
+   500 ms) without passivity, with TDPA and with wave variables, then a bisection of
+   each search's boundary, every round of runs on the same workers; SMCSPO with TDPA
+   and 10 % loss besides (the issue's target);
+3. ``compare.csv``: one row per method and joint (:data:`COLUMNS`), ``delay.csv``: one
+   row per delay search;
+4. figures: the transmitted impedance against the environment's over frequency
+   (:func:`transparency_figure`), the robustness sweep (:func:`robustness_figure`) and
+   the errors against delay (:func:`delay_figures`);
+5. ``report.md`` and ``report.html`` (:func:`smcspo.experiments.report.report_html`).
 
 Fairness rule
 -------------
@@ -34,11 +41,7 @@ every controller by the same bandwidth:
 
 Not here yet
 ------------
-``delay_max_s`` (the largest one-way delay at which a method stays stable in hard
-contact) is a column of ``compare.csv`` that stays NaN, "not run", until the channel's
-delay bisection exists: :func:`delay_columns` is the one function to fill it (and
-:func:`delay_figures` the one to add the delay-axis figures). Lawrence's 4-channel
-architecture is not built.
+Lawrence's 4-channel architecture is not built.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from smcspo.analysis import delay as dl
 from smcspo.config import Scenario, load_scenario
 from smcspo.errors import ScenarioError
 from smcspo.experiments.plan import (
@@ -144,17 +148,207 @@ def method_overrides(method: Method, sc: Scenario) -> dict[str, Any]:
     return ov
 
 
-def delay_columns(methods: Sequence[Method], slave: str) -> dict[str, float]:
-    """``delay_max_s`` per method key: NaN ("not run") until the delayed channel's
-    bisection exists; the one place to compute it (the table and the report take it
-    from here)."""
-    return {m.key: math.nan for m in methods}
+#: The passivity schemes of the delay axis (``channel.passivity``); ``delay_max_s`` of
+#: ``compare.csv`` is each method as it is, ``"none"``.
+PASSIVITY = ("none", "tdpa", "wave")
+#: The targets' extra search (issue 13): SMCSPO with TDPA and this share of the messages
+#: lost, both directions.
+TARGET_LOSS = 0.1
+#: The one-way delay the target asks SMCSPO with TDPA and :data:`TARGET_LOSS` to survive [s]
+#: (Hejrati et al. 2025 report 150 ms for force-sensorless heavy-duty teleoperation).
+TARGET_DELAY_S = 0.15
 
 
-def delay_figures(methods: Sequence[Method], slave: str) -> dict[str, Any]:
-    """The delay-axis figures (tracking and force-estimation error against one-way
-    delay), by file stem: none until the delayed channel exists."""
-    return {}
+@dataclass(frozen=True)
+class DelaySpec:
+    """The delay searches' settings [s] (defaults: :mod:`smcspo.analysis.delay`'s): the
+    largest one-way delay tried, the scan's step, the bracket's width, the press runs'
+    length, and ``grid_s``, the delays run for every search in the first round (None:
+    the scan's grid, ``0, scan_s, ..., max_delay_s``, which the delay figures plot).
+    Smaller values bound a test's run; the report states the values used."""
+
+    max_delay_s: float = dl.MAX_DELAY_S
+    scan_s: float = dl.SCAN_S
+    resolution_s: float = dl.RESOLUTION_S
+    duration_s: float = dl.DURATION_S
+    grid_s: tuple[float, ...] | None = None
+
+    def grid(self) -> tuple[float, ...]:
+        """The first round's delays [s]."""
+        if self.grid_s is not None:
+            return tuple(self.grid_s)
+        n = int(math.floor(self.max_delay_s / self.scan_s + 1e-9))
+        return tuple(round(i * self.scan_s, 12) for i in range(n + 1))
+
+
+@dataclass(frozen=True)
+class DelaySearch:
+    """One delay search: a method on one contact joint's hard press, with a passivity
+    scheme and a loss share."""
+
+    method: str
+    joint: str
+    passivity: str
+    loss: float = 0.0
+
+
+def delay_searches(methods: Sequence[Method]) -> list[DelaySearch]:
+    """Every method on every contact joint with every :data:`PASSIVITY`, and SMCSPO
+    with TDPA at :data:`TARGET_LOSS` (when SMCSPO is among ``methods``)."""
+    out = [DelaySearch(m.key, joint, p) for m in methods for joint in CONTACT
+           for p in PASSIVITY]
+    if any(m.key == "smcspo" for m in methods):
+        out += [DelaySearch("smcspo", joint, "tdpa", TARGET_LOSS) for joint in CONTACT]
+    return out
+
+
+def press_bases(methods: Sequence[Method], bases: Mapping[str, Scenario],
+                duration_s: float = dl.DURATION_S) -> dict:
+    """The hard press (:func:`smcspo.analysis.stability_sim.press_scenario`, the run of
+    :mod:`smcspo.analysis.delay`, ``duration_s`` long) of every method on every contact
+    joint, by ``(method key, joint)``: the joint's contact experiment with the method's
+    overrides. The object must be hard (:data:`smcspo.analysis.delay.HARD_CONTACT_NM_PER_RAD`)."""
+    from smcspo.analysis.stability_sim import press_scenario
+
+    out = {}
+    for joint, key in CONTACT.items():
+        sc = bases[key]
+        ob = [o for o in sc.environment.obstacles if o.joint == joint][0]
+        if ob.stiffness < dl.HARD_CONTACT_NM_PER_RAD:
+            raise ScenarioError(sc.source_file, "environment.obstacles.stiffness",
+                                f"the delay margin wants a hard contact (>= "
+                                f"{dl.HARD_CONTACT_NM_PER_RAD:g} N m/rad), got {ob.stiffness:g}")
+        for m in methods:
+            out[(m.key, joint)] = press_scenario(sc, joint, overrides=method_overrides(m, sc),
+                                                 duration_s=duration_s)[0]
+    return out
+
+
+def delay_columns(methods: Sequence[Method], bases: Mapping[str, Scenario], *,
+                  run: Callable[[Sequence["Job"]], dict], spec: DelaySpec = DelaySpec()):
+    """The delay margins (:mod:`smcspo.analysis.delay`: the hard press of each contact
+    joint, the scan every ``spec.scan_s`` then the bisection to ``spec.resolution_s``,
+    up to ``spec.max_delay_s``) of every :func:`delay_searches` search, all searches side
+    by side on ``run``'s workers (:func:`smcspo.analysis.delay.bisect_batch`: one round
+    of runs at a time; ``run(jobs)`` returns :func:`smcspo.analysis.delay.press_run`'s
+    rows by job key). ``spec.grid()`` is run whole for every search first (the delay
+    figures plot it).
+
+    Returns ``(margins, rows)``: ``margins[search] = (delay_max_s, unstable_s)`` (None:
+    unstable with no delay / stable up to ``spec.max_delay_s``), ``rows[(search,
+    periods)]`` the runs' rows with ``delay_s`` added. ``compare.csv``'s ``delay_max_s``
+    is :func:`delay_max_by_row` of it."""
+    press = press_bases(methods, bases, spec.duration_s)
+    dt = next(iter(press.values())).dt_s
+    hi = int(math.floor(spec.max_delay_s / dt + 1e-9))
+    scan = int(round(spec.scan_s / dt))
+    grid = tuple(sorted({min(hi, int(round(g / dt))) for g in spec.grid()}))
+    searches = delay_searches(methods)
+    rows: dict[tuple, dict] = {}
+
+    def stable_many(asked):
+        jobs = []
+        for srch, n in asked:
+            ov = {"channel.delay_s": round(n * dt, 12), "channel.passivity": srch.passivity}
+            if srch.loss:
+                ov["channel.loss"] = srch.loss
+            jobs.append(Job((srch, n), press[(srch.method, srch.joint)], ov, (srch.joint,)))
+        got = run(jobs)
+        for (srch, n), r in got.items():
+            r["delay_s"] = round(n * dt, 12)
+        rows.update(got)
+        return {k: bool(r.get("stable")) for k, r in got.items()}
+
+    found = dl.bisect_batch(searches, stable_many, hi,
+                            max(1, int(round(spec.resolution_s / dt))), scan or None, grid)
+    margins = {k: (None if a is None else round(a * dt, 12),
+                   None if b is None else round(b * dt, 12)) for k, (a, b) in found.items()}
+    return margins, rows
+
+
+def delay_max_by_row(margins: Mapping[DelaySearch, tuple]) -> dict[tuple[str, str], float]:
+    """``compare.csv``'s ``delay_max_s`` by ``(method, joint)``: the method as it is (no
+    passivity, nothing lost) on the joint's hard press; 0 where it is unstable with no
+    delay, the largest delay tried where every delay was stable (the report says so)."""
+    out = {}
+    for k, (a, b) in margins.items():
+        if k.passivity == "none" and not k.loss:
+            out[(k.method, k.joint)] = 0.0 if a is None else float(a)
+    return out
+
+
+def delay_figures(methods: Sequence[Method], rows: Mapping) -> dict[str, Any]:
+    """The delay-axis figures, by file stem ``delay-<joint>``: the press's tracking error
+    and reaction-estimate error (against the truth at the slave) against one-way delay,
+    per method, one column per :data:`PASSIVITY` (no loss); unstable runs marked x."""
+    import matplotlib.pyplot as plt
+
+    figs = {}
+    for joint in CONTACT:
+        fig, axes = plt.subplots(2, len(PASSIVITY), figsize=(13, 6.5), sharex=True,
+                                 squeeze=False)
+        for c, pas in enumerate(PASSIVITY):
+            for m in methods:
+                srch = DelaySearch(m.key, joint, pas)
+                pts = sorted((n, r) for (k, n), r in rows.items() if k == srch)
+                if not pts:
+                    continue
+                d_ms = np.array([1e3 * r["delay_s"] for _, r in pts])
+                bad = np.array([not r["stable"] for _, r in pts])
+                color = None
+                for ax, metric in zip(axes[:, c], ("max_abs_error_deg",
+                                                   "rms_tau_e_error_contact_pct")):
+                    v = np.array([r[metric] for _, r in pts])
+                    line, = ax.semilogy(d_ms, v, ".-", color=color, label=m.key)
+                    color = line.get_color()
+                    if bad.any():
+                        ax.plot(d_ms[bad], np.where(np.isfinite(v[bad]), v[bad], 1.0), "x",
+                                color="k", ms=8)
+            axes[0, c].set_title(f"passivity: {pas}")
+            axes[1, c].set_xlabel("one-way delay [ms]")
+            for ax in axes[:, c]:
+                ax.grid(True, which="both", alpha=0.3)
+        axes[0, 0].set_ylabel("max |theta_m - theta_s| [deg]")
+        axes[1, 0].set_ylabel("RMS tau_e_hat error in contact [% of peak]")
+        axes[0, 0].legend(fontsize=8)
+        fig.suptitle(f"Hard press of {joint} under delay (x: unstable)")
+        fig.tight_layout()
+        figs[f"delay-{joint}"] = fig
+    return figs
+
+
+def stability_crosscheck(methods: Sequence[Method], bases: Mapping[str, Scenario],
+                         margins: Mapping) -> list[dict[str, Any]]:
+    """The simulated bracket against ``smcspo stability``'s linear model
+    (:class:`smcspo.analysis.stability.StabilityAnalysis` at the same operating point,
+    the round trip in the channel's shift registers): the linear model's spectral radius
+    at the simulated ``delay_max_s`` and ``unstable_s``, and whether it agrees (below 1
+    at the first, at least 1 at the second). Only where it applies: the identified
+    slave, no passivity and no loss, sensorless observers."""
+    from smcspo.analysis.stability import STABLE_TOL, StabilityAnalysis
+
+    out = []
+    for m in methods:
+        if m.observer == "sensor":
+            continue
+        for joint, key in CONTACT.items():
+            a, b = margins.get(DelaySearch(m.key, joint, "none"), (None, None))
+            sc = bases[key]
+            if sc.slave.model != "identified":
+                continue
+            sa = StabilityAnalysis(sc, joint, overrides=method_overrides(m, sc))
+            pp = sa.solve()[1].pruned()
+            dt = sa.compiled.dt
+            rho = {}
+            for name, d in (("stable_at", a), ("unstable_at", b)):
+                rho[name] = (None if d is None else
+                             float(sa.radius(pp, delay_to_master=2 * int(round(d / dt)))))
+            agree = ((rho["stable_at"] is None or rho["stable_at"] < 1.0 - STABLE_TOL)
+                     and (rho["unstable_at"] is None or rho["unstable_at"] >= 1.0 - STABLE_TOL))
+            out.append({"method": m.key, "joint": joint, "delay_max_s": a, "unstable_s": b,
+                        "rho_at_delay_max": rho["stable_at"],
+                        "rho_at_unstable": rho["unstable_at"], "agree": agree})
+    return out
 
 
 # ------------------------------------------------------------------------- running
@@ -167,6 +361,7 @@ class Job:
     key: tuple
     base: Scenario
     overrides: Mapping[str, Any]
+    extra: tuple = ()
 
 
 def _check_workers(workers) -> None:
@@ -176,44 +371,75 @@ def _check_workers(workers) -> None:
                             f"must be a whole number >= 1, got {workers!r}")
 
 
+class Runner:
+    """A pool of ``workers`` processes (default: all cores), each warmed once
+    (:func:`smcspo.sweep.worker.warm_up`), kept over every round of runs of one
+    comparison: the experiments, then the delay searches' rounds. A context manager;
+    one worker runs in this process."""
+
+    def __init__(self, workers: int | None = None,
+                 progress: Callable[[str], None] = print):
+        _check_workers(workers)
+        self.workers = max(1, workers or os.cpu_count() or 1)
+        self.progress = progress
+        self.pool = None
+        self.t0 = time.perf_counter()
+
+    def __enter__(self) -> "Runner":
+        from smcspo.sweep.worker import warm_up
+
+        if self.workers > 1:
+            self.pool = ProcessPoolExecutor(max_workers=self.workers, initializer=warm_up,
+                                            initargs=(os.getpid(),))
+        return self
+
+    def __exit__(self, exc_type, *_) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=exc_type is None, cancel_futures=exc_type is not None)
+
+    def run(self, jobs: Sequence[Job], fn: Callable | None = None,
+            what: str = "runs") -> dict[tuple, dict[str, Any]]:
+        """Run ``jobs`` with ``fn(raw, source, base_dir, overrides, *job.extra)``
+        (default :func:`smcspo.sweep.worker.run_one`: metric columns
+        ``<joint>.<metric>``, divergence and status); rows by job key."""
+        from smcspo.sweep.worker import run_one
+
+        fn = fn or run_one
+        rows: dict[tuple, dict[str, Any]] = {}
+        t0 = time.perf_counter()
+
+        def report(n: int) -> None:
+            self.progress(f"  {n}/{len(jobs)} {what}, {time.perf_counter() - t0:5.1f} s "
+                          f"(total {time.perf_counter() - self.t0:5.1f} s)")
+
+        def args(j: Job):
+            sc = j.base
+            return (sc.raw, sc.source_file, str(Path(sc.source_file).parent),
+                    dict(j.overrides), *j.extra)
+
+        if self.pool is None:
+            for i, j in enumerate(jobs):
+                rows[j.key] = fn(*args(j))
+                report(i + 1)
+            return rows
+        pending = {self.pool.submit(fn, *args(j)): j.key for j in jobs}
+        every = max(1, len(jobs) // 20)
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                rows[pending.pop(fut)] = fut.result()
+            if len(rows) % every < len(done) or not pending:
+                report(len(rows))
+        return rows
+
+
 def run_jobs(jobs: Sequence[Job], *, workers: int | None = None,
              progress: Callable[[str], None] = print) -> dict[tuple, dict[str, Any]]:
-    """Run ``jobs`` on the sweep engine's worker (:func:`smcspo.sweep.worker.run_one`:
-    metric columns ``<joint>.<metric>``, divergence and status) in a pool of ``workers``
-    processes (default: all cores), each warmed once; rows by job key."""
-    from smcspo.sweep.worker import run_one, warm_up
-
+    """Run ``jobs`` on the sweep engine's worker (:func:`smcspo.sweep.worker.run_one`)
+    in a :class:`Runner` of ``workers`` processes; rows by job key."""
     _check_workers(workers)
-    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
-    rows: dict[tuple, dict[str, Any]] = {}
-    t0 = time.perf_counter()
-
-    def report(n: int) -> None:
-        el = time.perf_counter() - t0
-        progress(f"  {n}/{len(jobs)} runs, {el:5.1f} s")
-
-    def args(j: Job):
-        sc = j.base
-        return (sc.raw, sc.source_file, str(Path(sc.source_file).parent), dict(j.overrides))
-
-    if workers == 1:
-        for i, j in enumerate(jobs):
-            rows[j.key] = run_one(*args(j))
-            report(i + 1)
-        return rows
-    with ProcessPoolExecutor(max_workers=workers, initializer=warm_up,
-                             initargs=(os.getpid(),)) as pool:
-        pending = {pool.submit(run_one, *args(j)): j.key for j in jobs}
-        try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    rows[pending.pop(fut)] = fut.result()
-                report(len(rows))
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-    return rows
+    with Runner(max(1, min(workers or os.cpu_count() or 1, len(jobs))), progress) as r:
+        return r.run(jobs)
 
 
 def plan_jobs(methods: Sequence[Method], slave: str, *, experiments=None,
@@ -261,7 +487,8 @@ def compare_table(rows: Mapping[tuple, dict], methods: Sequence[Method],
       contact experiment (NaN for the base, which the paper does not press);
     - ``free_tau_e_hat_max_Nm``: the reaction estimate while free, over the same runs as
       the tracking error;
-    - ``delay_max_s``: :func:`delay_columns`.
+    - ``delay_max_s``: ``delay_max[(method key, joint)]`` (:func:`delay_max_by_row`),
+      NaN where it was not run (the base).
     """
     import pandas as pd
 
@@ -285,7 +512,7 @@ def compare_table(rows: Mapping[tuple, dict], methods: Sequence[Method],
                                                        "transparency_rms_error_pct")
                                                if ck else math.nan),
                 "free_tau_e_hat_max_Nm": _nanmax(frees),
-                "delay_max_s": float(delay_max.get(m.key, math.nan)),
+                "delay_max_s": float(delay_max.get((m.key, joint), math.nan)),
             })
     return pd.DataFrame(out, columns=list(COLUMNS))
 
@@ -395,24 +622,33 @@ def robustness_figure(rows: Mapping[tuple, dict], methods: Sequence[Method], rat
 
 
 def _fmt(v) -> str:
+    if v is None:
+        return "-"
     if isinstance(v, float):
         return "not run" if math.isnan(v) else f"{v:.4g}"
     return str(v)
 
 
 def report_markdown(table, methods: Sequence[Method], slave: str, wall: float,
-                    diverged: Sequence[str], figures: Sequence[str], lam: Mapping) -> str:
-    """``report.md``: the rule, the methods and their papers, the table, the figures."""
+                    diverged: Sequence[str], figures: Sequence[str], lam: Mapping, *,
+                    margins: Mapping | None = None, delay_rows: Mapping | None = None,
+                    cross: Sequence[Mapping] = (), run_count: int | None = None,
+                    cpu_parent_s: float | None = None, spec: DelaySpec = DelaySpec()) -> str:
+    """``report.md``: the rule, the methods and their papers, the table, the delay
+    margins (searched with ``spec``) and their cross-check, the figures."""
+    margins = margins or {}
     lines = [f"# smcspo compare: SMCSPO and the alternatives (slave model `{slave}`)", "",
              f"Every method ran the paper's six experiments on the same plant, operator and "
-             f"imperfections ({wall:.1f} s wall).", "", "## Methods", "",
+             f"imperfections, and the delay searches on the contact joints' hard presses "
+             f"({run_count if run_count is not None else '?'} runs, {wall:.1f} s wall"
+             + (f", {cpu_parent_s:.1f} s CPU in the parent process" if cpu_parent_s is not None
+                else "") + ").", "", "## Methods", "",
              "| method | observer | architecture | slave controller | source |",
              "|---|---|---|---|---|"]
     for m in methods:
         lines.append(f"| {m.key} | {m.observer} | {m.architecture} | {m.controller} | "
                      f"{m.source} |")
-    lines += ["", "Lawrence's 4-channel architecture is not built yet.", "",
-              "## Fairness rule", "",
+    lines += ["", "## Fairness rule", "",
               "Every observer is placed at the pole location of the SPO's linear part: "
               "`lambda = (alpha3^2 k2/eps0)^(1/3)` per joint (the SPO's error polynomial's "
               "constant term; `lambda_d` of eq. 31-32 for a designed SPO). The ESO's "
@@ -430,13 +666,60 @@ def report_markdown(table, methods: Sequence[Method], slave: str, wall: float,
     lines += ["", "## Results (`compare.csv`)", "",
               "`max_abs_error_deg`: the joint's free-motion experiment and exp. 6; the "
               "contact columns: the joint's contact experiment (none for the base); "
-              "`delay_max_s`: not run (the delayed channel's bisection is not in this "
-              "build).", "",
+              "`delay_max_s`: " + (
+                  "the largest one-way delay (both directions, no passivity, nothing "
+                  "lost) at which the joint's hard press stays stable. The search "
+                  "(`smcspo.analysis.delay`, as `smcspo delay-margin`): the joint starts "
+                  "just short of its object (stiffness >= "
+                  f"{dl.HARD_CONTACT_NM_PER_RAD:g} N m/rad), the operator presses past it "
+                  f"and holds still, {spec.duration_s:g} s; a run is stable with no "
+                  "divergence, no end stop and no limit cycle in the final window. The "
+                  f"delays are scanned every {1e3 * spec.scan_s:g} ms from 0 to "
+                  f"{1e3 * spec.max_delay_s:g} ms; between the first delay found unstable "
+                  "and the one before, a bisection to "
+                  f"{1e3 * spec.resolution_s:g} ms. 0: unstable with no delay; "
+                  f"{spec.max_delay_s:g} (the largest tried): stable at every delay tried, "
+                  "the true margin is larger or unknown. An unstable band narrower than "
+                  "the scan's step can be missed. Not run for the base, which has no "
+                  "object." if margins else "not run."), "",
               "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     for _, r in table.iterrows():
         lines.append("| " + " | ".join(_fmt(r[c]) for c in COLUMNS) + " |")
     lines += ["", "Runs that diverged: " + (", ".join(diverged) if diverged else "none") + ".",
-              "", "## Figures", ""]
+              ""]
+    if margins:
+        lines += ["## Delay margins (`delay.csv`)", "",
+                  "Each method on each contact joint's hard press (object stiffness >= "
+                  f"{dl.HARD_CONTACT_NM_PER_RAD:g} N m/rad), without and with the channel's "
+                  "passivity schemes (TDPA: Ryu & Hannaford 2002, Artigas et al. 2010; wave "
+                  "variables: Niemeyer & Slotine 1991), and SMCSPO with TDPA and "
+                  f"{100 * TARGET_LOSS:g} % loss (the issue's target: stable at "
+                  f"{1e3 * TARGET_DELAY_S:g} ms one way). `delay_max_s` is the largest delay "
+                  "found stable below which every delay tried was stable; an unstable band "
+                  "narrower than the scan's step can be missed.", "",
+                  "| method | joint | passivity | loss | delay_max_s | unstable_s | "
+                  f"at {1e3 * TARGET_DELAY_S:g} ms |", "|---|---|---|---|---|---|---|"]
+        for k, (a, b) in margins.items():
+            at = _verdict_at(k, delay_rows or {}, TARGET_DELAY_S)
+            lines.append(f"| {k.method} | {k.joint} | {k.passivity} | {k.loss:g} | "
+                         f"{'unstable at 0' if a is None else f'{a:.4g}'} | "
+                         f"{'none up to the range' if b is None else f'{b:.4g}'} | {at} |")
+        lines.append("")
+    if cross:
+        lines += ["## Cross-check against `smcspo stability`", "",
+                  "The linear model of `smcspo stability` at the same operating point, the "
+                  "round trip in the channel's shift registers: its spectral radius at the "
+                  "simulated `delay_max_s` (should be < 1) and `unstable_s` (should be >= 1). "
+                  "The identified slave only, sensorless observers, no passivity.", "",
+                  "| method | joint | delay_max_s | rho there | unstable_s | rho there | agree |",
+                  "|---|---|---|---|---|---|---|"]
+        for c in cross:
+            lines.append(f"| {c['method']} | {c['joint']} | {_fmt(c['delay_max_s'])} | "
+                         f"{_fmt(c['rho_at_delay_max'])} | {_fmt(c['unstable_s'])} | "
+                         f"{_fmt(c['rho_at_unstable'])} | {'yes' if c['agree'] else 'no'} |")
+        n_ok = sum(bool(c["agree"]) for c in cross)
+        lines += ["", f"Agreement: {n_ok} of {len(cross)} brackets.", ""]
+    lines += ["## Figures", ""]
     captions = {
         "transparency.png": "Transmitted impedance `|Z_t|` against the object's, scaled "
                             "(`k_f |Z_e|`), in Lawrence's sense, from the blocks' linear "
@@ -448,15 +731,29 @@ def report_markdown(table, methods: Sequence[Method], slave: str, wall: float,
         "robustness.png": f"Mismatch robustness: the slave inertia's true/model ratio on "
                           f"{SCENARIO[ROBUST_RUN]}.",
     }
+    for joint in CONTACT:
+        captions[f"delay-{joint}.png"] = (
+            f"The hard press of {joint} against one-way delay: the tracking error and the "
+            "reaction estimate's error against the true torque at the slave, per method, "
+            "without and with TDPA and wave variables (x: unstable run).")
     for f in figures:
         lines += [f"![{captions.get(f, f)}]({f})", "", captions.get(f, ""), ""]
     return "\n".join(lines) + "\n"
+
+
+def _verdict_at(search, rows: Mapping, delay_s: float) -> str:
+    """The press run's verdict of ``search`` at ``delay_s`` (``"not run"`` if none)."""
+    for (k, n), r in rows.items():
+        if k == search and r.get("delay_s") is not None and abs(r["delay_s"] - delay_s) < 1e-9:
+            return ("stable" if r["stable"] else f"unstable ({r['why']})")
+    return "not run"
 
 
 def compare(out: str | Path = "compare", *, slave: str = "identified",
             methods: Sequence[Method] = METHODS, experiments=None,
             robust: Sequence[float] | None = None, extra: Mapping[str, Any] | None = None,
             workers: int | None = None, figure_format: str = "png", titles: bool = True,
+            delay: DelaySpec | None = DelaySpec(),
             progress: Callable[[str], None] = print):
     """Run every method (module docstring) and write ``compare.csv``, the figures,
     ``report.md`` and ``report.html`` into ``out`` (written whole,
@@ -464,36 +761,59 @@ def compare(out: str | Path = "compare", *, slave: str = "identified",
     ``extra``: see :func:`plan_jobs`. The figures are PNG, and also ``figure_format``
     (``"svg"`` or ``"pdf"``, :data:`smcspo.analysis.plots.FORMATS`) when it is not
     ``"png"``; ``titles=False`` drops each figure's title (its suptitle; the subplots'
-    own labels stay), as ``smcspo reproduce --no-titles`` does."""
+    own labels stay), as ``smcspo reproduce --no-titles`` does. ``delay``: the delay
+    searches' settings (:func:`delay_columns`, on the contact experiments' hard presses;
+    they need both contact experiments among ``experiments``); None: not run."""
+    from smcspo.analysis.delay import press_run
     from smcspo.analysis.plots import check_format
 
     slave_overrides(slave)  # refuse an unknown model, worker count or format before running
     _check_workers(workers)
     check_format(figure_format)
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     out = Path(out)
-    with OutputFolder(out) as tmp:
+    with OutputFolder(out) as tmp, Runner(workers, progress) as runner:
         jobs = plan_jobs(methods, slave, experiments=experiments, robust=robust, extra=extra)
-        progress(f"[1/3] {len(jobs)} runs: {len(methods)} methods, slave model '{slave}'")
-        rows = run_jobs(jobs, workers=workers, progress=progress)
-        progress("[2/3] table and figures")
-        table = compare_table(rows, methods, delay_columns(methods, slave))
-        write_table(tmp / "compare.csv", table)
         bases = {j.key[1]: j.base for j in jobs if j.key[0] == "exp"}
+        do_delay = delay is not None and all(k in bases for k in CONTACT.values())
+        progress(f"[1/4] {len(jobs)} runs: {len(methods)} methods, slave model '{slave}' "
+                 f"({runner.workers} workers)")
+        rows = runner.run(jobs)
+        margins: dict = {}
+        delay_rows: dict = {}
+        cross: list = []
+        if do_delay:
+            progress(f"[2/4] delay margins: {len(delay_searches(methods))} searches on the "
+                     f"hard presses, scan then bisection")
+            margins, delay_rows = delay_columns(
+                methods, bases, spec=delay,
+                run=lambda js: runner.run(js, press_run, "press runs"))
+            if slave == "identified":
+                progress("      cross-check against smcspo stability (linear model)")
+                cross = stability_crosscheck(methods, bases, margins)
+        else:
+            progress("[2/4] delay margins: not run")
+        progress("[3/4] table and figures")
+        table = compare_table(rows, methods, delay_max_by_row(margins))
+        write_table(tmp / "compare.csv", table)
+        if margins:
+            write_table(tmp / "delay.csv", delay_table(margins, delay_rows))
         figs: dict[str, Any] = {}
         if all(k in bases for k in CONTACT.values()):
             figs["transparency"] = transparency_figure(methods, bases)
         ratios = sorted({j.key[1] for j in jobs if j.key[0] == "robust"})
         if ratios:
             figs["robustness"] = robustness_figure(rows, methods, ratios)
-        figs.update(delay_figures(methods, slave))
+        if delay_rows:
+            figs.update(delay_figures(methods, delay_rows))
         images = {}
         for stem, fig in figs.items():
             if not titles:
                 fig.suptitle("")
             images[f"{stem}.png"] = write_figure(tmp / f"{stem}.png", fig,
                                                  also=(figure_format,)).read_bytes()
-        progress("[3/3] report")
+        progress("[4/4] report")
         from smcspo.experiments.report import report_html
 
         diverged = ["/".join(map(str, k)) for k, r in rows.items() if r.get("diverged")
@@ -501,11 +821,29 @@ def compare(out: str | Path = "compare", *, slave: str = "identified",
         lam = {k: (matched_bandwidth(sc, "master"), matched_bandwidth(sc, "slave"))
                for k, sc in sorted(bases.items())}
         md = report_markdown(table, methods, slave, time.perf_counter() - t0, diverged,
-                             list(images), lam)
+                             list(images), lam, margins=margins, delay_rows=delay_rows,
+                             cross=cross, run_count=len(jobs) + len(delay_rows),
+                             cpu_parent_s=time.process_time() - cpu0,
+                             spec=delay or DelaySpec())
         write_text(tmp / "report.md", md)
         write_text(tmp / "report.html", report_html(md, images))
     progress(f"wrote {out}/ ({time.perf_counter() - t0:.1f} s)")
     return table
+
+
+def delay_table(margins: Mapping[DelaySearch, tuple], rows: Mapping) -> "Any":
+    """``delay.csv``: one row per delay search (method, joint, passivity, loss):
+    ``delay_max_s`` and ``unstable_s`` (empty: unstable with no delay / stable to the
+    largest delay tried), the runs made, and the verdict at :data:`TARGET_DELAY_S`."""
+    import pandas as pd
+
+    out = []
+    for k, (a, b) in margins.items():
+        out.append({"method": k.method, "joint": k.joint, "passivity": k.passivity,
+                    "loss": k.loss, "delay_max_s": a, "unstable_s": b,
+                    "runs": sum(1 for kk, _ in rows if kk == k),
+                    f"at_{1e3 * TARGET_DELAY_S:g}ms": _verdict_at(k, rows, TARGET_DELAY_S)})
+    return pd.DataFrame(out)
 
 
 def _cli(args: argparse.Namespace) -> int:

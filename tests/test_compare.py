@@ -13,7 +13,8 @@ import pytest
 
 import smcspo
 from smcspo.experiments.compare import (
-    COLUMNS, METHODS, compare, matched_bandwidth, method_overrides, observer_transfer,
+    COLUMNS, METHODS, PASSIVITY, DelaySpec, compare, matched_bandwidth, method_overrides,
+    observer_transfer,
 )
 from smcspo.gains.analysis import observer_error_polynomial
 from smcspo.paper import JOINTS
@@ -57,31 +58,54 @@ def test_every_method_is_a_valid_scenario():
         assert got.controller.kind == m.controller
 
 
+#: A bounded delay search for the contract test: to 10 ms, scan 5 ms, bracket 2 ms,
+#: presses of the shortest length the verdict can judge.
+SMALL_DELAY = DelaySpec(max_delay_s=0.01, scan_s=0.005, resolution_s=0.002, duration_s=4.4)
+
+
 def test_compare_writes_the_contract_on_a_small_configuration(tmp_path):
-    """Exp. 1, 2 and 4 cut to 1.5 s and a two-point robustness sweep: every
-    method's rows with the contract's columns, the figures and both reports."""
+    """Exp. 1, 2 and 4 cut to 1.5 s, a two-point robustness sweep and a bounded delay
+    search: every method's rows with the contract's columns, ``delay_max_s`` from the
+    bare search of ``delay.csv``, the figures and both reports."""
     out = tmp_path / "cmp"
     lines = []
     table = compare(out, experiments=["exp1", "exp2", "exp4"], robust=(1.0, 2.0),
                     extra={"duration_s": 1.5}, workers=2, figure_format="svg", titles=False,
-                    progress=lines.append)
+                    delay=SMALL_DELAY, progress=lines.append)
     df = pd.read_csv(out / "compare.csv")
     assert tuple(df.columns) == COLUMNS
     assert len(df) == len(METHODS) * len(JOINTS)
     assert set(df["method"]) == {m.key for m in METHODS}
-    assert df["delay_max_s"].isna().all()  # not run until the delayed channel exists
+    assert df[df["joint"] == "base"]["delay_max_s"].isna().all()  # no object to press
+    pressed = df[df["joint"] != "base"]
+    assert np.isfinite(pressed["delay_max_s"]).all()
+    assert pressed["delay_max_s"].between(0.0, SMALL_DELAY.max_delay_s).all()
+    dl = pd.read_csv(out / "delay.csv")
+    bare = dl[(dl["passivity"] == "none") & (dl["loss"] == 0.0)]
+    assert len(bare) == len(pressed)
+    for _, r in bare.iterrows():
+        row = pressed[(pressed["method"] == r["method"]) & (pressed["joint"] == r["joint"])]
+        want = 0.0 if math.isnan(r["delay_max_s"]) else r["delay_max_s"]
+        assert row["delay_max_s"].item() == pytest.approx(want)
+        if not math.isnan(r["unstable_s"]):
+            assert r["unstable_s"] - want <= SMALL_DELAY.resolution_s + 1e-12
+    assert set(dl["passivity"]) == set(PASSIVITY)
+    assert ((dl["method"] == "smcspo") & (dl["loss"] == 0.1)).sum() == 2  # the target's
     ee = df[(df["joint"] == "end_effector")]
     assert np.isfinite(ee["max_abs_error_deg"]).all()
     np.testing.assert_allclose(table["max_abs_error_deg"], df["max_abs_error_deg"], rtol=1e-12)
     for f in ("transparency.png", "robustness.png", "transparency.svg", "robustness.svg",
-              "report.md", "report.html"):
+              "delay-link2.png", "delay-link2.svg", "delay-end_effector.png",
+              "delay-end_effector.svg", "report.md", "report.html"):
         assert (out / f).stat().st_size > 0
     assert "Mismatch robustness" not in (out / "robustness.svg").read_text()  # --no-titles
+    assert "under delay" not in (out / "delay-link2.svg").read_text()
     md = (out / "report.md").read_text()
     for m in METHODS:
         assert m.source.split(",")[0] in md
     assert "not run" in md and "Fairness rule" in md
-    assert any("runs" in s for s in lines)
+    assert "scanned every 5 ms from 0 to 10 ms" in md and "Delay margins" in md
+    assert any("runs" in s for s in lines) and any("press runs" in s for s in lines)
 
 
 @pytest.mark.parametrize("args, message", [

@@ -173,6 +173,27 @@ class DelaySpec:
     duration_s: float = dl.DURATION_S
     grid_s: tuple[float, ...] | None = None
 
+    def __post_init__(self) -> None:
+        from smcspo.analysis.stability_sim import PRESS_S, PRESS_START_S
+        from smcspo.analysis.summary import SETTLE_WINDOW_S
+
+        for name in ("max_delay_s", "scan_s", "resolution_s", "duration_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ScenarioError("<compare>", f"delay.{name}",
+                                    f"must be a finite number > 0, got {v!r}")
+        # the verdict's final window (the last SETTLE_WINDOW_S, at most half the run)
+        # must begin after the press, with the operator still
+        least = min(PRESS_START_S + PRESS_S + SETTLE_WINDOW_S, 2 * (PRESS_START_S + PRESS_S))
+        if self.duration_s < least:
+            raise ScenarioError("<compare>", "delay.duration_s",
+                                f"must be >= {least:g} s (the limit-cycle verdict's window "
+                                f"after the press), got {self.duration_s:g}")
+        for g in self.grid_s or ():
+            if not (math.isfinite(g) and 0 <= g <= self.max_delay_s):
+                raise ScenarioError("<compare>", "delay.grid_s",
+                                    f"must lie in [0, {self.max_delay_s:g}] s, got {g!r}")
+
     def grid(self) -> tuple[float, ...]:
         """The first round's delays [s]."""
         if self.grid_s is not None:

@@ -84,7 +84,8 @@ def bisect_periods(stable: Callable[[int], bool], hi: int, resolution: int = 1,
         return done.value
 
 
-def bisect_batch(keys, stable_many: Callable[[list[tuple[Any, int]]], Mapping[tuple[Any, int], bool]],
+def bisect_batch(keys, stable_many: Callable[[list[tuple[Any, int]]],
+                                             Mapping[tuple[Any, int], bool]],
                  hi: int, resolution: int = 1, scan: int | None = None,
                  grid: tuple[int, ...] = ()) -> dict[Any, tuple[int | None, int | None]]:
     """:func:`bisect_periods` for several searches at once, by rounds: each round asks

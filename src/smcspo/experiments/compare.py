@@ -345,8 +345,11 @@ def stability_crosscheck(methods: Sequence[Method], bases: Mapping[str, Scenario
     the round trip in the channel's shift registers): the linear model's spectral radius
     at the simulated ``delay_max_s`` and ``unstable_s``, and whether it agrees (below 1
     at the first, at least 1 at the second). Only where it applies: the identified
-    slave, no passivity and no loss, sensorless observers."""
-    from smcspo.analysis.stability import STABLE_TOL, StabilityAnalysis
+    slave, no passivity and no loss, sensorless observers, and delays within the linear
+    model's own range (:data:`smcspo.analysis.stability.DELAY_RANGE_S`; beyond it the
+    shift registers make the matrix too large to be worth its eigenvalues: None, not
+    checked). ``agree`` is None where neither end was checked."""
+    from smcspo.analysis.stability import DELAY_RANGE_S, STABLE_TOL, StabilityAnalysis
 
     out = []
     for m in methods:
@@ -357,14 +360,17 @@ def stability_crosscheck(methods: Sequence[Method], bases: Mapping[str, Scenario
             sc = bases[key]
             if sc.slave.model != "identified":
                 continue
-            sa = StabilityAnalysis(sc, joint, overrides=method_overrides(m, sc))
-            pp = sa.solve()[1].pruned()
-            dt = sa.compiled.dt
-            rho = {}
-            for name, d in (("stable_at", a), ("unstable_at", b)):
-                rho[name] = (None if d is None else
-                             float(sa.radius(pp, delay_to_master=2 * int(round(d / dt)))))
-            agree = ((rho["stable_at"] is None or rho["stable_at"] < 1.0 - STABLE_TOL)
+            within = [d for d in (a, b) if d is not None and d <= DELAY_RANGE_S + 1e-12]
+            rho: dict[str, float | None] = {"stable_at": None, "unstable_at": None}
+            if within:
+                sa = StabilityAnalysis(sc, joint, overrides=method_overrides(m, sc))
+                pp = sa.solve()[1].pruned()
+                dt = sa.compiled.dt
+                for name, d in (("stable_at", a), ("unstable_at", b)):
+                    if d is not None and d <= DELAY_RANGE_S + 1e-12:
+                        rho[name] = float(sa.radius(pp, delay_to_master=2 * int(round(d / dt))))
+            agree = (None if not within else
+                     (rho["stable_at"] is None or rho["stable_at"] < 1.0 - STABLE_TOL)
                      and (rho["unstable_at"] is None or rho["unstable_at"] >= 1.0 - STABLE_TOL))
             out.append({"method": m.key, "joint": joint, "delay_max_s": a, "unstable_s": b,
                         "rho_at_delay_max": rho["stable_at"],
@@ -734,12 +740,18 @@ def report_markdown(table, methods: Sequence[Method], slave: str, wall: float,
                   "The identified slave only, sensorless observers, no passivity.", "",
                   "| method | joint | delay_max_s | rho there | unstable_s | rho there | agree |",
                   "|---|---|---|---|---|---|---|"]
+        from smcspo.analysis.stability import DELAY_RANGE_S
+
         for c in cross:
+            agree = ("not checked" if c["agree"] is None else "yes" if c["agree"] else "no")
             lines.append(f"| {c['method']} | {c['joint']} | {_fmt(c['delay_max_s'])} | "
                          f"{_fmt(c['rho_at_delay_max'])} | {_fmt(c['unstable_s'])} | "
-                         f"{_fmt(c['rho_at_unstable'])} | {'yes' if c['agree'] else 'no'} |")
-        n_ok = sum(bool(c["agree"]) for c in cross)
-        lines += ["", f"Agreement: {n_ok} of {len(cross)} brackets.", ""]
+                         f"{_fmt(c['rho_at_unstable'])} | {agree} |")
+        checked = [c for c in cross if c["agree"] is not None]
+        n_ok = sum(bool(c["agree"]) for c in checked)
+        lines += ["", f"Agreement: {n_ok} of {len(checked)} brackets checked (delays up to "
+                  f"{1e3 * DELAY_RANGE_S:g} ms, the linear model's range; beyond it: not "
+                  "checked, `-`).", ""]
     lines += ["## Figures", ""]
     captions = {
         "transparency.png": "Transmitted impedance `|Z_t|` against the object's, scaled "

@@ -282,8 +282,11 @@ def delay_columns(methods: Sequence[Method], bases: Mapping[str, Scenario], *,
 
     found = dl.bisect_batch(searches, stable_many, hi,
                             max(1, int(round(spec.resolution_s / dt))), scan or None, grid)
-    margins = {k: (None if a is None else round(a * dt, 12),
-                   None if b is None else round(b * dt, 12)) for k, (a, b) in found.items()}
+    margins = {}
+    for k in searches:  # in the searches' order, not the order they ended
+        a, b = found[k]
+        margins[k] = (None if a is None else round(a * dt, 12),
+                      None if b is None else round(b * dt, 12))
     return margins, rows
 
 

@@ -821,16 +821,17 @@ def compare(out: str | Path = "compare", *, slave: str = "identified",
         cross: list = []
         if do_delay:
             progress(f"[2/4] delay margins: {len(delay_searches(methods))} searches on the "
-                     f"hard presses, scan then bisection")
+                     f"hard presses, scan then bisection ({time.perf_counter() - t0:.1f} s)")
             margins, delay_rows = delay_columns(
                 methods, bases, spec=delay,
                 run=lambda js: runner.run(js, press_run, "press runs"))
             if slave == "identified":
-                progress("      cross-check against smcspo stability (linear model)")
+                progress("      cross-check against smcspo stability (linear model, "
+                         f"{time.perf_counter() - t0:.1f} s)")
                 cross = stability_crosscheck(methods, bases, margins)
         else:
             progress("[2/4] delay margins: not run")
-        progress("[3/4] table and figures")
+        progress(f"[3/4] table and figures ({time.perf_counter() - t0:.1f} s)")
         table = compare_table(rows, methods, delay_max_by_row(margins))
         write_table(tmp / "compare.csv", table)
         if margins:
@@ -849,7 +850,7 @@ def compare(out: str | Path = "compare", *, slave: str = "identified",
                 fig.suptitle("")
             images[f"{stem}.png"] = write_figure(tmp / f"{stem}.png", fig,
                                                  also=(figure_format,)).read_bytes()
-        progress("[4/4] report")
+        progress(f"[4/4] report ({time.perf_counter() - t0:.1f} s)")
         from smcspo.experiments.report import report_html
 
         diverged = ["/".join(map(str, k)) for k, r in rows.items() if r.get("diverged")

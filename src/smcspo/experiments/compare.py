@@ -67,8 +67,9 @@ from smcspo.experiments.plan import (
 from smcspo.io import OutputFolder, write_figure, write_table, write_text
 from smcspo.paper import JOINTS
 
-__all__ = ["COLUMNS", "METHODS", "Method", "add_cli", "compare", "delay_columns",
-           "matched_bandwidth", "method_overrides"]
+__all__ = ["COLUMNS", "METHODS", "DelaySpec", "Method", "add_cli", "compare",
+           "delay_columns", "delay_figures", "delay_max_by_row", "matched_bandwidth",
+           "method_overrides"]
 
 #: The columns of ``compare.csv``, in order: one row per method and joint.
 COLUMNS = ("method", "observer", "architecture", "joint", "max_abs_error_deg",
@@ -461,15 +462,6 @@ class Runner:
             if len(rows) % every < len(done) or not pending:
                 report(len(rows))
         return rows
-
-
-def run_jobs(jobs: Sequence[Job], *, workers: int | None = None,
-             progress: Callable[[str], None] = print) -> dict[tuple, dict[str, Any]]:
-    """Run ``jobs`` on the sweep engine's worker (:func:`smcspo.sweep.worker.run_one`)
-    in a :class:`Runner` of ``workers`` processes; rows by job key."""
-    _check_workers(workers)
-    with Runner(max(1, min(workers or os.cpu_count() or 1, len(jobs))), progress) as r:
-        return r.run(jobs)
 
 
 def plan_jobs(methods: Sequence[Method], slave: str, *, experiments=None,

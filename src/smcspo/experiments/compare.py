@@ -700,8 +700,8 @@ def report_markdown(table, methods: Sequence[Method], slave: str, wall: float,
                   f"{1e3 * spec.max_delay_s:g} ms; between the first delay found unstable "
                   "and the one before, a bisection to "
                   f"{1e3 * spec.resolution_s:g} ms. 0: unstable with no delay; "
-                  f"{spec.max_delay_s:g} (the largest tried): stable at every delay tried, "
-                  "the true margin is larger or unknown. An unstable band narrower than "
+                  f"{spec.max_delay_s:g} (the largest tried): every delay tried was "
+                  "stable; longer delays were not searched. An unstable band narrower than "
                   "the scan's step can be missed. Not run for the base, which has no "
                   "object." if margins else "not run."), "",
               "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]

@@ -57,6 +57,7 @@ nav:
       - The stability analysis: howto/stability.md
       - Plugging in a device: howto/device.md
       - The operator console: console.md
+      - Commissioning the hydraulic slave: howto/commission.md
   - Worked examples:
       - The paper's end-effector experiment: examples/paper_end_effector.md
       - A contact, estimate against truth: examples/contact_estimate.md

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 import smcspo
-from smcspo.commission import CYLINDERS, commission, write_overrides
+from smcspo.commission import CYLINDERS, commission, model_overrides, write_overrides
+from smcspo.control.compile import as_scenario
 from smcspo.config.cli import load_overrides
 from smcspo.errors import ScenarioError
 from smcspo.experiments.hydraulic import hydraulic_overrides
-from smcspo.hydraulic_params import HydraulicSlaveParams
+from smcspo.hydraulic_params import LPM, HydraulicSlaveParams
 from smcspo.sim.compile import compile_scenario
 
 DATASHEET = HydraulicSlaveParams()
@@ -23,6 +24,9 @@ LEAK_FACTOR = 2.0
 NULL = 0.01
 PLANT = {"hydraulic.valve.leakage_m3_per_s_Pa": [LEAK_FACTOR * c for c in C_LEAK],
          "hydraulic.valve.null_offset": NULL}
+#: The same plant given as the machine's variation against its datasheet.
+PLANT_AS_VARIATION = {"hydraulic.variation.leakage_factor": LEAK_FACTOR,
+                      "hydraulic.variation.null_drift": NULL}
 #: Commissioning's tolerances against the injected plant: the null within 0.3 % of the
 #: spool's travel (a third of the injected 1 %), the leakage within 5 %.
 NULL_TOL = 0.003
@@ -69,6 +73,41 @@ def test_the_interface_does_not_know_the_plant_until_told():
     assert V1 == pytest.approx(V0 - told[j]["u_max"] * told[j]["xv_null"], abs=1e-9)
 
 
+def test_both_spellings_of_the_plant_build_the_same_machine():
+    """Leakage x2 and a 1 % null as ``[hydraulic.valve]`` keys or as
+    ``[hydraulic.variation]`` factors: the same plant, the same (datasheet) belief."""
+    def built(extra):
+        c = compile_scenario(smcspo.load_scenario("paper/end-effector-contact",
+                                                  overrides=hydraulic_overrides(extra)))
+        return c.world.cyl, c.slave["interface"]
+
+    (cyl_v, itf_v), (cyl_f, itf_f) = built(PLANT), built(PLANT_AS_VARIATION)
+    for key in ("c_leak", "xv_bias", "q_rated", "c_bypass", "B_p"):
+        assert np.allclose(cyl_v[key], cyl_f[key], rtol=1e-12, atol=0.0), key
+    assert np.array_equal(itf_v, itf_f)
+
+
+def test_the_model_does_not_carry_the_plants_variations():
+    """The model commissioning runs is the belief, whatever the machine's variations: a
+    leakage factor, null drift, flow tolerance or oil temperature of the plant must not
+    reach it (they would count twice once the belief has measured them)."""
+    sc = smcspo.load_scenario("paper/end-effector-contact", overrides=hydraulic_overrides({
+        **PLANT_AS_VARIATION, "hydraulic.variation.flow_gain_factor": [0.9, 1.1],
+        "hydraulic.oil.temperature_C": 60.0}))
+    belief = {"null_offset": [0.004, -0.002], "leakage_m3_per_s_Pa": [5e-12, 1e-12],
+              "rated_flow_lpm": [18.0, 21.0], "link_mass_kg": [41.0, 29.0]}
+    plant = compile_scenario(sc).world.cyl
+    assert plant["c_leak"][0] > LEAK_FACTOR * C_LEAK[0]  # the plant: x2, and thinner hot oil
+    model = compile_scenario(as_scenario(sc, model_overrides(sc, belief))).world.cyl
+    assert list(model["xv_bias"]) == belief["null_offset"]
+    assert np.allclose(model["c_leak"], belief["leakage_m3_per_s_Pa"], rtol=1e-12, atol=0.0)
+    assert np.allclose(model["q_rated"], [q * LPM for q in belief["rated_flow_lpm"]],
+                       rtol=1e-12, atol=0.0)
+    datasheet = [getattr(DATASHEET, n).cylinder for n in CYLINDERS]
+    assert np.allclose(model["c_bypass"], [c.c_bypass for c in datasheet], rtol=1e-12, atol=0.0)
+    assert np.allclose(model["B_p"], [c.B_p for c in datasheet], rtol=1e-12, atol=0.0)
+
+
 def test_commissioning_recovers_the_injected_null_and_leakage(commissioned):
     for k, name in enumerate(CYLINDERS):
         jc = commissioned.joints[name]
@@ -99,11 +138,14 @@ def test_override_file_is_accepted_by_simulate(commissioned, tmp_path):
 def test_commissioning_brings_the_contact_estimate_back(commissioned, name, joint):
     """Issue 18's target: with the plant at leakage x2 and a 1 % null, the contact
     estimate within 10 % RMS of its peak once the controller uses what commissioning
-    found (without it: docs/howto/commission.md)."""
-    r = smcspo.simulate(smcspo.load_scenario(name, overrides=hydraulic_overrides(
-        {**PLANT, **commissioned.overrides()})))
-    assert r.divergence is None
-    assert r.summary()[joint]["rms_tau_e_error_contact_pct"] <= CONTACT_TARGET_PCT
+    found; without it (the belief at the datasheet) it is not (docs/howto/commission.md)."""
+    def rms_pct(extra):
+        r = smcspo.simulate(smcspo.load_scenario(name, overrides=hydraulic_overrides(extra)))
+        assert r.divergence is None
+        return r.summary()[joint]["rms_tau_e_error_contact_pct"]
+
+    assert rms_pct(PLANT) > CONTACT_TARGET_PCT  # the plant's change matters
+    assert rms_pct({**PLANT, **commissioned.overrides()}) <= CONTACT_TARGET_PCT
 
 
 def test_identified_slave_is_refused():

@@ -235,17 +235,30 @@ def _belief(sc) -> dict[str, list[float]]:
     return out
 
 
-def model_overrides(belief: Mapping[str, list[float]]) -> dict[str, Any]:
-    """Overrides that make a scenario's plant the station's model of the machine with
-    ``belief`` (``{key: [link2, ee]}``): the plant's datasheet keys set to it.
+def model_overrides(sc, belief: Mapping[str, list[float]]) -> dict[str, Any]:
+    """Overrides that make scenario ``sc``'s plant the station's model of the machine with
+    ``belief`` (``{key: [link2, ee]}``): the plant's datasheet keys set to it, and the
+    plant's variations (``[hydraulic.variation]``, ``[hydraulic.oil]``,
+    :func:`smcspo.hydraulic_params.as_built`) at their neutral values.
 
-    The one place that says which plant keys the model takes: a plant variation that is
-    not one of these keys (oil temperature, null drift, flow tolerance) must be put at
-    its neutral value here, or the model would carry the machine's own departure."""
-    return {"hydraulic.valve.null_offset": list(belief["null_offset"]),
-            "hydraulic.valve.leakage_m3_per_s_Pa": list(belief["leakage_m3_per_s_Pa"]),
-            "hydraulic.valve.rated_flow_lpm": list(belief["rated_flow_lpm"]),
-            "hydraulic.links.mass_kg": list(belief["link_mass_kg"])}
+    The one place that says which plant keys the model takes. The variations are the
+    machine's own departure from its datasheet, which the controller does not know: left
+    in, the model would carry them (a ``leakage_factor`` of 2 would double the believed
+    leakage once more). The oil is put at its reference temperature, where the
+    datasheet's laminar coefficients hold; what the temperature does to the leakage is
+    then in the commissioned leakage, and what it does to the bypass and the seal
+    friction (not commissioned) is left as a model error."""
+    oil = sc.hydraulic.oil if sc.hydraulic is not None else None
+    out = {"hydraulic.valve.null_offset": list(belief["null_offset"]),
+           "hydraulic.valve.leakage_m3_per_s_Pa": list(belief["leakage_m3_per_s_Pa"]),
+           "hydraulic.valve.rated_flow_lpm": list(belief["rated_flow_lpm"]),
+           "hydraulic.links.mass_kg": list(belief["link_mass_kg"]),
+           "hydraulic.variation.null_drift": [0.0, 0.0],
+           "hydraulic.variation.flow_gain_factor": [1.0, 1.0],
+           "hydraulic.variation.leakage_factor": [1.0, 1.0]}
+    if oil is not None:
+        out["hydraulic.oil.temperature_C"] = oil.reference_temperature_C
+    return out
 
 
 def _hold_fit(sc, exp, belief, k: int):
@@ -336,7 +349,7 @@ def commission(scenario, *, overrides: Mapping[str, Any] | None = None, seed: in
         for k, name in enumerate(CYLINDERS):
             holds[name] = _hold_fit(sc, machine, belief, k)
             belief["null_offset"][k], belief["link_mass_kg"][k] = holds[name][:2]
-        model = run_experiment(as_scenario(sc, model_overrides(belief)), seed)
+        model = run_experiment(as_scenario(sc, model_overrides(sc, belief)), seed)
         step = {}
         for k, name in enumerate(CYLINDERS):
             f_meas, f_model = meas[name], _step_fit(model, JOINTS.index(name))

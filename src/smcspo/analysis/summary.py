@@ -137,6 +137,7 @@ class Metrics:
                 "first_end_stop_s": (float((r[R_FIRST_STOP, j] - 1.0) * dt)
                                      if r[R_FIRST_STOP, j] else None),
                 "saturated_s": float(r[R_N_SAT, j] * dt),
+                "saturated_fraction": float(r[R_N_SAT, j] / n) if n else 0.0,
                 "first_saturated_s": (float((r[R_FIRST_SAT, j] - 1.0) * dt)
                                       if r[R_FIRST_SAT, j] else None),
             }
@@ -165,7 +166,9 @@ def joint_metrics(result) -> dict[str, dict[str, Any]]:
       the operator as ``k_f tau_e_hat`` though nothing touches the slave.
     - ``saturated_s``, ``first_saturated_s``: time the slave's command sat at its limit
       (``u_s`` at ``slave.torque_limit_Nm``; on the hydraulic slave also the valve at
-      its command limit, full opening) and when it first did (None: never).
+      its command limit, full opening) and when it first did (None: never);
+      ``saturated_fraction``: ``saturated_s`` as a share of the periods summarised.
+      :func:`run_summary` adds the joint's ``saturated`` flag (:func:`saturated`).
     - ``end_stop_s``, ``master_end_stop_s``: time pressed into an end stop (beyond the
       joint range by its ``end_stop_margin_deg``); ``first_end_stop_s``: when the slave
       or the master first pressed one (None: never).
@@ -285,9 +288,9 @@ def final_oscillation(sc, tail: np.ndarray, periods: int, diverged: bool,
 
 def saturated(joint_summary: dict[str, Any], simulated_s: float) -> bool:
     """Whether a joint's command sat at its limit for :data:`SATURATED_SHARE` of the run
-    or more."""
+    or more (``simulated_s``: the run's simulated time, the periods summarised)."""
     t = joint_summary.get("saturated_s") or 0.0
-    return t > 0.0 and t >= SATURATED_SHARE * simulated_s
+    return bool(t > 0.0 and t >= SATURATED_SHARE * simulated_s)
 
 
 def warnings(summary: dict[str, Any]) -> list[str]:
@@ -329,9 +332,10 @@ def run_summary(metrics: Metrics, sc, *, periods: int, wall_time_s: float,
                 operator_still: bool | None = None) -> dict[str, Any]:
     """``summary.json`` from a run's :class:`Metrics`, its scenario and how it went:
     ``periods`` logged, kernel wall time, :class:`~smcspo.sim.engine.Divergence` or
-    None, adaptive steps or None. One object per joint (with :func:`final_oscillation`),
-    the run's figures, ``limit_cycle`` (any joint's; None where none was judged) and
-    the ``warnings`` (:func:`warnings`). ``operator_still``: see
+    None, adaptive steps or None. One object per joint (with :func:`final_oscillation`
+    and its ``saturated`` flag, :func:`saturated`), the run's figures, ``saturated``
+    (any joint's), ``limit_cycle`` (any joint's; None where none was judged) and the
+    ``warnings`` (:func:`warnings`). ``operator_still``: see
     :func:`final_oscillation`."""
     out: dict[str, Any] = metrics.result(sc.dt_s)
     osc = final_oscillation(sc, metrics.tail, periods, divergence is not None,
@@ -357,7 +361,9 @@ def run_summary(metrics: Metrics, sc, *, periods: int, wall_time_s: float,
         out["plant_tolerance"] = float(sc.plant_tolerance)
         out["plant_steps"] = {"accepted": acc, "rejected": rej,
                               "per_period": acc / max(periods, 1)}
-    out["saturated"] = any(saturated(out[j], out["simulated_s"]) for j in JOINTS)
+    for joint in JOINTS:
+        out[joint]["saturated"] = saturated(out[joint], out["simulated_s"])
+    out["saturated"] = any(out[j]["saturated"] for j in JOINTS)
     cycles = [osc[j]["limit_cycle"] for j in JOINTS]
     out["limit_cycle"] = None if all(c is None for c in cycles) else any(bool(c) for c in cycles)
     out["warnings"] = warnings(out)

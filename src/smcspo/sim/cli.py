@@ -43,6 +43,13 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"smcspo: error: {run.divergence}; the log up to that point is in {out}",
               file=sys.stderr)
         return 1
+    if s["saturated"]:  # finished, but not under control: reported as a diverged run is
+        from smcspo.paper import JOINTS
+
+        joints = ", ".join(j for j in JOINTS if s[j]["saturated"])
+        print(f"smcspo: error: the slave's command saturated on {joints} (summary.json: "
+              f"saturated); the run's log is in {out}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -57,22 +57,30 @@ def test_simulate_safety_writes_the_run_and_stops_on_a_nan_measurement(scenario,
                                   df.filter(like="theta_s").to_numpy())
 
 
-def test_a_soft_limit_stops_the_offline_run_as_the_runtime(scenario):
-    # a soft limit at 2 deg on the end effector, which the operator moves to 81 deg:
-    # the deceleration zone holds the slave's reference, the master goes on, and the
-    # slave's lag past limit + margin (or the master's) must stop it; both ways alike
-    sc = scenario.model_copy(update={"duration_s": 3.0})
-    lim = SafetyLimits.for_scenario(sc, soft_hi=np.array([np.inf, np.inf, 0.5 * DEG]),
-                                    decel_zone=np.full(3, 0.1 * DEG),
-                                    limit_margin=np.full(3, 0.05 * DEG))
+def test_a_soft_limit_holds_the_offline_run_as_the_runtime(scenario):
+    # a soft limit at 1 deg on the end effector, which the operator moves on to 81 deg
+    # (past 2 deg by 4 s): the slave's reference is clipped to the limit and slowed in
+    # the deceleration zone while the master goes on; the slave stays near the limit
+    # (it would follow the master without it), or, past limit + margin, is stopped;
+    # the offline run and the simulated-time system end alike
+    sc = scenario.model_copy(update={"duration_s": 4.0})
+    soft = 1.0
+    lim = SafetyLimits.for_scenario(sc, soft_hi=np.array([np.inf, np.inf, soft * DEG]),
+                                    decel_zone=np.full(3, 0.5 * DEG))
     res, offline = simulate_safely(sc, limits=lim)
     s = System(sc, limits=lim)
     s.run(sc.duration_s)
     assert offline.state_names() == s.state_names()
     assert offline.sguard.stop_reason == s.sguard.stop_reason
     np.testing.assert_array_equal(res.log, s.log)
-    theta_s = np.degrees(res.log[:, 1, 2])
-    assert theta_s.max() <= 0.5 + 0.05 + 0.5  # held near the soft limit, whatever ended it
+    theta_m, theta_s = np.degrees(res.log[:, 0, 2]), np.degrees(res.log[:, 1, 2])
+    assert theta_m.max() > 2.0 * soft
+    if offline.sguard.stop_reason:
+        assert offline.sguard.stop_reason == "beyond a soft limit"
+    else:
+        # held: within a tenth of a degree of the limit, well short of the master
+        assert theta_s.max() <= soft + 0.1
+        assert theta_m[-1] - theta_s[-1] > 0.5 * soft
 
 
 def test_inject_needs_a_known_fault(tmp_path):

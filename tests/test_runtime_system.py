@@ -143,3 +143,30 @@ def test_fault_campaign(system, kind):
         if np.isfinite(r["master_stop_s"]):
             assert r["master_stop_s"] <= lim.watchdog_s + 2 * dt + 1e-9, r
         assert r["unauthenticated_applied"] == 0
+
+
+def test_the_campaign_table_counts_a_missed_stop_and_a_spurious_one():
+    """The table's counts (runtime.faults.stop_counts): a required stop not seen is a
+    miss and fails "within watchdog + 2 periods"; a stop where a ride-through was
+    required is spurious; the two-period band around the watchdog is counted apart."""
+    from smcspo.runtime.faults import stop_counts, table
+
+    wd, dt = 0.02, 0.001
+
+    def row(arg, stop):
+        return {"kind": "loss-burst", "arg_s": arg, "slave": "engaged", "stop_s": stop,
+                "master_stop_s": np.nan, "motion_after_stop_deg": 0.0,
+                "unauthenticated_applied": 0}
+
+    rows = [row(0.05, 0.021), row(0.05, np.nan),   # required: seen, missed
+            row(0.005, np.nan), row(0.005, 0.010),  # ride-through: kept, spurious
+            row(0.0205, 0.021)]                     # the band: either
+    c = stop_counts(rows, wd, dt)
+    assert c == {"required": 2, "seen": 1, "missed": 1, "unrequired": 2, "spurious": 1,
+                 "band": 1, "band_stopped": 1}
+    line = table({"loss-burst": rows}, wd, dt).splitlines()[-1]
+    cells = [x.strip() for x in line.strip("|").split("|")]
+    assert cells[3:6] == ["2 / 1", "2 / 1", "1 / 1"]
+    assert cells[7] == "75 %"  # 3 of the 4 judged (2 required, 2 stopped) within 22 ms
+    good = [row(0.05, 0.021), row(0.005, np.nan)]
+    assert table({"loss-burst": good}, wd, dt).splitlines()[-1].split("|")[8].strip() == "100 %"

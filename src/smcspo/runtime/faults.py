@@ -9,7 +9,8 @@ itself is killed, its device's own safe state) and to the master's; the largest 
 motion after that stop; the packets the slave accepted that the master had not sealed
 (always 0 if the wire is sound).
 
-``python -m smcspo.runtime.faults [--n N] [--out docs/safety.md]`` writes the table.
+``python -m smcspo.runtime.faults [--n N] [--seed S] [--kinds K,...]`` prints the table
+(docs/safety.md holds its output).
 """
 
 from __future__ import annotations
@@ -117,29 +118,56 @@ def expect_stop(row: dict, watchdog_s: float, dt: float) -> bool | None:
     return None
 
 
+def stop_counts(rows: list[dict], watchdog_s: float, dt: float) -> dict[str, int]:
+    """How the injections' outcomes meet :func:`expect_stop`: ``required`` (must stop)
+    and ``seen`` of those, ``missed`` (required, not seen: a watchdog miss),
+    ``unrequired`` (must ride through) and ``spurious`` of those (a stop), and the
+    ``band`` within two periods of the watchdog time, ``band_stopped`` of those."""
+    c = dict.fromkeys(("required", "seen", "missed", "unrequired", "spurious", "band",
+                       "band_stopped"), 0)
+    for r in rows:
+        must, stopped = expect_stop(r, watchdog_s, dt), bool(np.isfinite(r["stop_s"]))
+        key = {True: ("required", "seen"), False: ("unrequired", "spurious"),
+               None: ("band", "band_stopped")}[must]
+        c[key[0]] += 1
+        c[key[1]] += stopped
+    c["missed"] = c["required"] - c["seen"]
+    return c
+
+
 def table(rows_by_kind: dict[str, list[dict]], watchdog_s: float, dt: float) -> str:
-    """The campaign as a Markdown table, one row per fault kind."""
-    head = ("| fault | injections | ended in (slave) | stops expected / seen | time to stop "
-            "max [ms] | within watchdog + 2 periods | slave motion after stop max [deg] "
-            "| master stop max [ms] | unauthenticated applied |\n"
-            "|---|---:|---|---:|---:|---:|---:|---:|---:|\n")
+    """The campaign as a Markdown table, one row per fault kind. "Within watchdog + 2
+    periods" is over the injections that must stop and those that stopped, a missed
+    stop counting as not within."""
+    head = ("| fault | injections | ended in (slave) | stops required / seen | ride-throughs "
+            "required / stopped anyway | either (±2 periods of the watchdog) / stopped "
+            "| time to stop max [ms] | within watchdog + 2 periods | slave motion after "
+            "stop max [deg] | master stop max [ms] | unauthenticated applied |\n"
+            "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|\n")
     lines = []
     bound = watchdog_s + 2 * dt
     for kind, rows in rows_by_kind.items():
         ends: dict[str, int] = {}
         for r in rows:
             ends[r["slave"]] = ends.get(r["slave"], 0) + 1
+        c = stop_counts(rows, watchdog_s, dt)
         stops = [r for r in rows if np.isfinite(r["stop_s"])]
-        exp = sum(1 for r in rows if expect_stop(r, watchdog_s, dt))
+        judged = [r for r in rows
+                  if expect_stop(r, watchdog_s, dt) or np.isfinite(r["stop_s"])]
         ts = np.array([r["stop_s"] for r in stops]) if stops else np.array([np.nan])
-        within = float(np.mean(ts <= bound + 1e-9)) * 100 if stops else float("nan")
+        within = (float(np.mean([bool(r["stop_s"] <= bound + 1e-9) for r in judged])) * 100
+                  if judged else float("nan"))
         mo = max((r["motion_after_stop_deg"] for r in stops), default=float("nan"))
         ms = [r["master_stop_s"] for r in rows if np.isfinite(r["master_stop_s"])]
+        dash = "—"
         lines.append(
             f"| {kind} | {len(rows)} | "
             + ", ".join(f"{k} {v}" for k, v in sorted(ends.items()))
-            + f" | {exp} / {len(stops)} | {np.nanmax(ts) * 1e3:.1f} | {within:.0f} % | "
-              f"{mo:.4f} | {max(ms) * 1e3 if ms else float('nan'):.1f} | "
+            + f" | {c['required']} / {c['seen']} | "
+              + (f"{c['unrequired']} / {c['spurious']}" if c["unrequired"] else dash) + " | "
+              + (f"{c['band']} / {c['band_stopped']}" if c["band"] else dash)
+            + f" | {np.nanmax(ts) * 1e3:.1f} | {within:.0f} % | "
+              f"{mo:.4f} | {f'{max(ms) * 1e3:.1f}' if ms else dash} | "
               f"{sum(r['unauthenticated_applied'] for r in rows)} |")
     return head + "\n".join(lines) + "\n"
 

@@ -43,7 +43,8 @@ def soak(seconds: float, *, scenario: str = "examples/free-motion", clock=None,
     sc = load_scenario(scenario)
     system = System(sc, audit=False)  # the audit keeps every packet: not for a soak
     horizon = int(round(sc.duration_s / system.dt))
-    rt = realtime_setup() if realtime else {"sched_fifo": False, "notes": ["not asked for"]}
+    rt = (realtime_setup(cpu=sorted(os.sched_getaffinity(0))[-1]) if realtime
+          else {"sched_fifo": False, "notes": ["not asked for"]})
     n = int(round(seconds / PERIOD_S))
     count = [0]
 
@@ -99,9 +100,9 @@ def main(argv=None) -> int:
     (a.out / "soak.json").write_text(json.dumps(s, indent=1))
     p, w = s.get("period_us", {}), s.get("work_us", {})
     title = (f"{a.seconds:g} s at 1 kHz: period p50 {p.get('p50', 0):.0f}, p99 "
-             f"{p.get('p99', 0):.0f}, p99.9 {p.get('p99.9', 0):.0f}, max {p.get('max', 0):.0f} us; "
+             f"{p.get('p99', 0):.0f}, p99.9 {p.get('p99.9', 0):.0f}, max {p.get('max', 0):.0f} us;\n"
              f"overruns {s['overruns']} ({100 * over:.2f} %); load {load[0]:.1f} on "
-             f"{os.cpu_count()} CPUs")
+             f"{os.cpu_count()} CPUs; SCHED_FIFO {'yes' if rt.get('sched_fifo') else 'no'}")
     histogram_figure(stats, a.out / "soak-periods.png", title)
     print(title)
     print(f"work p50 {w.get('p50', 0):.0f} us, p99 {w.get('p99', 0):.0f} us, max "

@@ -74,9 +74,34 @@ def test_the_loop_ends_when_the_step_says_so():
 
 
 def test_realtime_setup_reports_what_the_os_allowed():
-    r = realtime_setup(priority=1)
+    """SCHED_FIFO and the CPU asked for, or the reason each was refused; the test
+    process gets its own policy and CPUs back."""
+    import os
+
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    cpus = os.sched_getaffinity(0)
+    cpu = max(cpus)
+    try:
+        r = realtime_setup(priority=1, cpu=cpu)
+    finally:
+        os.sched_setscheduler(0, policy, param)
+        os.sched_setaffinity(0, cpus)
     assert isinstance(r["sched_fifo"], bool)
-    assert r["sched_fifo"] or r["notes"]  # refused, with the reason
+    assert r["sched_fifo"] or any("SCHED_FIFO" in n for n in r["notes"])
+    assert r["affinity"] == [cpu] or any("affinity" in n for n in r["notes"])
+
+
+def test_the_parts_spread_over_the_cpus_a_station_beside_its_device():
+    import os
+
+    from smcspo.runtime.processes import ROLES, part_cpu
+
+    cpus = sorted(os.sched_getaffinity(0))
+    got = {r: part_cpu(r) for r in ROLES}
+    assert set(got.values()) <= set(cpus)
+    assert len(set(got.values())) == min(len(cpus), len(ROLES))
+    if len(cpus) == 2:
+        assert got["master"] == got["device-master"] != got["slave"] == got["device-slave"]
 
 
 class _Clock:

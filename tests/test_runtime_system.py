@@ -170,3 +170,21 @@ def test_the_campaign_table_counts_a_missed_stop_and_a_spurious_one():
     assert cells[7] == "75 %"  # 3 of the 4 judged (2 required, 2 stopped) within 22 ms
     good = [row(0.05, 0.021), row(0.005, np.nan)]
     assert table({"loss-burst": good}, wd, dt).splitlines()[-1].split("|")[8].strip() == "100 %"
+
+
+def test_a_killed_slave_station_leaves_its_device_in_its_own_safe_state(system):
+    """The device's watchdog (no command from its station within ``watchdog_s``):
+    safe state (valves at null, brake on) logged as a ``device`` event, within the
+    watchdog time plus two periods of the kill; the slave then nearly still."""
+    t_kill = 0.3
+    system.restart([Injection("kill-slave", t_kill)])
+    system.run(0.4)
+    lim, dt = system.limits, system.dt
+    safe = [e for e in system.events.events if e["event"] == "device"]
+    assert [(e["side"], e["state"]) for e in safe] == [("slave", "safe")]
+    assert safe[0]["reason"] == "station silent (watchdog)"
+    assert t_kill < safe[0]["t"] <= t_kill + lim.watchdog_s + 2 * dt + 1e-9
+    assert system.sdev.faulted and system.sdev.safe(system.k * dt)
+    k = int(round(safe[0]["t"] / dt))
+    moved = np.abs(system.log[k:, TH_S] - system.log[k, TH_S]).max()
+    assert moved < 0.5 * DEG

@@ -101,6 +101,8 @@ class SimulatedDevice(Device):
         self.watchdog_s = float(watchdog_s)
         self.enabled = False
         self.faulted = False
+        #: Why the device is in its safe state ("" while it is not faulted).
+        self.fault_reason = ""
         self.brake = True
         self.commands = np.zeros(N_JOINTS)
         self._last_write = -np.inf
@@ -130,6 +132,7 @@ class SimulatedDevice(Device):
     def enable(self) -> None:
         self.enabled = True
         self.faulted = False
+        self.fault_reason = ""
         self._last_write = self.now()
 
     def disable(self) -> None:
@@ -139,6 +142,7 @@ class SimulatedDevice(Device):
         c = np.asarray(commands, dtype=np.float64)
         if c.shape != (N_JOINTS,) or not np.isfinite(c).all():
             self.faulted = True  # never applied
+            self.fault_reason = "command refused (not finite or not 3 values)"
             return
         self.commands[:] = c
         self.brake = bool(brake)
@@ -149,6 +153,7 @@ class SimulatedDevice(Device):
         watchdog expired, which latches a fault until :meth:`enable`)."""
         if self.enabled and not self.faulted and now - self._last_write > self.watchdog_s:
             self.faulted = True
+            self.fault_reason = "station silent (watchdog)"
         return not self.enabled or self.faulted
 
     def apply(self, now: float) -> None:

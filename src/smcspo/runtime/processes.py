@@ -92,6 +92,14 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def part_cpu(role: str) -> int:
+    """The CPU a part asks to run on with ``runtime.realtime`` (SCHED_FIFO): the parts
+    spread over the CPUs this process may use, each station beside its own device on
+    two (master, slave, device-master, device-slave in turn)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return cpus[ROLES.index(role) % len(cpus)]
+
+
 def part_config(sc, role: str, *, out, bind: str | None = None, key_file=None,
                 start_at: float | None = None, merge: bool = True) -> dict:
     """What one part needs to run, from the scenario ``sc`` (its ``[runtime]`` section,
@@ -220,7 +228,7 @@ class _Part:
     def run(self) -> None:
         from smcspo.runtime.loop import MonotonicClock, realtime_setup, run_loop
 
-        rt = realtime_setup() if self.cfg.get("realtime") else {
+        rt = realtime_setup(cpu=part_cpu(self.role)) if self.cfg.get("realtime") else {
             "sched_fifo": False, "affinity": sorted(os.sched_getaffinity(0)),
             "notes": ["SCHED_FIFO not asked for (runtime.realtime = true)"]}
         print("ready", flush=True)
@@ -399,12 +407,13 @@ class _DeviceProcess(_Part):
         self.reading = np.zeros(1, DEVICE_READING)
         self.enabled_flag = 0
         self.station = "master" if self.side == MASTER else "slave"
+        self.in_safe_state = False
         # t, then master: theta_m, tau_h; slave: theta_s, tau_e, tau_contact, tau_dist
         self.log = np.full((self.n, 1 + (2 if self.side == MASTER else 4) * N_JOINTS), np.nan)
         self.k = 0
 
     def step(self, now: float):
-        from smcspo.runtime.records import REQ_SHUTDOWN
+        from smcspo.runtime.records import DEV_FAULT, REQ_SHUTDOWN
         from smcspo.runtime.simworld import T_TAU_CONTACT, T_TAU_DIST, T_TAU_E, T_TAU_H
         from smcspo.runtime.wire import KIND_COMMAND, KIND_CONTROL, KIND_READING
 
@@ -422,6 +431,11 @@ class _DeviceProcess(_Part):
                 self.shutdown = True
         t_before = d.world.t
         y, _, status = d.read()
+        if bool(status & DEV_FAULT) != self.in_safe_state:  # the device's own safe state
+            self.in_safe_state = not self.in_safe_state
+            self.events.write(now, "device", side=self.station,
+                              state="safe" if self.in_safe_state else "enabled",
+                              reason=getattr(d, "fault_reason", "") if self.in_safe_state else "")
         r = self.reading[0]
         r["t"], r["status"], r["angles"] = now, status, y
         r["seq"] += 1

@@ -280,6 +280,8 @@ class System:
             self.sdev.apply(t)
             if self.sdev.faulted and np.isnan(self.device_safe_at):
                 self.device_safe_at = t
+                self.events.write(t, "device", side="slave", state="safe",
+                                  reason=self.sdev.fault_reason)
         else:  # a dead device's amplifiers drop to null, its brake falls in
             self.world.actuator[:] = 0.0
             self.sdev._braking(self.world.actuator)

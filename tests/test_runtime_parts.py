@@ -10,10 +10,12 @@ shared machine does not give."""
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import time
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -21,7 +23,7 @@ import smcspo
 from smcspo.config import load_scenario
 from smcspo.config.runtime import PARTS
 from smcspo.errors import RuntimeSetupError, ScenarioError
-from smcspo.runtime.processes import ROLES, _free_ports, part_command, part_config
+from smcspo.runtime.processes import LOOPBACK, ROLES, _free_ports, part_command, part_config
 
 #: The run's length [s], and how long the parts may take to load their kernels and to
 #: end on this loaded machine [s] before the test gives up on them.
@@ -152,3 +154,51 @@ def test_a_part_refuses_a_bad_bind_without_a_traceback(tmp_path):
                         "--out", str(tmp_path), "--bind", "0.0.0.0"],
                        capture_output=True, text=True, env=_env(), timeout=300)
     assert r.returncode == 2 and "needs a key file" in r.stderr and "Traceback" not in r.stderr
+
+
+# ------------------------------------------------------------------ one station's period
+
+def test_a_station_judges_its_period_after_the_packets_it_took(tmp_path):
+    """A station's process stamps each packet with the clock's time when it takes it,
+    after its period's start: the period must go on from then, or every message just
+    received is "from the future" and the first period of ``aligning`` is a stop.
+    The slave station, in this process, on loopback: fed a fresh device reading and
+    master message every period, asked to align, it stays aligning (or engaged)."""
+    from smcspo.control.params import MASTER_MESSAGE
+    from smcspo.runtime.processes import _Station
+    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING, REQ_ALIGN
+    from smcspo.runtime.safety import ALIGNING, ENGAGED
+    from smcspo.runtime.wire import (
+        KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
+    )
+
+    sc = load_scenario("examples/free-motion")
+    cfg = part_config(sc, "slave", out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = _Station(cfg, sc)
+    key = load_key(cfg["key_file"])
+    device, master = Sender(key, source=SOURCES["device-slave"]), Sender(key, source=SOURCES["master"])
+    reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
+    request = np.zeros(1, CONTROL_REQUEST)
+    request[0]["request"] = REQ_ALIGN
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    to = (LOOPBACK, cfg["ports"]["slave"])
+    states = []
+    try:
+        for k in range(40):
+            now = part.now()
+            reading[0]["t"], reading[0]["seq"] = now, k
+            tx.sendto(device.seal(KIND_READING, reading, now), to)
+            tx.sendto(master.seal(KIND_MASTER, message, now), to)
+            if k == 10:
+                tx.sendto(master.seal(KIND_CONTROL, request, now), to)
+            time.sleep(0.002)  # delivered before the period starts
+            part.step(part.now())
+            states.append(part.guard.state)
+    finally:
+        tx.close()
+        part.sock.close()
+        part.events.close()
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert [e["to"] for e in events if e["event"] == "state"] == ["aligning"], events
+    assert states[-1] in (ALIGNING, ENGAGED) and part.guard.stop_reason == ""

@@ -342,12 +342,16 @@ class _Station(_Part):
                 elif req == REQ_ENGAGE and not self.master_side:
                     self.armed = True
                 else:
-                    y = rx.records[KIND_READING][0]["angles"]
+                    y, t = rx.records[KIND_READING][0]["angles"], self.now()
                     if self.master_side:
-                        g.request(req, now, y, rx.received_at[KIND_SLAVE])
+                        g.request(req, t, y, rx.received_at[KIND_SLAVE])
                     else:
-                        g.request(req, now, y, rx.records[KIND_MASTER],
+                        g.request(req, t, y, rx.records[KIND_MASTER],
                                   rx.received_at[KIND_MASTER])
+        # the packets were stamped with the clock's time as they were taken (drain), after
+        # the period's start: the period goes on from the time after them, or the ages
+        # of those just received would be negative ("received in the future": a stop)
+        now = self.now()
         reading = rx.records[KIND_READING][0]
         y = reading["angles"]
         if g.state in (ALIGNING, ENGAGED) and not (

@@ -176,6 +176,7 @@ def test_a_station_judges_its_period_after_the_packets_it_took(tmp_path):
     cfg = part_config(sc, "slave", out=tmp_path)
     cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
     part = _Station(cfg, sc)
+    part.t0 = part._source()  # the run's time zero, as run() sets it
     key = load_key(cfg["key_file"])
     device, master = Sender(key, source=SOURCES["device-slave"]), Sender(key, source=SOURCES["master"])
     reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
@@ -202,3 +203,42 @@ def test_a_station_judges_its_period_after_the_packets_it_took(tmp_path):
     events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
     assert [e["to"] for e in events if e["event"] == "state"] == ["aligning"], events
     assert states[-1] in (ALIGNING, ENGAGED) and part.guard.stop_reason == ""
+
+
+def test_a_device_process_logs_its_own_safe_state_when_its_station_falls_silent(tmp_path):
+    """The slave device's process, in this process on loopback: enabled by its
+    station's commands, it goes to its safe state once they stop for more than the
+    watchdog time (the station killed), and says so in events.jsonl."""
+    from smcspo.runtime.processes import _DeviceProcess
+    from smcspo.runtime.records import DEVICE_COMMAND
+    from smcspo.runtime.wire import KIND_COMMAND, SOURCES, Sender, load_key
+
+    sc = load_scenario("examples/free-motion")
+    cfg = part_config(sc, "device-slave", out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = _DeviceProcess(cfg, sc)
+    part.t0 = part._source()  # the run's time zero, as run() sets it
+    station = Sender(load_key(cfg["key_file"]), source=SOURCES["slave"])
+    cmd = np.zeros(1, DEVICE_COMMAND)
+    cmd[0]["enable"] = 1
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    last_sent = None
+    try:
+        start = part.now()
+        while part.now() - start < 0.2:
+            now = part.now()
+            if now - start < 0.05:  # the station commands for 50 ms, then is silent
+                tx.sendto(station.seal(KIND_COMMAND, cmd, now), (LOOPBACK, cfg["ports"]["device-slave"]))
+                last_sent = now
+            time.sleep(0.001)
+            part.step(part.now())
+    finally:
+        tx.close()
+        part.sock.close()
+        part.events.close()
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    dev = [e for e in events if e["event"] == "device"]
+    assert [(e["side"], e["state"]) for e in dev] == [("slave", "enabled"), ("slave", "safe")], events
+    assert dev[1]["reason"] == "station silent (watchdog)"
+    assert dev[1]["t"] - last_sent >= part.limits.watchdog_s
+    assert part.device.safe(part.now())

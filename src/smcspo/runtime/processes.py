@@ -427,19 +427,21 @@ class _DeviceProcess(_Part):
                 c = rx.records[KIND_COMMAND][0]
                 if c["enable"] and not self.enabled_flag:
                     d.enable()
+                    self.in_safe_state = False
+                    self.events.write(now, "device", side=self.station, state="enabled")
                 elif not c["enable"] and self.enabled_flag:
                     d.disable()
+                    self.events.write(now, "device", side=self.station, state="disabled")
                 self.enabled_flag = int(c["enable"])
                 d.write(c["u"], bool(c["brake"]))
             elif kind == KIND_CONTROL and rx.records[KIND_CONTROL][0]["request"] == REQ_SHUTDOWN:
                 self.shutdown = True
         t_before = d.world.t
         y, _, status = d.read()
-        if bool(status & DEV_FAULT) != self.in_safe_state:  # the device's own safe state
-            self.in_safe_state = not self.in_safe_state
-            self.events.write(now, "device", side=self.station,
-                              state="safe" if self.in_safe_state else "enabled",
-                              reason=getattr(d, "fault_reason", "") if self.in_safe_state else "")
+        if status & DEV_FAULT and not self.in_safe_state:  # the device's own safe state
+            self.in_safe_state = True
+            self.events.write(now, "device", side=self.station, state="safe",
+                              reason=getattr(d, "fault_reason", ""))
         r = self.reading[0]
         r["t"], r["status"], r["angles"] = now, status, y
         r["seq"] += 1

@@ -7,7 +7,7 @@ import pytest
 import smcspo
 from smcspo.runtime.faults import CAMPAIGN_OVERRIDES, expect_stop, run_campaign
 from smcspo.runtime.records import REQ_ALIGN, REQ_ENGAGE, REQ_RESET
-from smcspo.runtime.safety import SafetyLimits
+from smcspo.runtime.safety import STOPPED, SafetyLimits
 from smcspo.runtime.system import FAULTS, Injection, System
 from smcspo.runtime.wire import KIND_CONTROL, KIND_MASTER, KIND_SLAVE
 from smcspo.sim.params import LOG_SIGNALS
@@ -188,3 +188,38 @@ def test_a_killed_slave_station_leaves_its_device_in_its_own_safe_state(system):
     k = int(round(safe[0]["t"] / dt))
     moved = np.abs(system.log[k:, TH_S] - system.log[k, TH_S]).max()
     assert moved < 0.5 * DEG
+
+
+def test_a_watchdog_stop_ramps_the_slave_to_null_with_the_brake_and_the_master_to_zero(system):
+    """Slave: from the stop on, the brake is applied and the commands written to the
+    device go from the last one to the calibrated null (``SlaveGuard.null``) linearly
+    over ``ramp_s``, and stay there. Master: the reflected force's gain goes from 1 to
+    0 over ``ramp_s``, then the motor commands are 0 (off)."""
+    t_cut = 0.3
+    system.restart([Injection("link-cut", t_cut)])
+    lim, dt = system.limits, system.dt
+    g, m = system.sguard, system.mguard
+    rows = []
+    for _ in range(int(round((t_cut + lim.watchdog_s + 4 * lim.ramp_s) / dt))):
+        system.period()
+        rows.append((system.k * dt - dt, g.state, g.brake, system.sdev.commands.copy(),
+                     m.state, m.gain, m.out.copy()))
+    stopped = [r for r in rows if r[1] == STOPPED]
+    assert g.stop_reason == "watchdog" and m.stop_reason == "watchdog"
+    t_s = g.stopped_at
+    before = [r for r in rows if r[0] < t_s][-1][3]
+    assert np.abs(before - g.null).max() > 0  # the slave was being driven
+    for t, _, brake, cmd, *_ in stopped:
+        f = min(1.0, (t - t_s) / lim.ramp_s)
+        assert brake
+        np.testing.assert_allclose(cmd, before + f * (g.null - before), atol=1e-12)
+    assert stopped[-1][0] > t_s + lim.ramp_s
+    np.testing.assert_array_equal(stopped[-1][3], g.null)
+    t_m = m.stopped_at
+    for t, *_, mstate, gain, u in rows:
+        if t >= t_m:
+            assert mstate == STOPPED
+            assert gain == pytest.approx(max(0.0, 1.0 - (t - t_m) / lim.ramp_s), abs=1e-9)
+            if gain == 0.0:
+                assert (u == 0.0).all()
+    assert rows[-1][5] == 0.0 and (rows[-1][6] == 0.0).all()

@@ -116,9 +116,6 @@ def part_config(sc, role: str, *, out, bind: str | None = None, key_file=None,
     bind = bind or LOOPBACK
     key = key_file or rt.key_file
     remote = [k for k in rt.remote_hosts() if not is_loopback(getattr(rt.hosts, k.split(".")[-1]))]
-    if not is_loopback(bind) and key is None:
-        raise RuntimeSetupError(f"--bind {bind}: listening beyond loopback needs a key file "
-                                "(--key FILE or runtime.key_file, mode 0600)")
     if remote and is_loopback(bind):
         k = remote[0]
         raise RuntimeSetupError(f"{k} = {getattr(rt.hosts, k.split('.')[-1])!r} is not on "
@@ -127,6 +124,9 @@ def part_config(sc, role: str, *, out, bind: str | None = None, key_file=None,
                                 "a key file")
     if remote and key is None:
         raise RuntimeSetupError(f"{remote[0]}: talking to another host needs a key file "
+                                "(--key FILE or runtime.key_file, mode 0600)")
+    if not is_loopback(bind) and key is None:
+        raise RuntimeSetupError(f"--bind {bind}: listening beyond loopback needs a key file "
                                 "(--key FILE or runtime.key_file, mode 0600)")
     out.mkdir(parents=True, exist_ok=True)
     for old in (f"timing-{role}.json", f"log-{role}.npy"):  # a merge must not see them

@@ -36,9 +36,10 @@ master``, ``device slave`` as processes on free loopback ports, waits until each
 ready, gives them a common start time on CLOCK_MONOTONIC, injects the ``kill-*``
 faults (SIGKILL of that process) at their times, asks everything to shut down at the
 end, and merges. Processes still running when the console ends are terminated, then
-killed. The other faults (link cut, loss, delay, replay, forgery, clock steps) are
-injected in simulated time (:mod:`smcspo.runtime.system`); the wire needs no process to
-be tested.
+killed. With a fault of the link (link cut, loss, delay, replay, forgery, garbling)
+the stations' packets to each other pass through the console (:mod:`.relay`), which
+injects it; NaN measurements and clock steps are injected in simulated time only
+(:mod:`smcspo.runtime.system`).
 """
 
 from __future__ import annotations
@@ -494,6 +495,7 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
     from smcspo.config import load_scenario
     from smcspo.config.runtime import PARTS
     from smcspo.runtime.records import CONTROL_REQUEST, REQ_SHUTDOWN
+    from smcspo.runtime.relay import RELAYED, Relay
     from smcspo.runtime.wire import KIND_CONTROL, SOURCES, Sender, write_key
 
     sc = load_scenario(scenario, overrides={"duration_s": duration_s})
@@ -511,9 +513,16 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
     args = ["--key", str(out / "key"), *(x for s in sets for x in ("--set", s))]
     procs: dict[str, subprocess.Popen] = {}
     say = progress or (lambda s: None)
+    relay = None
+    if any(i.kind in RELAYED for i in injections):  # the link's faults: through the console
+        relay = Relay((LOOPBACK, ports["master"]), (LOOPBACK, ports["slave"]), injections)
+    through = {"master": ["--set", f"runtime.ports.slave={relay.slave_port}"],
+               "slave": ["--set", f"runtime.ports.master={relay.master_port}"]} if relay else {}
+    t0 = None
     try:
         for role in ROLES:
             extra = ["--no-merge"] if role == "master" else []
+            extra += through.get(role, [])
             procs[role] = subprocess.Popen(part_command(role, scenario, out, *args, *extra),
                                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                            text=True)
@@ -527,6 +536,8 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
                     raise RuntimeSetupError(f"{role} exited with {p.returncode} before it "
                                             "was ready")
         t0 = time.monotonic() + 0.5
+        if relay is not None:
+            relay.start(t0)
         for p in procs.values():
             p.stdin.write(f"start {t0!r}\n")
             p.stdin.flush()
@@ -546,6 +557,9 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
         say(f"running {duration_s:g} s")
         for i in sorted(injections, key=lambda i: i.t):
             _sleep_to(t0 + i.t)
+            if i.kind in RELAYED:  # the relay injects it at its time
+                _event(out, time.monotonic() - t0, "inject", kind=i.kind, arg=i.arg)
+                continue
             role = {"kill-master": "master", "kill-slave": "slave",
                     "kill-device-slave": "device-slave"}[i.kind]
             procs[role].send_signal(signal.SIGKILL)
@@ -560,6 +574,9 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
             time.sleep(0.05)
         sock.close()
     finally:
+        if relay is not None:
+            _event(out, time.monotonic() - t0 if t0 is not None else 0.0, "relay",
+                   **relay.stop())
         for p in procs.values():
             if p.poll() is None:
                 p.terminate()
@@ -677,9 +694,12 @@ def add_cli(sub) -> None:
     p.add_argument("--duration", type=float, default=5.0, help="seconds to run [s]")
     p.add_argument("--out", type=Path, default=Path("teleop-out"), metavar="DIR")
     p.add_argument("--inject", action="append", default=[], metavar="FAULT@T",
-                   help="kill-master, kill-slave or kill-device-slave at T seconds "
-                        "(the other faults run in simulated time: python -m "
-                        "smcspo.runtime.faults)")
+                   help="kill-master, kill-slave or kill-device-slave (SIGKILL of that "
+                        "process), or a fault of the link between the stations, which "
+                        "then passes through the console: link-cut, loss-burst:S, "
+                        "delay-step:S, replay, forged, malformed; at T seconds "
+                        "(nan-measurement and clock-step run in simulated time: smcspo "
+                        "simulate --safety, python -m smcspo.runtime.faults)")
     p.add_argument("--watchdog", type=float, default=0.02, help="watchdog time [s]")
     p.add_argument("--realtime", action="store_true",
                    help="ask for SCHED_FIFO (the loops spin before each deadline: on a "
@@ -759,12 +779,18 @@ def _part_main(a) -> int:
 def _main(a) -> int:
     from smcspo.runtime.system import Injection
 
+    from smcspo.runtime.relay import RELAYED
+
     inj = [Injection.parse(s) for s in a.inject]
     for i in inj:
-        if not i.kind.startswith("kill-"):
+        if not (i.kind.startswith("kill-") or i.kind in RELAYED):
             raise RuntimeSetupError(f"--inject {i.kind}: smcspo teleop injects the kill-* "
-                                    "faults; the others run in simulated time "
-                                    "(python -m smcspo.runtime.faults)")
+                                    f"faults and the link's ({', '.join(RELAYED)}); "
+                                    f"{i.kind} runs in simulated time (smcspo simulate "
+                                    "--safety, python -m smcspo.runtime.faults)")
+        if i.kind in ("loss-burst", "delay-step") and not i.arg > 0:
+            raise RuntimeSetupError(f"--inject {i.kind}: give its duration, "
+                                    f"{i.kind}:SECONDS@TIME, SECONDS > 0")
     if not a.duration > 0:
         raise RuntimeSetupError("--duration: must be > 0 s")
     timing = teleop(a.scenario, duration_s=a.duration, out=a.out, injections=inj,

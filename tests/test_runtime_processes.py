@@ -75,3 +75,37 @@ def test_teleop_refuses_bad_arguments_without_a_traceback(args, says, tmp_path):
                         "--out", str(tmp_path / "x"), *args], capture_output=True, text=True,
                        env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_link_faults_pass_through_the_consoles_relay(tmp_path):
+    """``--inject forged@T1 --inject link-cut@T2``: the stations' packets to each other
+    go through the console's relay, which replaces the master's with forged ones from
+    T1 and drops everything both ways from T2 (its counts in the ``relay`` event); the
+    master part, fooled about where the slave listens, still runs and the run is
+    written. Whether the stations engaged first depends on the shared machine: the
+    checks are of the relay's contract."""
+    out = tmp_path / "relay"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    p = subprocess.run([sys.executable, "-m", "smcspo", "teleop", "examples/free-motion",
+                        "--duration", "2", "--out", str(out), "--inject", "forged@0.6",
+                        "--inject", "link-cut@1.4"], capture_output=True, text=True,
+                       timeout=900, env=env)
+    assert p.returncode == 0, p.stderr
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    injected = [(e["kind"], e["t"]) for e in events if e["event"] == "inject"]
+    assert [k for k, _ in injected] == ["forged", "link-cut"]
+    relay = [e for e in events if e["event"] == "relay"]
+    assert len(relay) == 1
+    to_slave, to_master = relay[0]["to_slave"], relay[0]["to_master"]
+    # the master's shutdown requests at the end are sent after the cut: dropped
+    assert to_slave["dropped"] > 0
+    assert to_master["replaced"] == 0  # only the way to the slave is tampered with
+    timing = json.loads((out / "timing.json").read_text())
+    slave = timing["slave"]["packets"]
+    # nothing the relay forged was accepted: the slave refused as forged at most what
+    # was replaced, and every replaced packet it judged was refused
+    assert slave["forged"] <= to_slave["replaced"]
+    assert (out / "log.parquet").exists()
+    for pid in (json.loads((out / f"timing-{r}.json").read_text())["pid"] for r in ROLES):
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)

@@ -100,7 +100,8 @@ def main(argv=None) -> int:
     (a.out / "soak.json").write_text(json.dumps(s, indent=1))
     p, w = s.get("period_us", {}), s.get("work_us", {})
     title = (f"{a.seconds:g} s at 1 kHz: period p50 {p.get('p50', 0):.0f}, p99 "
-             f"{p.get('p99', 0):.0f}, p99.9 {p.get('p99.9', 0):.0f}, max {p.get('max', 0):.0f} us;\n"
+             f"{p.get('p99', 0):.0f}, p99.9 {p.get('p99.9', 0):.0f}, max "
+             f"{p.get('max', 0):.0f} us;\n"
              f"overruns {s['overruns']} ({100 * over:.2f} %); load {load[0]:.1f} on "
              f"{os.cpu_count()} CPUs; SCHED_FIFO {'yes' if rt.get('sched_fifo') else 'no'}")
     histogram_figure(stats, a.out / "soak-periods.png", title)

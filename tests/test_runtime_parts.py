@@ -178,7 +178,8 @@ def test_a_station_judges_its_period_after_the_packets_it_took(tmp_path):
     part = _Station(cfg, sc)
     part.t0 = part._source()  # the run's time zero, as run() sets it
     key = load_key(cfg["key_file"])
-    device, master = Sender(key, source=SOURCES["device-slave"]), Sender(key, source=SOURCES["master"])
+    device = Sender(key, source=SOURCES["device-slave"])
+    master = Sender(key, source=SOURCES["master"])
     reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
     request = np.zeros(1, CONTROL_REQUEST)
     request[0]["request"] = REQ_ALIGN
@@ -228,7 +229,8 @@ def test_a_device_process_logs_its_own_safe_state_when_its_station_falls_silent(
         while part.now() - start < 0.2:
             now = part.now()
             if now - start < 0.05:  # the station commands for 50 ms, then is silent
-                tx.sendto(station.seal(KIND_COMMAND, cmd, now), (LOOPBACK, cfg["ports"]["device-slave"]))
+                tx.sendto(station.seal(KIND_COMMAND, cmd, now),
+                          (LOOPBACK, cfg["ports"]["device-slave"]))
                 last_sent = now
             time.sleep(0.001)
             part.step(part.now())
@@ -238,7 +240,8 @@ def test_a_device_process_logs_its_own_safe_state_when_its_station_falls_silent(
         part.events.close()
     events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
     dev = [e for e in events if e["event"] == "device"]
-    assert [(e["side"], e["state"]) for e in dev] == [("slave", "enabled"), ("slave", "safe")], events
+    assert [(e["side"], e["state"]) for e in dev] == [("slave", "enabled"),
+                                                      ("slave", "safe")], events
     assert dev[1]["reason"] == "station silent (watchdog)"
     assert dev[1]["t"] - last_sent >= part.limits.watchdog_s
     assert part.device.safe(part.now())

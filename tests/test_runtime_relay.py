@@ -75,7 +75,8 @@ def test_without_faults_every_message_passes_both_ways(link):
     lk = link()
     rows = run(lk, 0.02)
     assert all(g == {"master": 1, "slave": 1} for _, g in rows)
-    assert lk.relay.counts["to_slave"]["forwarded"] == 20 == lk.relay.counts["to_master"]["forwarded"]
+    counts = lk.relay.counts
+    assert counts["to_slave"]["forwarded"] == 20 == counts["to_master"]["forwarded"]
 
 
 def test_a_link_cut_stops_everything_both_ways_from_its_time(link):

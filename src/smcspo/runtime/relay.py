@@ -94,7 +94,8 @@ class Relay:
 
     def _forge(self, p: bytes) -> bytes:
         body = bytearray(p[:-_TAG])
-        if len(p) > _HEADER and p[1] == _KIND_MASTER and len(body) - _HEADER == MASTER_MESSAGE.itemsize:
+        if (len(p) > _HEADER and p[1] == _KIND_MASTER
+                and len(body) - _HEADER == MASTER_MESSAGE.itemsize):
             rec = np.frombuffer(body, MASTER_MESSAGE, offset=_HEADER, count=1)
             rec["xhat1_m"] += 0.5  # would send the slave half a radian away
         return bytes(body) + hmac.digest(self._forger_key, bytes(body), "sha256")

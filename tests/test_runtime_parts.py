@@ -245,3 +245,68 @@ def test_a_device_process_logs_its_own_safe_state_when_its_station_falls_silent(
     assert dev[1]["reason"] == "station silent (watchdog)"
     assert dev[1]["t"] - last_sent >= part.limits.watchdog_s
     assert part.device.safe(part.now())
+
+
+def test_a_stations_period_keeps_nothing(tmp_path):
+    """The slave station's period in its process (packets taken, guard, station kernel,
+    commands and message sent, the log row), engaged, with the garbage collector
+    frozen as in the loop: ten times the periods keep no more memory (a byte kept a
+    period would be 10 kB more)."""
+    import gc
+    import tracemalloc
+
+    from smcspo.control.params import MASTER_MESSAGE
+    from smcspo.runtime.processes import _Station
+    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING, REQ_ALIGN, REQ_ENGAGE
+    from smcspo.runtime.wire import (
+        KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
+    )
+
+    sc = load_scenario("examples/free-motion", overrides={"duration_s": 30.0})
+    cfg = part_config(sc, "slave", out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = _Station(cfg, sc)
+    part.t0 = part._source()
+    key = load_key(cfg["key_file"])
+    device = Sender(key, source=SOURCES["device-slave"])
+    master = Sender(key, source=SOURCES["master"])
+    reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
+    request = np.zeros(1, CONTROL_REQUEST)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    to = (LOOPBACK, cfg["ports"]["slave"])
+    k = [0]
+
+    def periods(n):
+        for _ in range(n):
+            now = part.now()
+            reading[0]["t"], reading[0]["seq"] = now, k[0]
+            tx.sendto(device.seal(KIND_READING, reading, now), to)
+            tx.sendto(master.seal(KIND_MASTER, message, now), to)
+            if k[0] in (10, 50):
+                request[0]["request"] = REQ_ALIGN if k[0] == 10 else REQ_ENGAGE
+                tx.sendto(master.seal(KIND_CONTROL, request, now), to)
+            k[0] += 1
+            part.step(part.now())
+
+    grown = {}
+    try:
+        periods(200)
+        assert part.guard.state_name == "engaged"
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        for n in (1000, 10000):
+            tracemalloc.start()
+            before = tracemalloc.take_snapshot()
+            periods(n)
+            after = tracemalloc.take_snapshot()
+            tracemalloc.stop()
+            grown[n] = sum(s.size_diff for s in after.compare_to(before, "filename"))
+    finally:
+        gc.enable()
+        gc.unfreeze()
+        tx.close()
+        part.sock.close()
+        part.events.close()
+    assert part.guard.state_name == "engaged"  # no stop: the packets kept coming
+    assert grown[10000] < 10000 and grown[1000] < 64 * 1024, grown

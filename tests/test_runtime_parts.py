@@ -310,3 +310,66 @@ def test_a_stations_period_keeps_nothing(tmp_path):
         part.events.close()
     assert part.guard.state_name == "engaged"  # no stop: the packets kept coming
     assert grown[10000] < 10000 and grown[1000] < 64 * 1024, grown
+
+
+@pytest.mark.parametrize("fault, reasons", [
+    ("nan-measurement@0.15", {"measurement not finite"}),
+    ("clock-step:0.5@0.15", {"watchdog", "device silent"}),
+    ("clock-step:-0.5@0.15", {"watchdog", "device silent"}),
+])
+def test_a_station_injects_into_itself_what_teleop_hands_it(tmp_path, monkeypatch,
+                                                            fault, reasons):
+    """``teleop --inject nan-measurement@T`` or ``clock-step:S@T``: the slave station's
+    process (here in this one, on loopback, fed fresh packets every period), told by
+    its environment, reads NaN angles or has its clock jump at T, logs the injection,
+    and its guard stops it: a NaN at once, a clock step by a watchdog (the master's
+    packets or the device's readings stale, or "from the future")."""
+    from smcspo.control.params import MASTER_MESSAGE
+    from smcspo.runtime.processes import INJECT_ENV, _Station
+    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING, REQ_ALIGN
+    from smcspo.runtime.safety import STOPPED
+    from smcspo.runtime.wire import (
+        KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
+    )
+
+    monkeypatch.setenv(INJECT_ENV, fault)
+    sc = load_scenario("examples/free-motion")
+    cfg = part_config(sc, "slave", out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = _Station(cfg, sc)
+    part.t0 = part._source()
+    key = load_key(cfg["key_file"])
+    device = Sender(key, source=SOURCES["device-slave"])
+    master = Sender(key, source=SOURCES["master"])
+    reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
+    request = np.zeros(1, CONTROL_REQUEST)
+    request[0]["request"] = REQ_ALIGN
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    to = (LOOPBACK, cfg["ports"]["slave"])
+    clock = part._source  # the senders' clock: the run's, which does not jump
+    t0 = part.t0
+    try:
+        k = 0
+        while clock() - t0 < 0.4:
+            now = clock() - t0
+            reading[0]["t"], reading[0]["seq"] = now, k
+            tx.sendto(device.seal(KIND_READING, reading, now), to)
+            tx.sendto(master.seal(KIND_MASTER, message, now), to)
+            if k == 5:
+                tx.sendto(master.seal(KIND_CONTROL, request, now), to)
+            k += 1
+            time.sleep(0.001)
+            part.step(part.now())
+    finally:
+        tx.close()
+        part.sock.close()
+        part.events.close()
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    inject = [e for e in events if e["event"] == "inject"]
+    assert len(inject) == 1 and inject[0]["kind"] == fault.split("@")[0].split(":")[0]
+    states = [e for e in events if e["event"] == "state"]
+    assert [e["to"] for e in states] == ["aligning", "protective_stop"], events
+    # the stop is stamped on the stepped clock: back by the step if it went back
+    step = float(fault.split("@")[0].split(":")[1]) if ":" in fault else 0.0
+    assert states[0]["t"] < inject[0]["t"] <= states[1]["t"] - min(step, 0.0) + 1e-6
+    assert part.guard.state == STOPPED and part.guard.stop_reason in reasons

@@ -65,9 +65,9 @@ def test_events_are_json_lines_and_no_process_is_left(run):
 
 @pytest.mark.parametrize("args, says", [
     (["--inject", "explode@1"], "expected KIND[:SECONDS]@TIME"),
-    (["--inject", "clock-step:0.1@1"], "simulated time"),
-    (["--inject", "nan-measurement@1"], "simulated time"),
+    (["--inject", "clock-step@1"], "give the step"),
     (["--inject", "loss-burst@1"], "give its duration"),
+    (["--inject", "link-cut@-1"], "the time must be >= 0 s"),
     (["--duration", "0"], "--duration"),
 ])
 def test_teleop_refuses_bad_arguments_without_a_traceback(args, says, tmp_path):

@@ -38,8 +38,8 @@ faults (SIGKILL of that process) at their times, asks everything to shut down at
 end, and merges. Processes still running when the console ends are terminated, then
 killed. With a fault of the link (link cut, loss, delay, replay, forgery, garbling)
 the stations' packets to each other pass through the console (:mod:`.relay`), which
-injects it; NaN measurements and clock steps are injected in simulated time only
-(:mod:`smcspo.runtime.system`).
+injects it; a NaN measurement or a clock step the slave station injects into itself,
+told by :data:`INJECT_ENV`.
 """
 
 from __future__ import annotations
@@ -63,6 +63,11 @@ ROLES = ("master", "slave", "device-master", "device-slave")
 LOOPBACK = "127.0.0.1"
 #: Console requests are sent from this fake role's port.
 CONSOLE = "console"
+#: The environment variable by which ``teleop`` hands a station the faults it injects
+#: into itself: ``KIND[:ARG]@T`` separated by commas (nan-measurement, clock-step).
+INJECT_ENV = "SMCSPO_INJECT"
+#: The faults a station injects into itself (the slave, in ``teleop``).
+IN_STATION = ("nan-measurement", "clock-step")
 #: The session's requests of the master part, seconds after ``runtime.startup_s``.
 ALIGN_AT = (0.0, 0.1, 0.2)
 ENGAGE_AT = 0.3
@@ -187,6 +192,28 @@ class _Part:
         self.shutdown = False
         self.t0 = 0.0
         self._source = _clock_source(cfg["clock"])
+        # the faults teleop injects into a station itself (nan-measurement, clock-step),
+        # from its environment (INJECT_ENV): a test hook, empty in a part run alone
+        from smcspo.runtime.system import Injection
+
+        self.faults = sorted((Injection.parse(x) for x in
+                              os.environ.get(INJECT_ENV, "").split(",") if x),
+                             key=lambda f: f.t)
+        self.nan_measurement = False
+        self._nan = np.full(N_JOINTS, np.nan)
+
+    def _inject_due(self) -> None:
+        """Put in force the faults of :attr:`faults` that are due on this part's clock:
+        ``nan-measurement`` (the device's angles read as NaN from now on),
+        ``clock-step:S`` (this part's clock jumps by S)."""
+        now = self.now()
+        while self.faults and self.faults[0].t <= now:
+            f = self.faults.pop(0)
+            self.events.write(now, "inject", kind=f.kind, arg=f.arg)
+            if f.kind == "nan-measurement":
+                self.nan_measurement = True
+            elif f.kind == "clock-step":
+                self.t0 -= f.arg
 
     def _rejected(self, reason, count, now):
         self.events.write(now, "rejected", reason=reason, count=count)
@@ -333,6 +360,8 @@ class _Station(_Part):
         )
 
         g, rx = self.guard, self.rx
+        if self.faults:
+            self._inject_due()
         if self.next_plan < len(self.plan):
             self._session(now)
         for kind in self.drain(now):
@@ -354,7 +383,7 @@ class _Station(_Part):
         # of those just received would be negative ("received in the future": a stop)
         now = self.now()
         reading = rx.records[KIND_READING][0]
-        y = reading["angles"]
+        y = reading["angles"] if not self.nan_measurement else self._nan
         if g.state in (ALIGNING, ENGAGED) and not (
                 0.0 <= now - rx.received_at[KIND_READING] <= self.limits.watchdog_s):
             g.stop(now, "device silent")
@@ -523,7 +552,10 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
         for role in ROLES:
             extra = ["--no-merge"] if role == "master" else []
             extra += through.get(role, [])
+            own = ",".join(f"{i.kind}:{i.arg!r}@{i.t!r}" for i in injections
+                           if i.kind in IN_STATION) if role == "slave" else ""
             procs[role] = subprocess.Popen(part_command(role, scenario, out, *args, *extra),
+                                           env={**os.environ, INJECT_ENV: own},
                                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                            text=True)
         say("started the processes; waiting until each has loaded its kernels")
@@ -559,6 +591,8 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
             _sleep_to(t0 + i.t)
             if i.kind in RELAYED:  # the relay injects it at its time
                 _event(out, time.monotonic() - t0, "inject", kind=i.kind, arg=i.arg)
+                continue
+            if i.kind in IN_STATION:  # the slave injects it into itself, and logs it
                 continue
             role = {"kill-master": "master", "kill-slave": "slave",
                     "kill-device-slave": "device-slave"}[i.kind]
@@ -694,12 +728,12 @@ def add_cli(sub) -> None:
     p.add_argument("--duration", type=float, default=5.0, help="seconds to run [s]")
     p.add_argument("--out", type=Path, default=Path("teleop-out"), metavar="DIR")
     p.add_argument("--inject", action="append", default=[], metavar="FAULT@T",
-                   help="kill-master, kill-slave or kill-device-slave (SIGKILL of that "
-                        "process), or a fault of the link between the stations, which "
-                        "then passes through the console: link-cut, loss-burst:S, "
-                        "delay-step:S, replay, forged, malformed; at T seconds "
-                        "(nan-measurement and clock-step run in simulated time: smcspo "
-                        "simulate --safety, python -m smcspo.runtime.faults)")
+                   help="at T seconds: kill-master, kill-slave or kill-device-slave "
+                        "(SIGKILL of that process); a fault of the link between the "
+                        "stations, which then passes through the console: link-cut, "
+                        "loss-burst:S, delay-step:S, replay, forged, malformed; or one "
+                        "the slave station injects into itself: nan-measurement (its "
+                        "device's angles read NaN), clock-step:S (its clock jumps by S)")
     p.add_argument("--watchdog", type=float, default=0.02, help="watchdog time [s]")
     p.add_argument("--realtime", action="store_true",
                    help="ask for SCHED_FIFO (the loops spin before each deadline: on a "
@@ -779,18 +813,16 @@ def _part_main(a) -> int:
 def _main(a) -> int:
     from smcspo.runtime.system import Injection
 
-    from smcspo.runtime.relay import RELAYED
-
     inj = [Injection.parse(s) for s in a.inject]
     for i in inj:
-        if not (i.kind.startswith("kill-") or i.kind in RELAYED):
-            raise RuntimeSetupError(f"--inject {i.kind}: smcspo teleop injects the kill-* "
-                                    f"faults and the link's ({', '.join(RELAYED)}); "
-                                    f"{i.kind} runs in simulated time (smcspo simulate "
-                                    "--safety, python -m smcspo.runtime.faults)")
         if i.kind in ("loss-burst", "delay-step") and not i.arg > 0:
             raise RuntimeSetupError(f"--inject {i.kind}: give its duration, "
                                     f"{i.kind}:SECONDS@TIME, SECONDS > 0")
+        if i.kind == "clock-step" and not (i.arg != 0 and np.isfinite(i.arg)):
+            raise RuntimeSetupError("--inject clock-step: give the step, "
+                                    "clock-step:SECONDS@TIME, SECONDS not 0 (either sign)")
+        if not i.t >= 0:
+            raise RuntimeSetupError(f"--inject {i.kind}: the time must be >= 0 s")
     if not a.duration > 0:
         raise RuntimeSetupError("--duration: must be > 0 s")
     timing = teleop(a.scenario, duration_s=a.duration, out=a.out, injections=inj,

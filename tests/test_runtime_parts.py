@@ -172,7 +172,8 @@ def test_a_station_judges_its_period_after_the_packets_it_took(tmp_path):
         KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
     )
 
-    sc = load_scenario("examples/free-motion")
+    # a watchdog of 1 s: the shared machine may hold this process up for a while
+    sc = load_scenario("examples/free-motion", overrides={"runtime.watchdog_s": 1.0})
     cfg = part_config(sc, "slave", out=tmp_path)
     cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
     part = _Station(cfg, sc)
@@ -214,7 +215,8 @@ def test_a_device_process_logs_its_own_safe_state_when_its_station_falls_silent(
     from smcspo.runtime.records import DEVICE_COMMAND
     from smcspo.runtime.wire import KIND_COMMAND, SOURCES, Sender, load_key
 
-    sc = load_scenario("examples/free-motion")
+    # a watchdog of 0.1 s: the shared machine may hold this process up for a while
+    sc = load_scenario("examples/free-motion", overrides={"runtime.watchdog_s": 0.1})
     cfg = part_config(sc, "device-slave", out=tmp_path)
     cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
     part = _DeviceProcess(cfg, sc)
@@ -226,9 +228,9 @@ def test_a_device_process_logs_its_own_safe_state_when_its_station_falls_silent(
     last_sent = None
     try:
         start = part.now()
-        while part.now() - start < 0.2:
+        while part.now() - start < 0.6:
             now = part.now()
-            if now - start < 0.05:  # the station commands for 50 ms, then is silent
+            if now - start < 0.3:  # the station commands for 0.3 s, then is silent
                 tx.sendto(station.seal(KIND_COMMAND, cmd, now),
                           (LOOPBACK, cfg["ports"]["device-slave"]))
                 last_sent = now
@@ -262,7 +264,9 @@ def test_a_stations_period_keeps_nothing(tmp_path):
         KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
     )
 
-    sc = load_scenario("examples/free-motion", overrides={"duration_s": 30.0})
+    # a watchdog of 5 s: the shared machine may hold this process up for a while
+    sc = load_scenario("examples/free-motion", overrides={"duration_s": 30.0,
+                                                          "runtime.watchdog_s": 5.0})
     cfg = part_config(sc, "slave", out=tmp_path)
     cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
     part = _Station(cfg, sc)
@@ -333,7 +337,8 @@ def test_a_station_injects_into_itself_what_teleop_hands_it(tmp_path, monkeypatc
     )
 
     monkeypatch.setenv(INJECT_ENV, fault)
-    sc = load_scenario("examples/free-motion")
+    # a watchdog of 0.2 s (the shared machine may hold this process up), below the steps
+    sc = load_scenario("examples/free-motion", overrides={"runtime.watchdog_s": 0.2})
     cfg = part_config(sc, "slave", out=tmp_path)
     cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
     part = _Station(cfg, sc)
@@ -350,7 +355,7 @@ def test_a_station_injects_into_itself_what_teleop_hands_it(tmp_path, monkeypatc
     t0 = part.t0
     try:
         k = 0
-        while clock() - t0 < 0.4:
+        while clock() - t0 < 0.6:
             now = clock() - t0
             reading[0]["t"], reading[0]["seq"] = now, k
             tx.sendto(device.seal(KIND_READING, reading, now), to)

@@ -223,3 +223,28 @@ def test_a_watchdog_stop_ramps_the_slave_to_null_with_the_brake_and_the_master_t
             if gain == 0.0:
                 assert (u == 0.0).all()
     assert rows[-1][5] == 0.0 and (rows[-1][6] == 0.0).all()
+
+
+def test_the_velocity_limit_holds_the_reference_the_slave_follows(scenario):
+    """velocity_max at 30 deg/s, the operator moving at up to 94 deg/s: the reference
+    the slave follows (position and velocity) moves at most at 30 deg/s, lags the
+    master, and catches up when it stops (the over-speed trip set out of the way)."""
+    vmax = 30 * DEG
+    # the deceleration zones (the joint ranges start at the start angles) made small
+    lim = SafetyLimits.for_scenario(scenario, velocity_max=np.full(3, vmax), speed_trip=100.0,
+                                    decel_zone=np.full(3, 1e-3 * DEG))
+    s = System(scenario, limits=lim)
+    refs, vels, engaged = [], [], []
+    for _ in range(1000):
+        s.period()
+        refs.append(s.sguard._ref[0]["xhat1_m"].copy())
+        vels.append(s.sguard._ref[0]["xhat2_m"].copy())
+        engaged.append(s.sguard.state_name == "engaged")
+    assert s.state_names() == {"master": "engaged", "slave": "engaged"}
+    refs, vels = np.array(refs)[engaged], np.array(vels)[engaged]
+    assert np.abs(np.diff(refs, axis=0)).max() <= vmax * s.dt * (1 + 1e-9)
+    assert np.abs(vels).max() <= vmax * (1 + 1e-9)
+    master = s.log[:, 0][engaged]
+    assert np.abs(master - refs).max() > 3 * DEG  # it did bite
+    # and, the operator slow again, it is the master's estimate once more
+    np.testing.assert_array_equal(refs[-1], s.master.message[0]["xhat1_m"])

@@ -24,8 +24,9 @@ station's fault or stop (the slave's status word; the master's stop request), a
 slave joint faster than ``speed_trip`` times its velocity limit.
 
 Limits on what the slave follows: the master's estimate clamped to the soft limits
-``soft_lo``, ``soft_hi``, its rate to ``velocity_max`` and, within ``decel_zone`` of a
-soft limit and heading for it, to ``velocity_max`` times the fraction of the zone left.
+``soft_lo``, ``soft_hi``, its rate (the reference's change from one period to the next,
+and its velocity) to ``velocity_max`` and, within ``decel_zone`` of a soft limit and
+heading for it, to ``velocity_max`` times the fraction of the zone left.
 The slave lags its reference (by some degrees at 90 deg/s on the identified slave with
 the paper's gains) and overshoots a stopped one, so a measured angle more than
 ``limit_margin`` beyond a soft limit is a fault too.
@@ -215,6 +216,7 @@ class SlaveGuard(_Guard):
         self._speed_trip = limits.speed_trip * limits.velocity_max
         self._v_per_zone = limits.velocity_max / limits.decel_zone
         self._x, self._v, self._w = np.zeros(N_JOINTS), np.zeros(N_JOINTS), np.zeros(N_JOINTS)
+        self._up, self._down = np.zeros(N_JOINTS), np.zeros(N_JOINTS)
         self._lo_step, self._hi_step = np.zeros(N_JOINTS), np.zeros(N_JOINTS)
 
     def _begin_stop(self) -> None:
@@ -314,16 +316,22 @@ class SlaveGuard(_Guard):
         zones, velocity limits (module docstring)."""
         lim = self.limits
         ref = self._ref[0]
-        x, v, w = self._x, self._v, self._w
+        x, v, w, up, down = self._x, self._v, self._w, self._up, self._down
+        last = ref["xhat1_m"]  # the last period's (the master's estimate when engaged)
+        # the rates allowed each way: velocity_max, and heading for a soft limit within
+        # decel_zone of it, velocity_max times the fraction of the zone left
+        np.subtract(lim.soft_hi, last, out=up)
+        np.multiply(up, self._v_per_zone, out=up)
+        np.maximum(np.minimum(up, lim.velocity_max, out=up), 0.0, out=up)
+        np.subtract(last, lim.soft_lo, out=down)
+        np.multiply(down, self._v_per_zone, out=down)
+        np.maximum(np.minimum(down, lim.velocity_max, out=down), 0.0, out=down)
+        # the position: the master's, within the soft limits, moved from the last at
+        # most at those rates; the velocity: the master's, within the same rates
         np.minimum(np.maximum(m["xhat1_m"], lim.soft_lo, out=x), lim.soft_hi, out=x)
-        np.minimum(m["xhat2_m"], lim.velocity_max, out=v)
-        # heading up: at most velocity_max times the fraction of the zone left below hi
-        np.subtract(lim.soft_hi, x, out=w)
-        np.multiply(w, self._v_per_zone, out=w)
-        np.minimum(v, w, out=v)
-        np.subtract(x, lim.soft_lo, out=w)
-        np.multiply(w, self._v_per_zone, out=w)
-        np.maximum(v, np.negative(np.minimum(w, lim.velocity_max, out=w), out=w), out=v)
+        np.minimum(x, np.add(last, np.multiply(up, self.dt, out=w), out=w), out=x)
+        np.maximum(x, np.subtract(last, np.multiply(down, self.dt, out=w), out=w), out=x)
+        np.minimum(np.maximum(m["xhat2_m"], np.negative(down, out=w), out=v), up, out=v)
         if (x != m["xhat1_m"]).any() or (v != m["xhat2_m"]).any():
             ref["xhat1_m"] = x
             ref["xhat2_m"] = v

@@ -248,3 +248,38 @@ def test_the_velocity_limit_holds_the_reference_the_slave_follows(scenario):
     assert np.abs(master - refs).max() > 3 * DEG  # it did bite
     # and, the operator slow again, it is the master's estimate once more
     np.testing.assert_array_equal(refs[-1], s.master.message[0]["xhat1_m"])
+
+
+def test_the_command_rate_limit_bounds_each_periods_change(scenario):
+    """command_rate_max at half the largest change a period of an unlimited run:
+    engaged, the commands written to the slave device change by at most
+    command_rate_max * dt a period."""
+
+    def steps(system):
+        cmds, engaged = [], []
+        for _ in range(600):
+            system.period()
+            cmds.append(system.sdev.commands.copy())
+            engaged.append(system.sguard.state_name == "engaged")
+        both = np.array(engaged[1:]) & np.array(engaged[:-1])
+        assert system.sguard.state_name == "engaged"
+        return np.abs(np.diff(np.array(cmds), axis=0))[both].max(axis=0)
+
+    free = steps(System(scenario))
+    rate = np.maximum(free, 1e-9) / 2 / scenario.dt_s
+    s = System(scenario, limits=SafetyLimits.for_scenario(scenario, command_rate_max=rate))
+    limited = steps(s)
+    assert (limited <= rate * s.dt * (1 + 1e-9)).all()
+    assert (free > rate * s.dt).any()
+
+
+def test_a_slave_faster_than_the_speed_trip_is_stopped(scenario):
+    """The operator at up to 94 deg/s, the trip at 0.2 x 120 deg/s = 24 deg/s: the
+    slave station stops on over-speed, naming the joint, while the slave moves."""
+    lim = SafetyLimits.for_scenario(scenario, speed_trip=0.2)
+    s = System(scenario, limits=lim)
+    s.run(0.6)
+    assert s.sguard.state_name == "protective_stop"
+    assert s.sguard.stop_reason == "over-speed"
+    stop = [e for e in s.events.events if e["event"] == "state" and e.get("reason") == "over-speed"]
+    assert stop and stop[0]["joint"] in (1, 2) and stop[0]["t"] < 0.3

@@ -10,10 +10,12 @@ shared machine does not give."""
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import time
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -21,7 +23,7 @@ import smcspo
 from smcspo.config import load_scenario
 from smcspo.config.runtime import PARTS
 from smcspo.errors import RuntimeSetupError, ScenarioError
-from smcspo.runtime.processes import ROLES, _free_ports, part_command, part_config
+from smcspo.runtime.processes import LOOPBACK, ROLES, _free_ports, part_command, part_config
 
 #: The run's length [s], and how long the parts may take to load their kernels and to
 #: end on this loaded machine [s] before the test gives up on them.
@@ -152,3 +154,227 @@ def test_a_part_refuses_a_bad_bind_without_a_traceback(tmp_path):
                         "--out", str(tmp_path), "--bind", "0.0.0.0"],
                        capture_output=True, text=True, env=_env(), timeout=300)
     assert r.returncode == 2 and "needs a key file" in r.stderr and "Traceback" not in r.stderr
+
+
+# ------------------------------------------------------------------ one station's period
+
+def test_a_station_judges_its_period_after_the_packets_it_took(tmp_path):
+    """A station's process stamps each packet with the clock's time when it takes it,
+    after its period's start: the period must go on from then, or every message just
+    received is "from the future" and the first period of ``aligning`` is a stop.
+    The slave station, in this process, on loopback: fed a fresh device reading and
+    master message every period, asked to align, it stays aligning (or engaged)."""
+    from smcspo.control.params import MASTER_MESSAGE
+    from smcspo.runtime.processes import _Station
+    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING, REQ_ALIGN
+    from smcspo.runtime.safety import ALIGNING, ENGAGED
+    from smcspo.runtime.wire import (
+        KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
+    )
+
+    # a watchdog of 1 s: the shared machine may hold this process up for a while
+    sc = load_scenario("examples/free-motion", overrides={"runtime.watchdog_s": 1.0})
+    cfg = part_config(sc, "slave", out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = _Station(cfg, sc)
+    part.t0 = part._source()  # the run's time zero, as run() sets it
+    key = load_key(cfg["key_file"])
+    device = Sender(key, source=SOURCES["device-slave"])
+    master = Sender(key, source=SOURCES["master"])
+    reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
+    request = np.zeros(1, CONTROL_REQUEST)
+    request[0]["request"] = REQ_ALIGN
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    to = (LOOPBACK, cfg["ports"]["slave"])
+    states = []
+    try:
+        for k in range(40):
+            now = part.now()
+            reading[0]["t"], reading[0]["seq"] = now, k
+            tx.sendto(device.seal(KIND_READING, reading, now), to)
+            tx.sendto(master.seal(KIND_MASTER, message, now), to)
+            if k == 10:
+                tx.sendto(master.seal(KIND_CONTROL, request, now), to)
+            time.sleep(0.002)  # delivered before the period starts
+            part.step(part.now())
+            states.append(part.guard.state)
+    finally:
+        tx.close()
+        part.sock.close()
+        part.events.close()
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert [e["to"] for e in events if e["event"] == "state"] == ["aligning"], events
+    assert states[-1] in (ALIGNING, ENGAGED) and part.guard.stop_reason == ""
+
+
+def test_a_device_process_logs_its_own_safe_state_when_its_station_falls_silent(tmp_path):
+    """The slave device's process, in this process on loopback: enabled by its
+    station's commands, it goes to its safe state once they stop for more than the
+    watchdog time (the station killed), and says so in events.jsonl."""
+    from smcspo.runtime.processes import _DeviceProcess
+    from smcspo.runtime.records import DEVICE_COMMAND
+    from smcspo.runtime.wire import KIND_COMMAND, SOURCES, Sender, load_key
+
+    # a watchdog of 0.1 s: the shared machine may hold this process up for a while
+    sc = load_scenario("examples/free-motion", overrides={"runtime.watchdog_s": 0.1})
+    cfg = part_config(sc, "device-slave", out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = _DeviceProcess(cfg, sc)
+    part.t0 = part._source()  # the run's time zero, as run() sets it
+    station = Sender(load_key(cfg["key_file"]), source=SOURCES["slave"])
+    cmd = np.zeros(1, DEVICE_COMMAND)
+    cmd[0]["enable"] = 1
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    last_sent = None
+    try:
+        start = part.now()
+        while part.now() - start < 0.6:
+            now = part.now()
+            if now - start < 0.3:  # the station commands for 0.3 s, then is silent
+                tx.sendto(station.seal(KIND_COMMAND, cmd, now),
+                          (LOOPBACK, cfg["ports"]["device-slave"]))
+                last_sent = now
+            time.sleep(0.001)
+            part.step(part.now())
+    finally:
+        tx.close()
+        part.sock.close()
+        part.events.close()
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    dev = [e for e in events if e["event"] == "device"]
+    assert [(e["side"], e["state"]) for e in dev] == [("slave", "enabled"),
+                                                      ("slave", "safe")], events
+    assert dev[1]["reason"] == "station silent (watchdog)"
+    assert dev[1]["t"] - last_sent >= part.limits.watchdog_s
+    assert part.device.safe(part.now())
+
+
+def test_a_stations_period_keeps_nothing(tmp_path):
+    """The slave station's period in its process (packets taken, guard, station kernel,
+    commands and message sent, the log row), engaged, with the garbage collector
+    frozen as in the loop: ten times the periods keep no more memory (a byte kept a
+    period would be 10 kB more)."""
+    import gc
+    import tracemalloc
+
+    from smcspo.control.params import MASTER_MESSAGE
+    from smcspo.runtime.processes import _Station
+    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING, REQ_ALIGN, REQ_ENGAGE
+    from smcspo.runtime.wire import (
+        KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
+    )
+
+    # a watchdog of 5 s: the shared machine may hold this process up for a while
+    sc = load_scenario("examples/free-motion", overrides={"duration_s": 30.0,
+                                                          "runtime.watchdog_s": 5.0})
+    cfg = part_config(sc, "slave", out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = _Station(cfg, sc)
+    part.t0 = part._source()
+    key = load_key(cfg["key_file"])
+    device = Sender(key, source=SOURCES["device-slave"])
+    master = Sender(key, source=SOURCES["master"])
+    reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
+    request = np.zeros(1, CONTROL_REQUEST)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    to = (LOOPBACK, cfg["ports"]["slave"])
+    k = [0]
+
+    def periods(n):
+        for _ in range(n):
+            now = part.now()
+            reading[0]["t"], reading[0]["seq"] = now, k[0]
+            tx.sendto(device.seal(KIND_READING, reading, now), to)
+            tx.sendto(master.seal(KIND_MASTER, message, now), to)
+            if k[0] in (10, 50):
+                request[0]["request"] = REQ_ALIGN if k[0] == 10 else REQ_ENGAGE
+                tx.sendto(master.seal(KIND_CONTROL, request, now), to)
+            k[0] += 1
+            part.step(part.now())
+
+    grown = {}
+    try:
+        periods(200)
+        assert part.guard.state_name == "engaged"
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        for n in (1000, 10000):
+            tracemalloc.start()
+            before = tracemalloc.take_snapshot()
+            periods(n)
+            after = tracemalloc.take_snapshot()
+            tracemalloc.stop()
+            grown[n] = sum(s.size_diff for s in after.compare_to(before, "filename"))
+    finally:
+        gc.enable()
+        gc.unfreeze()
+        tx.close()
+        part.sock.close()
+        part.events.close()
+    assert part.guard.state_name == "engaged"  # no stop: the packets kept coming
+    assert grown[10000] < 10000 and grown[1000] < 64 * 1024, grown
+
+
+@pytest.mark.parametrize("fault, reasons", [
+    ("nan-measurement@0.15", {"measurement not finite"}),
+    ("clock-step:0.5@0.15", {"watchdog", "device silent"}),
+    ("clock-step:-0.5@0.15", {"watchdog", "device silent"}),
+])
+def test_a_station_injects_into_itself_what_teleop_hands_it(tmp_path, monkeypatch,
+                                                            fault, reasons):
+    """``teleop --inject nan-measurement@T`` or ``clock-step:S@T``: the slave station's
+    process (here in this one, on loopback, fed fresh packets every period), told by
+    its environment, reads NaN angles or has its clock jump at T, logs the injection,
+    and its guard stops it: a NaN at once, a clock step by a watchdog (the master's
+    packets or the device's readings stale, or "from the future")."""
+    from smcspo.control.params import MASTER_MESSAGE
+    from smcspo.runtime.processes import INJECT_ENV, _Station
+    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING, REQ_ALIGN
+    from smcspo.runtime.safety import STOPPED
+    from smcspo.runtime.wire import (
+        KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
+    )
+
+    monkeypatch.setenv(INJECT_ENV, fault)
+    # a watchdog of 0.2 s (the shared machine may hold this process up), below the steps
+    sc = load_scenario("examples/free-motion", overrides={"runtime.watchdog_s": 0.2})
+    cfg = part_config(sc, "slave", out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = _Station(cfg, sc)
+    part.t0 = part._source()
+    key = load_key(cfg["key_file"])
+    device = Sender(key, source=SOURCES["device-slave"])
+    master = Sender(key, source=SOURCES["master"])
+    reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
+    request = np.zeros(1, CONTROL_REQUEST)
+    request[0]["request"] = REQ_ALIGN
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    to = (LOOPBACK, cfg["ports"]["slave"])
+    clock = part._source  # the senders' clock: the run's, which does not jump
+    t0 = part.t0
+    try:
+        k = 0
+        while clock() - t0 < 0.6:
+            now = clock() - t0
+            reading[0]["t"], reading[0]["seq"] = now, k
+            tx.sendto(device.seal(KIND_READING, reading, now), to)
+            tx.sendto(master.seal(KIND_MASTER, message, now), to)
+            if k == 5:
+                tx.sendto(master.seal(KIND_CONTROL, request, now), to)
+            k += 1
+            time.sleep(0.001)
+            part.step(part.now())
+    finally:
+        tx.close()
+        part.sock.close()
+        part.events.close()
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    inject = [e for e in events if e["event"] == "inject"]
+    assert len(inject) == 1 and inject[0]["kind"] == fault.split("@")[0].split(":")[0]
+    states = [e for e in events if e["event"] == "state"]
+    assert [e["to"] for e in states] == ["aligning", "protective_stop"], events
+    # the stop is stamped on the stepped clock: back by the step if it went back
+    step = float(fault.split("@")[0].split(":")[1]) if ":" in fault else 0.0
+    assert states[0]["t"] < inject[0]["t"] <= states[1]["t"] - min(step, 0.0) + 1e-6
+    assert part.guard.state == STOPPED and part.guard.stop_reason in reasons

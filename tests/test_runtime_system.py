@@ -7,7 +7,7 @@ import pytest
 import smcspo
 from smcspo.runtime.faults import CAMPAIGN_OVERRIDES, expect_stop, run_campaign
 from smcspo.runtime.records import REQ_ALIGN, REQ_ENGAGE, REQ_RESET
-from smcspo.runtime.safety import SafetyLimits
+from smcspo.runtime.safety import STOPPED, SafetyLimits
 from smcspo.runtime.system import FAULTS, Injection, System
 from smcspo.runtime.wire import KIND_CONTROL, KIND_MASTER, KIND_SLAVE
 from smcspo.sim.params import LOG_SIGNALS
@@ -143,3 +143,143 @@ def test_fault_campaign(system, kind):
         if np.isfinite(r["master_stop_s"]):
             assert r["master_stop_s"] <= lim.watchdog_s + 2 * dt + 1e-9, r
         assert r["unauthenticated_applied"] == 0
+
+
+def test_the_campaign_table_counts_a_missed_stop_and_a_spurious_one():
+    """The table's counts (runtime.faults.stop_counts): a required stop not seen is a
+    miss and fails "within watchdog + 2 periods"; a stop where a ride-through was
+    required is spurious; the two-period band around the watchdog is counted apart."""
+    from smcspo.runtime.faults import stop_counts, table
+
+    wd, dt = 0.02, 0.001
+
+    def row(arg, stop):
+        return {"kind": "loss-burst", "arg_s": arg, "slave": "engaged", "stop_s": stop,
+                "master_stop_s": np.nan, "motion_after_stop_deg": 0.0,
+                "unauthenticated_applied": 0}
+
+    rows = [row(0.05, 0.021), row(0.05, np.nan),   # required: seen, missed
+            row(0.005, np.nan), row(0.005, 0.010),  # ride-through: kept, spurious
+            row(0.0205, 0.021)]                     # the band: either
+    c = stop_counts(rows, wd, dt)
+    assert c == {"required": 2, "seen": 1, "missed": 1, "unrequired": 2, "spurious": 1,
+                 "band": 1, "band_stopped": 1}
+    line = table({"loss-burst": rows}, wd, dt).splitlines()[-1]
+    cells = [x.strip() for x in line.strip("|").split("|")]
+    assert cells[3:6] == ["2 / 1", "2 / 1", "1 / 1"]
+    assert cells[7] == "75 %"  # 3 of the 4 judged (2 required, 2 stopped) within 22 ms
+    good = [row(0.05, 0.021), row(0.005, np.nan)]
+    assert table({"loss-burst": good}, wd, dt).splitlines()[-1].split("|")[8].strip() == "100 %"
+
+
+def test_a_killed_slave_station_leaves_its_device_in_its_own_safe_state(system):
+    """The device's watchdog (no command from its station within ``watchdog_s``):
+    safe state (valves at null, brake on) logged as a ``device`` event, within the
+    watchdog time plus two periods of the kill; the slave then nearly still."""
+    t_kill = 0.3
+    system.restart([Injection("kill-slave", t_kill)])
+    system.run(0.4)
+    lim, dt = system.limits, system.dt
+    safe = [e for e in system.events.events if e["event"] == "device"]
+    assert [(e["side"], e["state"]) for e in safe] == [("slave", "safe")]
+    assert safe[0]["reason"] == "station silent (watchdog)"
+    assert t_kill < safe[0]["t"] <= t_kill + lim.watchdog_s + 2 * dt + 1e-9
+    assert system.sdev.faulted and system.sdev.safe(system.k * dt)
+    k = int(round(safe[0]["t"] / dt))
+    moved = np.abs(system.log[k:, TH_S] - system.log[k, TH_S]).max()
+    assert moved < 0.5 * DEG
+
+
+def test_a_watchdog_stop_ramps_the_slave_to_null_with_the_brake_and_the_master_to_zero(system):
+    """Slave: from the stop on, the brake is applied and the commands written to the
+    device go from the last one to the calibrated null (``SlaveGuard.null``) linearly
+    over ``ramp_s``, and stay there. Master: the reflected force's gain goes from 1 to
+    0 over ``ramp_s``, then the motor commands are 0 (off)."""
+    t_cut = 0.3
+    system.restart([Injection("link-cut", t_cut)])
+    lim, dt = system.limits, system.dt
+    g, m = system.sguard, system.mguard
+    rows = []
+    for _ in range(int(round((t_cut + lim.watchdog_s + 4 * lim.ramp_s) / dt))):
+        system.period()
+        rows.append((system.k * dt - dt, g.state, g.brake, system.sdev.commands.copy(),
+                     m.state, m.gain, m.out.copy()))
+    stopped = [r for r in rows if r[1] == STOPPED]
+    assert g.stop_reason == "watchdog" and m.stop_reason == "watchdog"
+    t_s = g.stopped_at
+    before = [r for r in rows if r[0] < t_s][-1][3]
+    assert np.abs(before - g.null).max() > 0  # the slave was being driven
+    for t, _, brake, cmd, *_ in stopped:
+        f = min(1.0, (t - t_s) / lim.ramp_s)
+        assert brake
+        np.testing.assert_allclose(cmd, before + f * (g.null - before), atol=1e-12)
+    assert stopped[-1][0] > t_s + lim.ramp_s
+    np.testing.assert_array_equal(stopped[-1][3], g.null)
+    t_m = m.stopped_at
+    for t, *_, mstate, gain, u in rows:
+        if t >= t_m:
+            assert mstate == STOPPED
+            assert gain == pytest.approx(max(0.0, 1.0 - (t - t_m) / lim.ramp_s), abs=1e-9)
+            if gain == 0.0:
+                assert (u == 0.0).all()
+    assert rows[-1][5] == 0.0 and (rows[-1][6] == 0.0).all()
+
+
+def test_the_velocity_limit_holds_the_reference_the_slave_follows(scenario):
+    """velocity_max at 30 deg/s, the operator moving at up to 94 deg/s: the reference
+    the slave follows (position and velocity) moves at most at 30 deg/s, lags the
+    master, and catches up when it stops (the over-speed trip set out of the way)."""
+    vmax = 30 * DEG
+    # the deceleration zones (the joint ranges start at the start angles) made small
+    lim = SafetyLimits.for_scenario(scenario, velocity_max=np.full(3, vmax), speed_trip=100.0,
+                                    decel_zone=np.full(3, 1e-3 * DEG))
+    s = System(scenario, limits=lim)
+    refs, vels, engaged = [], [], []
+    for _ in range(1000):
+        s.period()
+        refs.append(s.sguard._ref[0]["xhat1_m"].copy())
+        vels.append(s.sguard._ref[0]["xhat2_m"].copy())
+        engaged.append(s.sguard.state_name == "engaged")
+    assert s.state_names() == {"master": "engaged", "slave": "engaged"}
+    refs, vels = np.array(refs)[engaged], np.array(vels)[engaged]
+    assert np.abs(np.diff(refs, axis=0)).max() <= vmax * s.dt * (1 + 1e-9)
+    assert np.abs(vels).max() <= vmax * (1 + 1e-9)
+    master = s.log[:, 0][engaged]
+    assert np.abs(master - refs).max() > 3 * DEG  # it did bite
+    # and, the operator slow again, it is the master's estimate once more
+    np.testing.assert_array_equal(refs[-1], s.master.message[0]["xhat1_m"])
+
+
+def test_the_command_rate_limit_bounds_each_periods_change(scenario):
+    """command_rate_max at half the largest change a period of an unlimited run:
+    engaged, the commands written to the slave device change by at most
+    command_rate_max * dt a period."""
+
+    def steps(system):
+        cmds, engaged = [], []
+        for _ in range(600):
+            system.period()
+            cmds.append(system.sdev.commands.copy())
+            engaged.append(system.sguard.state_name == "engaged")
+        both = np.array(engaged[1:]) & np.array(engaged[:-1])
+        assert system.sguard.state_name == "engaged"
+        return np.abs(np.diff(np.array(cmds), axis=0))[both].max(axis=0)
+
+    free = steps(System(scenario))
+    rate = np.maximum(free, 1e-9) / 2 / scenario.dt_s
+    s = System(scenario, limits=SafetyLimits.for_scenario(scenario, command_rate_max=rate))
+    limited = steps(s)
+    assert (limited <= rate * s.dt * (1 + 1e-9)).all()
+    assert (free > rate * s.dt).any()
+
+
+def test_a_slave_faster_than_the_speed_trip_is_stopped(scenario):
+    """The operator at up to 94 deg/s, the trip at 0.2 x 120 deg/s = 24 deg/s: the
+    slave station stops on over-speed, naming the joint, while the slave moves."""
+    lim = SafetyLimits.for_scenario(scenario, speed_trip=0.2)
+    s = System(scenario, limits=lim)
+    s.run(0.6)
+    assert s.sguard.state_name == "protective_stop"
+    assert s.sguard.stop_reason == "over-speed"
+    stop = [e for e in s.events.events if e["event"] == "state" and e.get("reason") == "over-speed"]
+    assert stop and stop[0]["joint"] in (1, 2) and stop[0]["t"] < 0.3

@@ -83,6 +83,32 @@ def test_score_weights_terms_and_judges_feasibility():
     assert not s.feasible and s.violations["end_stop"] == 1
 
 
+def test_a_terms_at_most_is_a_constraint_by_how_much_it_is_exceeded():
+    obj = {"end_effector.max_abs_error_deg": {"weight": 2.0, "over": "max"},
+           "end_effector.rms_tau_e_error_contact_pct": {"weight": 0.5, "over": "max",
+                                                        "at_most": 5.0}}
+    spec = spec_from_dict({**TINY, "scenarios": ["a"], "objective": obj})
+    runs = _runs(**{"end_effector.max_abs_error_deg": [0.1, 0.3],
+                    "end_effector.rms_tau_e_error_contact_pct": [4.0, 6.5]})
+    s = score(runs, spec)
+    # the weighted sum is unchanged; the term's max, 6.5, is 1.5 above its bound
+    assert s.objective == pytest.approx(2.0 * 0.3 + 0.5 * 6.5)
+    assert s.violations["at_most.end_effector.rms_tau_e_error_contact_pct"] == pytest.approx(1.5)
+    assert not s.feasible
+    assert "end_effector.rms_tau_e_error_contact_pct above its at_most by 1.5" in s.reasons()
+    ok = score(runs.assign(**{"end_effector.rms_tau_e_error_contact_pct": [4.0, 5.0]}), spec)
+    assert ok.feasible and ok.violations["at_most.end_effector.rms_tau_e_error_contact_pct"] == 0
+    # the bound decides feasibility, so a study with another bound is another tuning
+    plain = {**obj, "end_effector.rms_tau_e_error_contact_pct": {"weight": 0.5, "over": "max"}}
+    assert spec_from_dict({**TINY, "scenarios": ["a"], "objective": plain}).fingerprint() \
+        != spec.fingerprint()
+    with pytest.raises(ScenarioError) as exc:
+        spec_from_dict({**TINY, "objective": {"link2.max_abs_error_deg": {"at_most": 0.0}}},
+                       file="my.toml")
+    assert exc.value.key == 'objective."link2.max_abs_error_deg".at_most'
+    assert "must be > 0" in exc.value.message
+
+
 def test_pareto_front_keeps_the_undominated():
     x = np.array([1.0, 2.0, 3.0, 2.5, 0.5])
     y = np.array([5.0, 2.0, 1.0, 3.0, 6.0])

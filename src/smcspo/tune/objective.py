@@ -55,7 +55,8 @@ class Score:
         """Why the trial is infeasible, in words ('' if it is feasible)."""
         words = {"unstable": "run(s) diverged or failed", "end_stop": "run(s) in an end stop",
                  "stability_margin": "joint(s) below the stability margin"}
-        out = [f"{int(v)} {words.get(k, k)}" for k, v in self.violations.items() if v > 0]
+        out = [f"{k[len('at_most.'):]} above its at_most by {v:.4g}" if k.startswith("at_most.")
+               else f"{int(v)} {words.get(k, k)}" for k, v in self.violations.items() if v > 0]
         if not math.isfinite(self.objective):
             out.append("objective not finite")
         return "; ".join(out)
@@ -103,4 +104,10 @@ def score(runs: pd.DataFrame, spec: TuneSpec, margin_violations: int = 0) -> Sco
         violations["end_stop"] = float(end_stop_runs(runs))
     if c.stability_margin is not None:
         violations["stability_margin"] = float(margin_violations)
+    for t in spec.objective:
+        if t.at_most is not None:
+            # by how much the term is above its bound; a term with no value leaves the
+            # objective NaN, which makes the trial infeasible already
+            v = terms[t.metric]
+            violations[f"at_most.{t.metric}"] = max(0.0, v - t.at_most) if math.isfinite(v) else 0.0
     return Score(objective, terms, parts, violations)

@@ -21,7 +21,8 @@ A tuning spec (TOML)::
     [objective]                       # summed: weight * (the metric combined by "over")
     "end_effector.max_abs_error_deg" = { weight = 1.0, over = "max",
                                          scenarios = ["paper/end-effector"] }
-    "end_effector.rms_tau_e_error_contact_pct" = { weight = 0.05, over = "p95" }
+    "end_effector.rms_tau_e_error_contact_pct" = { weight = 0.05, over = "p95",
+                                                   at_most = 5.0 }   # optional: a constraint
     [constraints]                     # optional
     stable = true                     # every draw finishes without diverging (default)
     no_end_stop = true                # no device pressed into an end stop (default)
@@ -32,6 +33,10 @@ Objective keys are ``<joint>.<metric>``, the per-joint keys of ``simulate``'s
 the draws of the term's ``scenarios`` (default: all of the spec's), runs without the
 metric (a contact metric of a free-motion run) left out: ``"max"``, ``"mean"`` or
 ``"pNN"``, the NN-th percentile (``"p95"``, linear interpolation, ``numpy.percentile``).
+A term's ``at_most`` makes its combined value a constraint as well: a trial above it is
+infeasible, by how much it is above (Optuna's constrained TPE steers by that amount),
+so that a target such as issue 16's 5 % contact estimate is held rather than traded
+against the other terms.
 """
 
 from __future__ import annotations
@@ -53,7 +58,7 @@ TOP_KEYS = ("name", "description", "scenarios", "trials", "seed", "draws", "star
             "set", "mismatch", "tune", "objective", "constraints")
 #: Keys of a ``[tune]`` entry, of an ``[objective]`` term and of ``[constraints]``.
 TUNE_KEYS = ("low", "high", "scale")
-OBJECTIVE_KEYS = ("weight", "over", "scenarios")
+OBJECTIVE_KEYS = ("weight", "over", "scenarios", "at_most")
 CONSTRAINT_KEYS = ("stable", "no_end_stop", "stability_margin")
 SCALES = ("linear", "log")
 #: Most trials and draws a spec may ask for (a bound to catch typos, not a resource limit).
@@ -82,6 +87,8 @@ class Term:
     weight: float
     over: str
     scenarios: tuple[str, ...] = ()
+    #: the combined value must not exceed this (a constraint beside the weighted term)
+    at_most: float | None = None
 
     @property
     def part(self) -> str:
@@ -152,7 +159,9 @@ class TuneSpec:
             "mismatch": {k: (v.__dict__ if isinstance(v, Random) else list(v.values))
                          for k, v in self.mismatch.items()},
             "tune": {k: v.__dict__ for k, v in self.tune.items()},
-            "objective": [t.__dict__ for t in self.objective],
+            # at_most only where given: a spec without it keeps its fingerprint
+            "objective": [{k: v for k, v in t.__dict__.items()
+                           if not (k == "at_most" and v is None)} for t in self.objective],
             "constraints": self.constraints.__dict__,
         }, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
@@ -273,7 +282,12 @@ def parse_term(file: str, key: str, value: Any, scenarios: tuple[str, ...]) -> T
         if s not in scenarios:
             raise ScenarioError(file, f"{where}.scenarios", f"{s!r} is not one of the spec's "
                                 f"scenarios ({', '.join(scenarios)})")
-    return Term(key, weight, over, tuple(own))
+    at_most = value.get("at_most")
+    if at_most is not None:
+        at_most = _number(file, f"{where}.at_most", at_most)
+        if not at_most > 0:
+            raise ScenarioError(file, f"{where}.at_most", f"must be > 0, got {at_most:g}")
+    return Term(key, weight, over, tuple(own), at_most)
 
 
 def _int(file: str, data: Mapping[str, Any], key: str, default: int | None, lo: int,
@@ -338,8 +352,8 @@ def spec_from_dict(data: Mapping[str, Any], *, file: str = "<tune>",
                                                '"end_effector.max_abs_error_deg" = { weight = 1.0, over = "max" }')
     # a term's scenarios, as the resolved paths the runs are keyed by
     by_name = dict(zip(names, resolved))
-    terms = tuple(Term(t.metric, t.weight, t.over, tuple(by_name[s] for s in t.scenarios))
-                  for t in terms)
+    terms = tuple(Term(t.metric, t.weight, t.over, tuple(by_name[s] for s in t.scenarios),
+                       t.at_most) for t in terms)
     c = _table(file, "constraints", data.get("constraints", {}), CONSTRAINT_KEYS)
     for k in ("stable", "no_end_stop"):
         if not isinstance(c.get(k, True), bool):

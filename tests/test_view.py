@@ -13,6 +13,7 @@ extra); skipped, saying which, where either is missing. Every wait is bounded
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import socket
@@ -128,8 +129,11 @@ def server(run_dir):
             proc.wait()
 
 
-@pytest.fixture(scope="module")
-def page(server):
+@contextlib.contextmanager
+def console_page(url: str):
+    """The console at ``url`` in headless Chromium, once its 3-D canvas (marked
+    ``data-smcspo=scene``) and its safety state are on the page; ``.requests``: every
+    URL it asked for."""
     playwright_api = pytest.importorskip("playwright.sync_api",
                                          reason="no playwright (pip install 'smcspo[test]')")
     requests: list[str] = []
@@ -143,7 +147,7 @@ def page(server):
             pg.set_default_timeout(LOAD_S * 1000)
             pg.on("request", lambda r: requests.append(r.url))
             pg.on("websocket", lambda ws: requests.append(ws.url))
-            pg.goto(server)
+            pg.goto(url)
             pg.wait_for_function("document.querySelectorAll('canvas').length >= 2")
             # viser's notice of software WebGL sits over the canvas: not the arm's
             pg.add_style_tag(content=".mantine-Notifications-root{display:none !important}")
@@ -158,14 +162,22 @@ def page(server):
             browser.close()
 
 
+@pytest.fixture(scope="module")
+def page(server):
+    with console_page(server) as pg:
+        yield pg
+
+
 def _pixels(pg, path: Path) -> np.ndarray:
     """The 3-D canvas as RGB, cut left of the GUI panel (which floats over it: its red
     stop button is not the arm)."""
     from PIL import Image
 
-    pg.locator("canvas[data-smcspo=scene]").screenshot(path=str(path), timeout=LOAD_S * 1000)
-    a = np.asarray(Image.open(path).convert("RGB")).astype(int)
     canvas = pg.locator("canvas[data-smcspo=scene]").bounding_box()
+    # the page cut to the canvas: an element's screenshot waits for the element to be
+    # still, which a live page never is
+    pg.screenshot(path=str(path), clip=canvas, timeout=LOAD_S * 1000)
+    a = np.asarray(Image.open(path).convert("RGB")).astype(int)
     panel_left = pg.get_by_role("button", name="stop", exact=True).bounding_box()["x"] - 40
     return a[:, : int(panel_left - canvas["x"])]
 
@@ -283,3 +295,4 @@ def test_a_folder_that_is_not_a_run_is_refused(tmp_path):
                        capture_output=True, text=True, env=_env(), timeout=120)
     assert p.returncode == 2
     assert "sweep's folder" in p.stderr and "Traceback" not in p.stderr
+

@@ -69,6 +69,8 @@ ENGAGE_AT = 0.3
 #: refused as stale by a part that lags); a part not told ends by itself
 #: ``runtime.end_wait_s`` after the duration.
 SHUTDOWN_PERIODS = 50
+#: Every how many periods a part sends its log row to the live console's tap (``--tap``).
+TAP_EVERY = 20
 
 
 def _free_ports(n: int) -> list[int]:
@@ -178,6 +180,22 @@ class _Part:
         self.shutdown = False
         self.t0 = 0.0
         self._source = _clock_source(cfg["clock"])
+        # the live console's read-only tap (smcspo teleop --console; smcspo.view.live)
+        tap = cfg.get("tap")
+        self.tap_addr = (LOOPBACK, int(tap)) if tap else None
+        self.tap_head = np.array([ROLES.index(self.role)], np.float64).tobytes()
+
+    def _tap(self, row) -> None:
+        """Send ``row`` (this period's log row) to the console's tap every
+        :data:`TAP_EVERY`-th period: one datagram on loopback from the non-blocking
+        socket, unsigned (it only reports; nothing reads it back into a loop), and
+        nothing waits for it (a console that is not there costs an ICMP error)."""
+        if self.tap_addr is not None and self.k % TAP_EVERY == 0:
+            try:
+                self.sock.sendto(self.tap_head + np.asarray(row, np.float64).tobytes(),
+                                 self.tap_addr)
+            except OSError:
+                pass
 
     def _rejected(self, reason, count, now):
         self.events.write(now, "rejected", reason=reason, count=count)
@@ -377,6 +395,7 @@ class _Station(_Part):
         if self.k < self.n:
             self.log[self.k] = row
             self.k += 1
+            self._tap(row)
         return self.over(now)
 
 
@@ -436,6 +455,7 @@ class _DeviceProcess(_Part):
                 row = (w.t, *x[6:9], *tr[T_TAU_E], *tr[T_TAU_CONTACT], *tr[T_TAU_DIST])
             self.log[self.k] = row
             self.k += 1
+            self._tap(row)
         return self.over(now)
 
 
@@ -468,9 +488,13 @@ def part_command(role: str, scenario: str, out, *args: str) -> list[str]:
 
 def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
            watchdog_s: float = 0.02, realtime: bool = False,
-           startup_timeout_s: float = 600.0, progress=None) -> dict:
+           startup_timeout_s: float = 600.0, progress=None,
+           console_port: int | None = None, console_host: str = LOOPBACK) -> dict:
     """Run the four parts as processes on loopback (module docstring) and write
-    ``out``; returns the merged timing."""
+    ``out``; returns the merged timing. ``console_port``: also serve the live operator
+    console there (:mod:`smcspo.view.live`, a process apart from the parts, which send
+    it every :data:`TAP_EVERY`-th log row; the requests of its buttons come back here,
+    on its standard output, and go out as this console's requests)."""
     from smcspo.config import load_scenario
     from smcspo.config.runtime import PARTS
     from smcspo.runtime.records import CONTROL_REQUEST, REQ_SHUTDOWN
@@ -483,15 +507,22 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
         if f.name in ("key", "events.jsonl", "config.json") or f.name.startswith(("timing-", "log-")):
             f.unlink()
     key = write_key(out / "key")
-    ports = dict(zip((*ROLES, CONSOLE), _free_ports(len(ROLES) + 1)))
+    ports = dict(zip((*ROLES, CONSOLE, "tap"), _free_ports(len(ROLES) + 2)))
+    tap = ["--tap", str(ports.pop("tap"))] if console_port is not None else []
     sets = [f"duration_s={duration_s!r}", f"runtime.watchdog_s={watchdog_s!r}",
             f"runtime.realtime={'true' if realtime else 'false'}", 'runtime.clock="monotonic"',
             *(f"runtime.ports.{p}={ports[p.replace('_', '-')]}" for p in PARTS),
             *(f'runtime.hosts.{p}="{LOOPBACK}"' for p in PARTS)]
-    args = ["--key", str(out / "key"), *(x for s in sets for x in ("--set", s))]
+    args = ["--key", str(out / "key"), *(x for s in sets for x in ("--set", s)), *tap]
     procs: dict[str, subprocess.Popen] = {}
     say = progress or (lambda s: None)
+    viewer = None
     try:
+        if console_port is not None:
+            viewer = subprocess.Popen(
+                [sys.executable, "-m", "smcspo.view.live", str(scenario), "--out", str(out),
+                 "--duration", repr(duration_s), *tap, "--port", str(console_port),
+                 "--host", console_host], stdout=subprocess.PIPE, text=True)
         for role in ROLES:
             extra = ["--no-merge"] if role == "master" else []
             procs[role] = subprocess.Popen(part_command(role, scenario, out, *args, *extra),
@@ -522,15 +553,18 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
                     pkt = tx.seal(KIND_CONTROL, req, time.monotonic() - t0)
                     sock.sendto(pkt, (LOOPBACK, ports[role]))
 
+        def wait_to(t):  # relaying the live console's requests meanwhile
+            _sleep_to(t) if viewer is None else _relay_to(t, viewer, tell, say)
+
         # the master part aligns and engages (run_part); the console injects the kills
         say(f"running {duration_s:g} s")
         for i in sorted(injections, key=lambda i: i.t):
-            _sleep_to(t0 + i.t)
+            wait_to(t0 + i.t)
             role = {"kill-master": "master", "kill-slave": "slave",
                     "kill-device-slave": "device-slave"}[i.kind]
             procs[role].send_signal(signal.SIGKILL)
             _event(out, time.monotonic() - t0, "inject", kind=i.kind)
-        _sleep_to(t0 + duration_s + 0.05)
+        wait_to(t0 + duration_s + 0.05)
         # the master part asked already, unless it was killed; a part that lags refuses
         # a request as stale, so ask again until all have ended (they end by themselves
         # runtime.end_wait_s after the duration)
@@ -540,10 +574,11 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
             time.sleep(0.05)
         sock.close()
     finally:
-        for p in procs.values():
+        everyone = [*procs.values(), *([viewer] if viewer else [])]
+        for p in everyone:
             if p.poll() is None:
                 p.terminate()
-        for p in procs.values():
+        for p in everyone:
             try:
                 p.wait(timeout=5)
             except subprocess.TimeoutExpired:
@@ -556,6 +591,38 @@ def _sleep_to(t: float) -> None:
     left = t - time.monotonic()
     if left > 0:
         time.sleep(left)
+
+
+#: What the live console's buttons ask (a line ``request NAME`` on its standard
+#: output), as this console's requests: (roles, request name) in order. Engage is the
+#: session's: align both stations, then the slave engages once aligned.
+CONSOLE_REQUESTS = {"engage": ((("master", "slave"), "align"), (("slave",), "engage")),
+                    "stop": ((("master", "slave"), "stop"),),
+                    "reset": ((("master", "slave"), "reset"),)}
+
+
+def _relay_to(t: float, viewer: subprocess.Popen, tell, say) -> None:
+    """Until ``t`` (CLOCK_MONOTONIC), pass the live console's lines on: ``request NAME``
+    to the stations (:data:`CONSOLE_REQUESTS`, through ``tell``), anything else to
+    ``say``. Nothing here is in a part's loop."""
+    import select
+
+    from smcspo.runtime.records import REQUESTS
+
+    while (left := t - time.monotonic()) > 0:
+        ready, _, _ = select.select([viewer.stdout], [], [], left)
+        if not ready:
+            continue
+        line = viewer.stdout.readline()
+        if not line:  # the console ended: wait out the rest
+            _sleep_to(t)
+            return
+        words = line.split()
+        if len(words) == 2 and words[0] == "request" and words[1] in CONSOLE_REQUESTS:
+            for roles, name in CONSOLE_REQUESTS[words[1]]:
+                tell(roles, REQUESTS[name])
+        else:
+            say(line.rstrip())
 
 
 def _event(out: Path, t: float, event: str, **fields) -> None:
@@ -631,6 +698,9 @@ def _add_part_options(p, *, merge: bool = False) -> None:
     p.add_argument("--start-at", type=float, default=None, metavar="T0",
                    help="the run's time zero on the runtime's clock [s] (runtime.clock; "
                         "default: read 'start T0' on standard input once ready)")
+    p.add_argument("--tap", type=int, default=None, metavar="PORT",
+                   help=f"send every {TAP_EVERY}th log row to {LOOPBACK}:PORT, the live "
+                        "console's tap (smcspo teleop --console sets it)")
     if merge:
         p.add_argument("--no-merge", action="store_true",
                        help="do not wait for the other parts' files and merge the run")
@@ -652,7 +722,8 @@ def add_cli(sub) -> None:
                     "write DIR: log.parquet (the columns of 'smcspo simulate'), "
                     "summary.json, timing.json, events.jsonl.",
         **examples("smcspo teleop examples/free-motion --duration 5 --out runs/teleop",
-                   "smcspo teleop examples/free-motion --duration 3 --inject kill-slave@1.5"))
+                   "smcspo teleop examples/free-motion --duration 3 --inject kill-slave@1.5",
+                   "smcspo teleop examples/free-motion --duration 60 --console --port 8080"))
     p.add_argument("scenario")
     p.add_argument("--duration", type=float, default=5.0, help="seconds to run [s]")
     p.add_argument("--out", type=Path, default=Path("teleop-out"), metavar="DIR")
@@ -661,6 +732,11 @@ def add_cli(sub) -> None:
                         "(the other faults run in simulated time: python -m "
                         "smcspo.runtime.faults)")
     p.add_argument("--watchdog", type=float, default=0.02, help="watchdog time [s]")
+    p.add_argument("--console", action="store_true",
+                   help="serve the live operator console on 127.0.0.1:--port while it runs "
+                        "(smcspo view's page; a process apart from the parts; "
+                        "docs/console.md)")
+    p.add_argument("--port", type=int, default=8080, help="the console's port (default 8080)")
     p.add_argument("--realtime", action="store_true",
                    help="ask for SCHED_FIFO (the loops spin before each deadline: on a "
                         "shared machine this takes the CPUs from everything else)")
@@ -729,6 +805,7 @@ def _part_main(a) -> int:
     cfg = part_config(sc, role, out=a.out, bind=a.bind, key_file=a.key,
                       start_at=a.start_at, merge=not getattr(a, "no_merge", True))
     cfg["virtual"] = bool(getattr(a, "virtual", False))
+    cfg["tap"] = a.tap
     run_part(cfg, sc)
     if role == "master" and cfg["merge"]:
         _print_timing(json.loads((Path(a.out) / "timing.json").read_text()))
@@ -748,7 +825,8 @@ def _main(a) -> int:
     if not a.duration > 0:
         raise RuntimeSetupError("--duration: must be > 0 s")
     timing = teleop(a.scenario, duration_s=a.duration, out=a.out, injections=inj,
-                    watchdog_s=a.watchdog, realtime=a.realtime, progress=lambda s: print(s, file=sys.stderr))
+                    watchdog_s=a.watchdog, realtime=a.realtime, progress=lambda s: print(s, file=sys.stderr),
+                    console_port=a.port if a.console else None)
     _print_timing(timing)
     print(f"wrote {a.out}")
     return 0

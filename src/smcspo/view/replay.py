@@ -47,6 +47,9 @@ class Run:
     events: list[dict] = field(default_factory=list)
     timing: dict = field(default_factory=dict)
     summary: dict = field(default_factory=dict)
+    #: Whether the run had the stations' state machine (``teleop``); ``None``: it had if
+    #: it wrote events.
+    state_machine: bool | None = None
 
     @property
     def duration_s(self) -> float:
@@ -73,7 +76,7 @@ class Run:
     def state_at(self, t: float) -> dict[str, str]:
         """The recorded safety state of each station at ``t``: the ``to`` of its last
         ``state`` event; :data:`NO_STATE_MACHINE` for a run without events."""
-        if not self.events:
+        if not (self.events if self.state_machine is None else self.state_machine):
             return {"master": NO_STATE_MACHINE, "slave": NO_STATE_MACHINE}
         out = {"master": "idle", "slave": "idle"}
         for e in self.events_until(t):

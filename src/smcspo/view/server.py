@@ -16,7 +16,8 @@ What the page has (issue 15):
 
 In replay the controls act on the display: stop shows ``protective_stop`` and pauses;
 reset returns to the recorded state; engage plays on (refused while stopped, as the
-state machine refuses an engage before a reset).
+state machine refuses an engage before a reset). Live (:mod:`smcspo.view.live`), they
+are passed on to the stations, and the state shown is the one the stations report.
 """
 
 from __future__ import annotations
@@ -52,6 +53,11 @@ def _hex(rgb) -> str:
     return "#%02x%02x%02x" % tuple(rgb)
 
 
+def _absmax(v: np.ndarray) -> float:
+    v = np.abs(v[np.isfinite(v)])
+    return float(v.max()) if v.size else 0.0
+
+
 def active_joints(run: Run) -> list[int]:
     """Indices of the joints that move or meet a torque (all three if none does): the
     joints the plots show."""
@@ -62,25 +68,28 @@ def active_joints(run: Run) -> list[int]:
 
 
 class Console:
-    """The page of one run (replay). ``clock``: seconds, monotonic (injected so a test
-    can drive the playback without the wall clock)."""
+    """The page of one run. ``clock``: seconds, monotonic (injected so a test can drive
+    the playback without the wall clock). ``live``: the run is being filled as it
+    happens (:mod:`smcspo.view.live`): no playback, and engage, stop and reset call
+    ``on_request`` with their name instead of acting on the display."""
 
     def __init__(self, run: Run, *, host: str = "127.0.0.1", port: int = 8080,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, live: bool = False,
+                 on_request: Callable[[str], None] | None = None):
         import viser
 
         self.run = run
+        self.live = live
+        self.on_request = on_request
+        #: live: seconds since each process's last row reached the tap (smcspo.view.live)
+        self.live_status: dict[str, float] = {}
         self.clock = clock
         self.geom = scene.ArmGeometry.from_scenario(run.scenario)
         self.obstacles = list((run.scenario.get("environment") or {}).get("obstacles") or ())
         self.joints = active_joints(run)
         self.plot_k = run.plot_index()
-        self.tau_max = {j: float(np.nanmax(np.abs(run.signals[s][:, j]), initial=0.0))
-                        for j in range(3) for s in ("tau_e_Nm",)}
-        for j in range(3):
-            self.tau_max[j] = max(self.tau_max[j],
-                                  float(np.nanmax(np.abs(run.signals["tau_e_hat_Nm"][:, j]),
-                                                  initial=0.0)))
+        self.tau_max = {j: max(_absmax(run.signals["tau_e_Nm"][:, j]),
+                               _absmax(run.signals["tau_e_hat_Nm"][:, j])) for j in range(3)}
         self.t = 0.0
         self.playing = False
         self.stopped = False
@@ -133,14 +142,17 @@ class Console:
 
         gui, run = self.server.gui, self.run
         name = run.scenario.get("name", run.path.name)
-        gui.add_markdown(f"**smcspo console**: replay of `{escape(str(run.path))}` "
-                         f"({escape(str(name))}, {run.duration_s:.3f} s)")
+        gui.add_markdown(f"**smcspo console**: {'live, ' if self.live else 'replay of '}"
+                         f"`{escape(str(run.path))}` ({escape(str(name))}, "
+                         f"{run.duration_s:.3f} s)")
         with gui.add_folder("Playback"):
             step = float(np.median(np.diff(run.time))) if run.time.size > 1 else 0.001
             self.slider = gui.add_slider("time [s]", min=0.0, max=max(run.duration_s, step),
                                          step=step, initial_value=0.0)
             self.play_button = gui.add_button("play")
             self.speed = gui.add_dropdown("speed [x real time]", SPEEDS, initial_value="1")
+            if self.live:  # the time is the system's
+                self.slider.disabled = self.play_button.disabled = self.speed.disabled = True
         with gui.add_folder("Safety"):
             self.state_html = gui.add_html("")
             self.engage_button = gui.add_button("engage")
@@ -183,6 +195,9 @@ class Console:
 
     def _timing_html(self) -> str:
         tim = self.run.timing
+        if self.live:
+            return ("<p><b>loop timing</b>: written at the end of the run (timing.json; "
+                    "smcspo view DIR shows it)</p>")
         if not tim:
             return ("<p><b>loop timing</b>: none recorded (an offline simulation: no "
                     "timing.json)</p>")
@@ -227,11 +242,28 @@ class Console:
             self.playing = False
             self.play_button.label = "play"
 
+    def _ask(self, name: str) -> bool:
+        """Live: pass the request on to the stations; whether it was live."""
+        if not self.live:
+            return False
+        with self._lock:
+            if self.on_request is None:
+                self.note = f"{name}: this console cannot reach the stations"
+            else:
+                self.on_request(name)
+                self.note = f"{name} sent at t = {self.t:.3f} s"
+            self._show_state()
+        return True
+
     def engage(self) -> None:
-        self.play()
+        if not self._ask("engage"):
+            self.play()
 
     def stop(self) -> None:
-        """Stop: the displayed state becomes ``protective_stop`` and the replay pauses."""
+        """Stop: the displayed state becomes ``protective_stop`` and the replay pauses
+        (live: the stations are asked to stop, and show it once they have)."""
+        if self._ask("stop"):
+            return
         with self._lock:
             self.stopped = True
             self.note = f"stop pressed at t = {self.t:.3f} s"
@@ -239,10 +271,23 @@ class Console:
             self._show_state()
 
     def reset(self) -> None:
+        if self._ask("reset"):
+            return
         with self._lock:
             self.note = "reset: the recorded state" if self.stopped else "reset: not stopped"
             self.stopped = False
             self._show_state()
+
+    def follow(self, t: float) -> None:
+        """Live: draw the run at ``t`` [s], the newest time received; the (disabled)
+        slider shows it."""
+        with self._lock:
+            step = float(self.slider.step)
+            t = float(np.clip(round(t / step) * step, 0.0, self.slider.max))
+            if self.slider.value != t:
+                self.slider.value = t  # on_update draws it
+            else:
+                self.render(t)
 
     def _play_loop(self) -> None:
         while self._alive:
@@ -267,14 +312,20 @@ class Console:
 
     def _show_state(self) -> None:
         st = self.displayed_state()
-        source = ("operator stop in replay" if self.stopped else
+        refused = next((f"{e.get('side')} {e.get('request')} at {float(e['t']):.3f} s "
+                        f"({e.get('why')})" for e in reversed(self.run.events_until(self.t))
+                        if e.get("event") == "refused"), "")
+        source = ("live: the stations' events.jsonl as they write it" if self.live else
+                  "operator stop in replay" if self.stopped else
                   "recorded (events.jsonl)" if self.run.events else
                   "no events.jsonl: an offline simulation runs engaged throughout")
         self.state_html.content = (
             f"<div class='smcspo-state' data-master='{st['master']}' data-slave='{st['slave']}'>"
             f"<b>safety state</b>: master <b>{st['master']}</b>, slave <b>{st['slave']}</b>"
             f"<br><small>{escape(source)}</small>"
-            + (f"<br><small>{escape(self.note)}</small>" if self.note else "") + "</div>")
+            + (f"<br><small>{escape(self.note)}</small>" if self.note else "")
+            + (f"<br><small>last refused request: {escape(refused)}</small>" if refused else "")
+            + "</div>")
 
     def render(self, t: float) -> None:
         """Draw the run at ``t`` [s]: arm, ghost, obstacles, arrows, state, plots."""
@@ -282,7 +333,8 @@ class Console:
             run = self.run
             self.t = float(np.clip(t, 0.0, run.duration_s))
             s = run.sample(self.t)
-            th_s, th_m = s["theta_s_deg"] * DEG, s["theta_m_deg"] * DEG
+            # live: nothing received yet is drawn at zero
+            th_s, th_m = (np.nan_to_num(s[k] * DEG) for k in ("theta_s_deg", "theta_m_deg"))
             p_s, p_m = scene.forward(self.geom, th_s), scene.forward(self.geom, th_m)
             self.h_slave.points = np.stack([p_s[:-1], p_s[1:]], axis=1).astype(np.float32)
             for h, p in zip(self.h_slave_joints, p_s[1:]):
@@ -298,6 +350,11 @@ class Console:
                 for h, name, off in ((self.h_tau_e[j], "tau_e_Nm", 0.0),
                                      (self.h_tau_e_hat[j], "tau_e_hat_Nm", ESTIMATE_OFFSET_M)):
                     tau = float(s[name][j])
+                    if not np.isfinite(tau):
+                        h.visible = False
+                        continue
+                    if self.live:  # the run's largest so far
+                        self.tau_max[j] = max(self.tau_max[j], abs(tau))
                     arrow = scene.torque_arrow(self.geom, th_s, JOINTS[j], tau, self.tau_max[j],
                                                offset_m=off)
                     big = np.linalg.norm(arrow[1] - arrow[0]) > 0.01
@@ -311,9 +368,12 @@ class Console:
             link = run.link_at(self.t)
             refused = ", ".join(f"{k} {v}" for k, v in link["refused"].items()) or "none"
             wd = "; ".join(link["watchdog"]) or "none tripped"
+            heard = ", ".join(f"{r} {a * 1e3:.0f} ms" if np.isfinite(a) else f"{r} not yet"
+                              for r, a in self.live_status.items())
             self.link_html.content = (f"<p><b>link</b>: packets refused: {escape(refused)}"
-                                      f"<br><b>watchdogs</b>: {escape(wd)}</p>"
-                                      if run.events else
+                                      f"<br><b>watchdogs</b>: {escape(wd)}"
+                                      + (f"<br><b>last row from</b>: {escape(heard)}" if self.live else "")
+                                      + "</p>" if run.events or self.live else
                                       "<p><b>link</b>: none (an offline simulation: the "
                                       "channel is simulated, no packets)<br><b>watchdogs</b>: "
                                       "none (no events.jsonl)</p>")

@@ -111,8 +111,13 @@ def teleop(tmp_path_factory):
             proc.wait()
 
 
-def _running(run) -> bool:
-    return any("running" in s for s in run.lines)
+def _events(out: Path) -> list[dict]:
+    return [json.loads(s) for s in (out / "events.jsonl").read_text().splitlines()
+            if s.endswith("}")]  # a line being written is not whole yet
+
+
+def _n_events(out: Path) -> int:
+    return len(_events(out))
 
 
 def test_the_page_is_served_while_the_stations_run(teleop):
@@ -143,23 +148,29 @@ def test_the_live_page_shows_the_arm_the_time_and_passes_the_buttons_on(teleop, 
         state = pg.locator(".smcspo-state")
         assert "live" in state.inner_text()
 
+        if "protective_stop" in (state.get_attribute("data-master"), state.get_attribute("data-slave")):
+            # stopped by itself (a loaded machine: a watchdog): reset it first
+            pg.get_by_role("button", name="reset", exact=True).click()
+            pg.wait_for_function("['master', 'slave'].every(s => document.querySelector("
+                                 "'.smcspo-state').dataset[s] === 'idle')")
+        n = _n_events(out)
         pg.get_by_role("button", name="stop", exact=True).click()
         pg.wait_for_function("['master', 'slave'].every(s => document.querySelector("
                              "'.smcspo-state').dataset[s] === 'protective_stop')")
         pg.screenshot(path=str(tmp_path / "live-stopped.png"), timeout=LOAD_S * 1000)
-        events = [json.loads(s) for s in (out / "events.jsonl").read_text().splitlines()]
-        assert {e["side"] for e in events if e.get("reason") == "stop requested"} == {
-            "master", "slave"}  # by the request, in both stations
+        # by the request (the other station may follow the first's state before its own
+        # request comes)
+        assert any(e.get("reason") == "stop requested" for e in _events(out)[n:])
 
         pg.get_by_role("button", name="reset", exact=True).click()
         pg.wait_for_function("['master', 'slave'].every(s => document.querySelector("
                              "'.smcspo-state').dataset[s] === 'idle')")
 
-        n = len((out / "events.jsonl").read_text().splitlines())
+        n = _n_events(out)
         pg.get_by_role("button", name="engage", exact=True).click()
         deadline = time.monotonic() + LOAD_S
         while True:  # the stations answer the align: they align, or say why not
-            new = [json.loads(s) for s in (out / "events.jsonl").read_text().splitlines()[n:]]
+            new = _events(out)[n:]
             answers = [e for e in new if e.get("request") == "align"
                        or (e.get("event") == "state" and e.get("to") == "aligning")]
             if answers or time.monotonic() > deadline:
@@ -179,7 +190,8 @@ def test_teleop_ends_its_processes(teleop):
     assert not any("Traceback" in s for s in teleop.lines), "".join(teleop.lines)[-3000:]
     left = {pid: c for pid, c in teleop.started.items() if _alive(pid, c)}
     assert not left, left
-    with socket.socket() as s:  # and the console's port is free again
+    with socket.socket() as s:  # nobody listens on the console's port (TIME_WAIT aside)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         s.bind(("127.0.0.1", int(teleop.url.rsplit(":", 1)[1].strip("/"))))
 
 

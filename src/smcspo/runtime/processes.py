@@ -594,11 +594,13 @@ def _sleep_to(t: float) -> None:
 
 
 #: What the live console's buttons ask (a line ``request NAME`` on its standard
-#: output), as this console's requests: (roles, request name) in order. Engage is the
-#: session's: align both stations, then the slave engages once aligned.
-CONSOLE_REQUESTS = {"engage": ((("master", "slave"), "align"), (("slave",), "engage")),
-                    "stop": ((("master", "slave"), "stop"),),
-                    "reset": ((("master", "slave"), "reset"),)}
+#: output), as this console's requests: (pause before [s], roles, request name) in
+#: order. Engage is the session's: align both stations, then the slave engages once
+#: aligned. Reset: the master first, since a stopped master keeps telling the slave to
+#: stop (it would stop a slave reset before it).
+CONSOLE_REQUESTS = {"engage": ((0.0, ("master", "slave"), "align"), (0.0, ("slave",), "engage")),
+                    "stop": ((0.0, ("master", "slave"), "stop"),),
+                    "reset": ((0.0, ("master",), "reset"), (0.1, ("slave",), "reset"))}
 
 
 def _relay_to(t: float, viewer: subprocess.Popen, tell, say) -> None:
@@ -619,7 +621,8 @@ def _relay_to(t: float, viewer: subprocess.Popen, tell, say) -> None:
             return
         words = line.split()
         if len(words) == 2 and words[0] == "request" and words[1] in CONSOLE_REQUESTS:
-            for roles, name in CONSOLE_REQUESTS[words[1]]:
+            for pause, roles, name in CONSOLE_REQUESTS[words[1]]:
+                time.sleep(pause)
                 tell(roles, REQUESTS[name])
         else:
             say(line.rstrip())

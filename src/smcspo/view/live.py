@@ -39,8 +39,9 @@ ROW_LAYOUT = {"master": ("tau_h_hat_Nm", "tau_e_hat_Nm", None, None),
               "slave": (None, None),
               "device-master": ("theta_m_deg", None),
               "device-slave": ("theta_s_deg", "tau_e_Nm", "tau_contact_Nm", None)}
-#: Redraws per second.
-LIVE_HZ = 10.0
+#: Redraws of the arm and the state per second (the plots: server.LIVE_PLOT_HZ); a
+#: browser drawing with software WebGL on a loaded machine keeps up with this.
+LIVE_HZ = 5.0
 
 
 class LiveRun:

@@ -47,6 +47,8 @@ ESTIMATE_OFFSET_M = 0.07
 SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "5", "10")
 #: Screen updates per second while playing.
 PLAY_HZ = 20.0
+#: Live: plot updates per second (each sends the plots' data whole).
+LIVE_PLOT_HZ = 1.0
 
 
 def _hex(rgb) -> str:
@@ -96,6 +98,7 @@ class Console:
         self.note = ""
         self._lock = threading.RLock()
         self._last_plot_n = -1
+        self._plots_at = -np.inf
         self.server = viser.ViserServer(host=host, port=port, label="smcspo console",
                                         verbose=False)
         self._build_scene()
@@ -384,6 +387,11 @@ class Console:
         k = self.plot_k[self.plot_k <= self.run.index_at(self.t)]
         if k.size == self._last_plot_n:
             return
+        if self.live:  # every plot's data is sent whole: not at every frame
+            now = self.clock()
+            if now - self._plots_at < 1.0 / LIVE_PLOT_HZ:
+                return
+            self._plots_at = now
         self._last_plot_n = k.size
         k = k if k.size else self.plot_k[:1]
         t = self.run.time[k]

@@ -36,7 +36,11 @@ master``, ``device slave`` as processes on free loopback ports, waits until each
 ready, gives them a common start time on CLOCK_MONOTONIC, injects the ``kill-*``
 faults (SIGKILL of that process) at their times, asks everything to shut down at the
 end, and merges. Processes still running when the console ends are terminated, then
-killed. The other faults (link cut, loss, delay, replay, forgery, clock steps) are
+killed. With ``--console`` it also starts the live operator console
+(:mod:`smcspo.view.live`, a process apart from the parts; docs/console.md): the parts
+get ``--tap PORT`` and send it every :data:`TAP_EVERY`-th log row, and the page's
+engage, stop and reset come back to ``teleop``, which sends them as its own requests.
+The other faults (link cut, loss, delay, replay, forgery, clock steps) are
 injected in simulated time (:mod:`smcspo.runtime.system`); the wire needs no process to
 be tested.
 """

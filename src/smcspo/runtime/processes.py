@@ -615,12 +615,16 @@ def _relay_to(t: float, viewer: subprocess.Popen, tell, say) -> None:
 
     from smcspo.runtime.records import REQUESTS
 
+    if viewer.poll() is not None:  # ended (and said so)
+        _sleep_to(t)
+        return
     while (left := t - time.monotonic()) > 0:
         ready, _, _ = select.select([viewer.stdout], [], [], left)
         if not ready:
             continue
         line = viewer.stdout.readline()
-        if not line:  # the console ended: wait out the rest
+        if not line:  # the console ended: the run goes on without it
+            say(f"console: ended (exit code {viewer.wait()}); the run goes on without it")
             _sleep_to(t)
             return
         words = line.split()
@@ -831,6 +835,8 @@ def _main(a) -> int:
                                     "(python -m smcspo.runtime.faults)")
     if not a.duration > 0:
         raise RuntimeSetupError("--duration: must be > 0 s")
+    if a.console and not 1024 <= a.port <= 65535:
+        raise RuntimeSetupError(f"--port {a.port}: the console's port must be in 1024..65535")
     timing = teleop(a.scenario, duration_s=a.duration, out=a.out, injections=inj,
                     watchdog_s=a.watchdog, realtime=a.realtime, progress=lambda s: print(s, file=sys.stderr),
                     console_port=a.port if a.console else None)

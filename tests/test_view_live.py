@@ -217,8 +217,10 @@ def test_the_live_tap_carries_the_stations_rows_onto_the_grid():
 
     slave_deg, master_deg = np.array([5.0, 20.0, 40.0]), np.array([5.0, 21.0, 42.0])
     deadline = time.monotonic() + 60
-    while live.t < 0.2 and time.monotonic() < deadline:  # UDP: resend until heard
+    while np.isnan(live.heard["device-master"]) and time.monotonic() < deadline:
         _Part._tap(part("device-master", TAP_EVERY), (0.1, *np.radians(master_deg), 0, 0, 0))
+        time.sleep(0.05)  # UDP: resend until heard, the master's row first
+    while live.t < 0.2 and time.monotonic() < deadline:
         _Part._tap(part("device-slave", 2 * TAP_EVERY), (0.2, *np.radians(slave_deg), 0, 7.5, 0,
                                                          0, 7.5, 0, 0, 0, 0))
         _Part._tap(part("device-slave", 2 * TAP_EVERY + 1),  # not a tap period: not sent

@@ -36,13 +36,13 @@ master``, ``device slave`` as processes on free loopback ports, waits until each
 ready, gives them a common start time on CLOCK_MONOTONIC, injects the ``kill-*``
 faults (SIGKILL of that process) at their times, asks everything to shut down at the
 end, and merges. Processes still running when the console ends are terminated, then
-killed. With ``--console`` it also starts the live operator console
+killed. With a fault of the link (link cut, loss, delay, replay, forgery, garbling)
+the stations' packets to each other pass through the console (:mod:`.relay`), which
+injects it; a NaN measurement or a clock step the slave station injects into itself,
+told by :data:`INJECT_ENV`. With ``--console`` it also starts the live operator console
 (:mod:`smcspo.view.live`, a process apart from the parts; docs/console.md): the parts
 get ``--tap PORT`` and send it every :data:`TAP_EVERY`-th log row, and the page's
 engage, stop and reset come back to ``teleop``, which sends them as its own requests.
-The other faults (link cut, loss, delay, replay, forgery, clock steps) are
-injected in simulated time (:mod:`smcspo.runtime.system`); the wire needs no process to
-be tested.
 """
 
 from __future__ import annotations
@@ -66,6 +66,11 @@ ROLES = ("master", "slave", "device-master", "device-slave")
 LOOPBACK = "127.0.0.1"
 #: Console requests are sent from this fake role's port.
 CONSOLE = "console"
+#: The environment variable by which ``teleop`` hands a station the faults it injects
+#: into itself: ``KIND[:ARG]@T`` separated by commas (nan-measurement, clock-step).
+INJECT_ENV = "SMCSPO_INJECT"
+#: The faults a station injects into itself (the slave, in ``teleop``).
+IN_STATION = ("nan-measurement", "clock-step")
 #: The session's requests of the master part, seconds after ``runtime.startup_s``.
 ALIGN_AT = (0.0, 0.1, 0.2)
 ENGAGE_AT = 0.3
@@ -98,6 +103,14 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def part_cpu(role: str) -> int:
+    """The CPU a part asks to run on with ``runtime.realtime`` (SCHED_FIFO): the parts
+    spread over the CPUs this process may use, each station beside its own device on
+    two (master, slave, device-master, device-slave in turn)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return cpus[ROLES.index(role) % len(cpus)]
+
+
 def part_config(sc, role: str, *, out, bind: str | None = None, key_file=None,
                 start_at: float | None = None, merge: bool = True) -> dict:
     """What one part needs to run, from the scenario ``sc`` (its ``[runtime]`` section,
@@ -114,9 +127,6 @@ def part_config(sc, role: str, *, out, bind: str | None = None, key_file=None,
     bind = bind or LOOPBACK
     key = key_file or rt.key_file
     remote = [k for k in rt.remote_hosts() if not is_loopback(getattr(rt.hosts, k.split(".")[-1]))]
-    if not is_loopback(bind) and key is None:
-        raise RuntimeSetupError(f"--bind {bind}: listening beyond loopback needs a key file "
-                                "(--key FILE or runtime.key_file, mode 0600)")
     if remote and is_loopback(bind):
         k = remote[0]
         raise RuntimeSetupError(f"{k} = {getattr(rt.hosts, k.split('.')[-1])!r} is not on "
@@ -125,6 +135,9 @@ def part_config(sc, role: str, *, out, bind: str | None = None, key_file=None,
                                 "a key file")
     if remote and key is None:
         raise RuntimeSetupError(f"{remote[0]}: talking to another host needs a key file "
+                                "(--key FILE or runtime.key_file, mode 0600)")
+    if not is_loopback(bind) and key is None:
+        raise RuntimeSetupError(f"--bind {bind}: listening beyond loopback needs a key file "
                                 "(--key FILE or runtime.key_file, mode 0600)")
     out.mkdir(parents=True, exist_ok=True)
     for old in (f"timing-{role}.json", f"log-{role}.npy"):  # a merge must not see them
@@ -189,6 +202,29 @@ class _Part:
         self.tap_addr = (LOOPBACK, int(tap)) if tap else None
         self.tap_head = np.array([ROLES.index(self.role)], np.float64).tobytes()
 
+        # the faults teleop injects into a station itself (nan-measurement, clock-step),
+        # from its environment (INJECT_ENV): a test hook, empty in a part run alone
+        from smcspo.runtime.system import Injection
+
+        self.faults = sorted((Injection.parse(x) for x in
+                              os.environ.get(INJECT_ENV, "").split(",") if x),
+                             key=lambda f: f.t)
+        self.nan_measurement = False
+        self._nan = np.full(N_JOINTS, np.nan)
+
+    def _inject_due(self) -> None:
+        """Put in force the faults of :attr:`faults` that are due on this part's clock:
+        ``nan-measurement`` (the device's angles read as NaN from now on),
+        ``clock-step:S`` (this part's clock jumps by S)."""
+        now = self.now()
+        while self.faults and self.faults[0].t <= now:
+            f = self.faults.pop(0)
+            self.events.write(now, "inject", kind=f.kind, arg=f.arg)
+            if f.kind == "nan-measurement":
+                self.nan_measurement = True
+            elif f.kind == "clock-step":
+                self.t0 -= f.arg
+
     def _tap(self, row) -> None:
         """Send ``row`` (this period's log row) to the console's tap every
         :data:`TAP_EVERY`-th period: one datagram on loopback from the non-blocking
@@ -242,7 +278,7 @@ class _Part:
     def run(self) -> None:
         from smcspo.runtime.loop import MonotonicClock, realtime_setup, run_loop
 
-        rt = realtime_setup() if self.cfg.get("realtime") else {
+        rt = realtime_setup(cpu=part_cpu(self.role)) if self.cfg.get("realtime") else {
             "sched_fifo": False, "affinity": sorted(os.sched_getaffinity(0)),
             "notes": ["SCHED_FIFO not asked for (runtime.realtime = true)"]}
         print("ready", flush=True)
@@ -346,6 +382,8 @@ class _Station(_Part):
         )
 
         g, rx = self.guard, self.rx
+        if self.faults:
+            self._inject_due()
         if self.next_plan < len(self.plan):
             self._session(now)
         for kind in self.drain(now):
@@ -356,14 +394,18 @@ class _Station(_Part):
                 elif req == REQ_ENGAGE and not self.master_side:
                     self.armed = True
                 else:
-                    y = rx.records[KIND_READING][0]["angles"]
+                    y, t = rx.records[KIND_READING][0]["angles"], self.now()
                     if self.master_side:
-                        g.request(req, now, y, rx.received_at[KIND_SLAVE])
+                        g.request(req, t, y, rx.received_at[KIND_SLAVE])
                     else:
-                        g.request(req, now, y, rx.records[KIND_MASTER],
+                        g.request(req, t, y, rx.records[KIND_MASTER],
                                   rx.received_at[KIND_MASTER])
+        # the packets were stamped with the clock's time as they were taken (drain), after
+        # the period's start: the period goes on from the time after them, or the ages
+        # of those just received would be negative ("received in the future": a stop)
+        now = self.now()
         reading = rx.records[KIND_READING][0]
-        y = reading["angles"]
+        y = reading["angles"] if not self.nan_measurement else self._nan
         if g.state in (ALIGNING, ENGAGED) and not (
                 0.0 <= now - rx.received_at[KIND_READING] <= self.limits.watchdog_s):
             g.stop(now, "device silent")
@@ -422,12 +464,13 @@ class _DeviceProcess(_Part):
         self.reading = np.zeros(1, DEVICE_READING)
         self.enabled_flag = 0
         self.station = "master" if self.side == MASTER else "slave"
+        self.in_safe_state = False
         # t, then master: theta_m, tau_h; slave: theta_s, tau_e, tau_contact, tau_dist
         self.log = np.full((self.n, 1 + (2 if self.side == MASTER else 4) * N_JOINTS), np.nan)
         self.k = 0
 
     def step(self, now: float):
-        from smcspo.runtime.records import REQ_SHUTDOWN
+        from smcspo.runtime.records import DEV_FAULT, REQ_SHUTDOWN
         from smcspo.runtime.simworld import T_TAU_CONTACT, T_TAU_DIST, T_TAU_E, T_TAU_H
         from smcspo.runtime.wire import KIND_COMMAND, KIND_CONTROL, KIND_READING
 
@@ -437,14 +480,21 @@ class _DeviceProcess(_Part):
                 c = rx.records[KIND_COMMAND][0]
                 if c["enable"] and not self.enabled_flag:
                     d.enable()
+                    self.in_safe_state = False
+                    self.events.write(now, "device", side=self.station, state="enabled")
                 elif not c["enable"] and self.enabled_flag:
                     d.disable()
+                    self.events.write(now, "device", side=self.station, state="disabled")
                 self.enabled_flag = int(c["enable"])
                 d.write(c["u"], bool(c["brake"]))
             elif kind == KIND_CONTROL and rx.records[KIND_CONTROL][0]["request"] == REQ_SHUTDOWN:
                 self.shutdown = True
         t_before = d.world.t
         y, _, status = d.read()
+        if status & DEV_FAULT and not self.in_safe_state:  # the device's own safe state
+            self.in_safe_state = True
+            self.events.write(now, "device", side=self.station, state="safe",
+                              reason=getattr(d, "fault_reason", ""))
         r = self.reading[0]
         r["t"], r["status"], r["angles"] = now, status, y
         r["seq"] += 1
@@ -502,6 +552,7 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
     from smcspo.config import load_scenario
     from smcspo.config.runtime import PARTS
     from smcspo.runtime.records import CONTROL_REQUEST, REQ_SHUTDOWN
+    from smcspo.runtime.relay import RELAYED, Relay
     from smcspo.runtime.wire import KIND_CONTROL, SOURCES, Sender, write_key
 
     sc = load_scenario(scenario, overrides={"duration_s": duration_s})
@@ -521,6 +572,12 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
     procs: dict[str, subprocess.Popen] = {}
     say = progress or (lambda s: None)
     viewer = None
+    relay = None
+    if any(i.kind in RELAYED for i in injections):  # the link's faults: through the console
+        relay = Relay((LOOPBACK, ports["master"]), (LOOPBACK, ports["slave"]), injections)
+    through = {"master": ["--set", f"runtime.ports.slave={relay.slave_port}"],
+               "slave": ["--set", f"runtime.ports.master={relay.master_port}"]} if relay else {}
+    t0 = None
     try:
         if console_port is not None:
             viewer = subprocess.Popen(
@@ -529,7 +586,11 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
                  "--host", console_host], stdout=subprocess.PIPE, text=True)
         for role in ROLES:
             extra = ["--no-merge"] if role == "master" else []
+            extra += through.get(role, [])
+            own = ",".join(f"{i.kind}:{i.arg!r}@{i.t!r}" for i in injections
+                           if i.kind in IN_STATION) if role == "slave" else ""
             procs[role] = subprocess.Popen(part_command(role, scenario, out, *args, *extra),
+                                           env={**os.environ, INJECT_ENV: own},
                                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                            text=True)
         say("started the processes; waiting until each has loaded its kernels")
@@ -542,6 +603,8 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
                     raise RuntimeSetupError(f"{role} exited with {p.returncode} before it "
                                             "was ready")
         t0 = time.monotonic() + 0.5
+        if relay is not None:
+            relay.start(t0)
         for p in procs.values():
             p.stdin.write(f"start {t0!r}\n")
             p.stdin.flush()
@@ -564,6 +627,11 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
         say(f"running {duration_s:g} s")
         for i in sorted(injections, key=lambda i: i.t):
             wait_to(t0 + i.t)
+            if i.kind in RELAYED:  # the relay injects it at its time
+                _event(out, time.monotonic() - t0, "inject", kind=i.kind, arg=i.arg)
+                continue
+            if i.kind in IN_STATION:  # the slave injects it into itself, and logs it
+                continue
             role = {"kill-master": "master", "kill-slave": "slave",
                     "kill-device-slave": "device-slave"}[i.kind]
             procs[role].send_signal(signal.SIGKILL)
@@ -578,6 +646,9 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
             time.sleep(0.05)
         sock.close()
     finally:
+        if relay is not None:
+            _event(out, time.monotonic() - t0 if t0 is not None else 0.0, "relay",
+                   **relay.stop())
         everyone = [*procs.values(), *([viewer] if viewer else [])]
         for p in everyone:
             if p.poll() is None:
@@ -739,9 +810,12 @@ def add_cli(sub) -> None:
     p.add_argument("--duration", type=float, default=5.0, help="seconds to run [s]")
     p.add_argument("--out", type=Path, default=Path("teleop-out"), metavar="DIR")
     p.add_argument("--inject", action="append", default=[], metavar="FAULT@T",
-                   help="kill-master, kill-slave or kill-device-slave at T seconds "
-                        "(the other faults run in simulated time: python -m "
-                        "smcspo.runtime.faults)")
+                   help="at T seconds: kill-master, kill-slave or kill-device-slave "
+                        "(SIGKILL of that process); a fault of the link between the "
+                        "stations, which then passes through the console: link-cut, "
+                        "loss-burst:S, delay-step:S, replay, forged, malformed; or one "
+                        "the slave station injects into itself: nan-measurement (its "
+                        "device's angles read NaN), clock-step:S (its clock jumps by S)")
     p.add_argument("--watchdog", type=float, default=0.02, help="watchdog time [s]")
     p.add_argument("--console", action="store_true",
                    help="serve the live operator console on 127.0.0.1:--port while it runs "
@@ -829,10 +903,14 @@ def _main(a) -> int:
 
     inj = [Injection.parse(s) for s in a.inject]
     for i in inj:
-        if not i.kind.startswith("kill-"):
-            raise RuntimeSetupError(f"--inject {i.kind}: smcspo teleop injects the kill-* "
-                                    "faults; the others run in simulated time "
-                                    "(python -m smcspo.runtime.faults)")
+        if i.kind in ("loss-burst", "delay-step") and not i.arg > 0:
+            raise RuntimeSetupError(f"--inject {i.kind}: give its duration, "
+                                    f"{i.kind}:SECONDS@TIME, SECONDS > 0")
+        if i.kind == "clock-step" and not (i.arg != 0 and np.isfinite(i.arg)):
+            raise RuntimeSetupError("--inject clock-step: give the step, "
+                                    "clock-step:SECONDS@TIME, SECONDS not 0 (either sign)")
+        if not i.t >= 0:
+            raise RuntimeSetupError(f"--inject {i.kind}: the time must be >= 0 s")
     if not a.duration > 0:
         raise RuntimeSetupError("--duration: must be > 0 s")
     if a.console and not 1024 <= a.port <= 65535:

@@ -348,9 +348,14 @@ class Tuner:
             for k, v in sc.to_row().items():
                 trial.set_user_attr(k, v)
             trial.set_user_attr("wall_s", wall)
-            trial.set_user_attr("constraint", [float(v) for v in sc.violations.values()] or [0.0])
+            # the sampler is steered by the run constraints, not by the terms' at_most
+            # (those decide which trial is best): Optuna's constrained TPE with the
+            # at_most bound too found 21 feasible trials of 100 on smcspo-hydraulic and a
+            # best objective of 10.9, against 4.6 (within the bound) without it
+            steer = {k: v for k, v in sc.violations.items() if not k.startswith("at_most.")}
+            trial.set_user_attr("constraint", [float(v) for v in steer.values()] or [0.0])
             if hasattr(trial, "set_constraint"):
-                for k, v in (sc.violations or {"none": 0.0}).items():
+                for k, v in (steer or {"none": 0.0}).items():
                     trial.set_constraint(k, float(v))
             study.tell(trial, sc.objective if math.isfinite(sc.objective) else math.inf)
             n_now += 1

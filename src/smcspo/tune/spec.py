@@ -33,10 +33,13 @@ Objective keys are ``<joint>.<metric>``, the per-joint keys of ``simulate``'s
 the draws of the term's ``scenarios`` (default: all of the spec's), runs without the
 metric (a contact metric of a free-motion run) left out: ``"max"``, ``"mean"`` or
 ``"pNN"``, the NN-th percentile (``"p95"``, linear interpolation, ``numpy.percentile``).
-A term's ``at_most`` makes its combined value a constraint as well: a trial above it is
-infeasible, by how much it is above (Optuna's constrained TPE steers by that amount),
-so that a target such as issue 16's 5 % contact estimate is held rather than traded
-against the other terms.
+A term's ``at_most`` makes its combined value a constraint on the result: a trial above
+it is infeasible (by how much it is above, in ``trials.parquet``), so that the best
+trial holds a target such as issue 16's 5 % contact estimate rather than trading it
+against the other terms. The sampler is not constrained by it, only by the runs'
+constraints: Optuna's constrained TPE given the bound too explored worse (on
+``smcspo-hydraulic``, 21 feasible trials of 100 and a best objective of 10.9, against 4.6
+within the bound without it).
 """
 
 from __future__ import annotations

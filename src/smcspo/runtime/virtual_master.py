@@ -24,11 +24,20 @@ intention's.
 
 Without a display, set ``SDL_VIDEODRIVER=dummy``: the window is then virtual, and input
 comes only from events posted to SDL's queue (what the tests do).
+
+With ``input="console"`` (``smcspo teleop --console --virtual``) the velocity command
+comes from the live console's page instead (:mod:`smcspo.view.live`), and pygame is not
+used: the console sends it as one datagram of :data:`JOG_FORMAT` (:func:`jog_message`)
+to ``127.0.0.1:jog_port``; each period the device takes what has arrived without
+blocking, and a command older than :data:`JOG_STALE_S` by the device's time goes to
+zero, so a console that has ended cannot leave the master moving.
 """
 
 from __future__ import annotations
 
 import os
+import socket
+import struct
 
 import numpy as np
 
@@ -42,6 +51,18 @@ DEAD_ZONE = 0.1
 #: The gamepad axis of each joint, and its sign (+1: the axis' positive direction moves
 #: the joint up; SDL's vertical axes are positive down).
 GAMEPAD_AXES = ((0, 1.0), (1, -1.0), (3, -1.0))
+#: The console's jog datagram: a tag, then each joint's velocity command in [-1, 1].
+JOG_TAG = b"SMJG"
+JOG_FORMAT = "<4s3d"
+#: A console command older than this, by the device's time, is taken as zero [s].
+JOG_STALE_S = 0.2
+#: Where the velocity command comes from.
+INPUTS = ("sdl", "console")
+
+
+def jog_message(velocity) -> bytes:
+    """The console's datagram carrying ``velocity`` (one share of the rate per joint)."""
+    return struct.pack(JOG_FORMAT, JOG_TAG, *(float(v) for v in velocity))
 
 
 def _pygame():
@@ -76,12 +97,18 @@ class VirtualMasterDevice(SimulatedDevice):
     window : bool or str
         Open a small window (SDL takes keyboard input from a focused window); with
         ``SDL_VIDEODRIVER=dummy`` it is virtual.
+    input : {"sdl", "console"}
+        Where the velocity command comes from: SDL through pygame (the default), or the
+        live console's datagrams on ``jog_port`` (module docstring).
+    jog_port : int or str, optional
+        ``input="console"``: the loopback UDP port to listen on (0: any free one, then
+        read :attr:`jog_address`).
     clock, watchdog_s
         As :class:`~smcspo.runtime.devices.SimulatedDevice`.
     """
 
     def __init__(self, scenario=None, *, rate_deg_s=30.0, mouse_deg_per_px=0.1,
-                 window=True, clock=None, watchdog_s=0.02):
+                 window=True, input="sdl", jog_port=None, clock=None, watchdog_s=0.02):
         super().__init__(MASTER, scenario, clock=clock, watchdog_s=float(watchdog_s))
         self.rate = float(rate_deg_s) * DEG
         if not self.rate > 0:
@@ -97,14 +124,43 @@ class VirtualMasterDevice(SimulatedDevice):
         self._pending = np.zeros(N_JOINTS)  # mouse displacement not yet taken [rad]
         self._dragging = False
         self._joysticks = []
+        if input not in INPUTS:
+            raise RuntimeSetupError(f"input: must be one of {', '.join(INPUTS)}, got {input!r}")
+        self.input = input
+        if input == "console":
+            try:
+                self.jog_port = int(jog_port)
+            except (TypeError, ValueError):
+                raise RuntimeSetupError("jog_port: the console input needs a UDP port "
+                                        f"(0..65535), got {jog_port!r}") from None
+            if not 0 <= self.jog_port <= 65535:
+                raise RuntimeSetupError(f"jog_port: must be in 0..65535, got {jog_port!r}")
+        self._jog_sock = None
+        self._jog_at = -np.inf  # the device's time of the last console command [s]
 
     def open(self) -> None:
-        pg = _pygame()
+        pg = _pygame() if self.input == "sdl" else None
         super().open()
         sc = self.world.scenario
         self.lo, self.hi = master_range(sc)
         self.world.live_intention()
         self.intention[:] = np.clip(self.world.x[0:N_JOINTS], self.lo, self.hi)
+        if pg is None:
+            from smcspo.runtime.processes import LOOPBACK
+
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                sock.bind((LOOPBACK, self.jog_port))
+            except OSError as e:
+                sock.close()
+                raise RuntimeSetupError(f"jog_port {self.jog_port}: cannot listen on "
+                                        f"{LOOPBACK} ({e.strerror})") from None
+            sock.setblocking(False)
+            self._jog_sock = sock
+            #: where the console sends its commands (host, port)
+            self.jog_address = sock.getsockname()
+            self._pg = None
+            return
         pg.display.init()
         pg.joystick.init()
         if self.window:
@@ -122,6 +178,9 @@ class VirtualMasterDevice(SimulatedDevice):
     def poll(self) -> None:
         """Take the input events queued since the last poll into the velocity command
         and the mouse's pending displacement."""
+        if self._jog_sock is not None:
+            self._poll_console()
+            return
         pg = self._pg
         for e in pg.event.get():
             if e.type in (pg.KEYDOWN, pg.KEYUP) and e.key in self._bindings:
@@ -143,6 +202,28 @@ class VirtualMasterDevice(SimulatedDevice):
                 self._pending[1] -= e.rel[1] * self.mouse_gain
         keys = self._keys[:, 1].astype(float) - self._keys[:, 0]
         np.clip(keys + self._axes, -1.0, 1.0, out=self.velocity)
+
+    def _poll_console(self) -> None:
+        """Take the console's newest command (datagrams not of :data:`JOG_FORMAT`, or
+        not finite, are ignored; values are clipped to [-1, 1]), or zero once the last
+        one is older than :data:`JOG_STALE_S`. Never blocks."""
+        size = struct.calcsize(JOG_FORMAT)
+        while True:
+            try:
+                data = self._jog_sock.recv(64)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # e.g. an ICMP error of an earlier send: nothing to take
+                continue
+            if len(data) != size:
+                continue
+            tag, *v = struct.unpack(JOG_FORMAT, data)
+            if tag != JOG_TAG or not np.all(np.isfinite(v)):
+                continue
+            np.clip(v, -1.0, 1.0, out=self.velocity)
+            self._jog_at = self.world.t
+        if self.world.t - self._jog_at > JOG_STALE_S:
+            self.velocity[:] = 0.0
 
     def apply(self, now: float) -> None:
         """The period's motor commands (as the simulated device), and the intention
@@ -166,6 +247,9 @@ class VirtualMasterDevice(SimulatedDevice):
 
     def close(self) -> None:
         super().close()
+        if self._jog_sock is not None:
+            self._jog_sock.close()
+            self._jog_sock = None
         pg = getattr(self, "_pg", None)
         if pg is not None:
             pg.display.quit()

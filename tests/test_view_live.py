@@ -2,12 +2,14 @@
 four parts, on loopback.
 
 A bounded run (:data:`DURATION_S` of loops, after the parts have loaded their kernels)
-is started with ``--console``; while it runs the page is fetched (HTTP 200) and, where
+is started with ``--console --virtual`` (the master device is the virtual master,
+driven by the page's jog sliders); while it runs the page is fetched (HTTP 200) and, where
 Chromium is installed, driven in headless Chromium as ``tests/test_view.py`` drives the
 replay: the 3-D canvas has the slave arm drawn (on pixels), the time shown advances,
 stop reaches the stations and the state shown becomes ``protective_stop``, reset
 brings it back to ``idle``, and engage reaches them too (the stations answer it in
-``events.jsonl``: aligning, or a refusal with its reason on a loaded machine). Then
+``events.jsonl``: aligning, or a refusal with its reason on a loaded machine); a jog
+slider set to +1 moves the master's angle shown on the page, and "all to 0" stops it. Then
 ``teleop`` is ended as Ctrl-C ends it (SIGTERM), and none of the processes it started
 is left. Every wait is bounded.
 
@@ -72,14 +74,14 @@ def _alive(pid: int, cmdline: str) -> bool:
 
 @pytest.fixture(scope="module")
 def teleop(tmp_path_factory):
-    """``smcspo teleop ... --console --port P`` in its own process: its URL, output
+    """``smcspo teleop ... --console --virtual --port P`` in its own process: its URL, output
     folder, process, the lines of its standard error, and the processes it started."""
     pytest.importorskip("viser", reason="no viser (pip install 'smcspo[view]')")
     out = tmp_path_factory.mktemp("live") / "run"
     port = _free_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "smcspo", "teleop", str(SCENARIO), "--duration", str(DURATION_S),
-         "--out", str(out), "--console", "--port", str(port)],
+         "--out", str(out), "--console", "--virtual", "--port", str(port)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
     lines: list[str] = []
     ready = threading.Event()
@@ -178,6 +180,46 @@ def test_the_live_page_shows_the_arm_the_time_and_passes_the_buttons_on(teleop, 
             pg.wait_for_timeout(200)
         assert answers, new
         assert teleop.proc.poll() is None, "the run ended before the checks"
+
+
+#: How far a full jog must move the master's angle shown [deg] (30 deg/s: 0.1 s of it).
+JOG_MOVED_DEG = 3.0
+#: How much the master may still move once the jog is back to 0 and it has settled [deg]
+#: (a full jog moves it 30 deg in the same second).
+JOG_HELD_DEG = 0.5
+
+
+@needs_browser
+def test_a_jog_slider_drives_the_virtual_master(teleop, tmp_path):
+    with console_page(teleop.url) as pg:
+        master = pg.locator(".smcspo-master")
+        master.wait_for()
+
+        def link2():
+            return float(master.get_attribute("data-link2"))
+
+        deadline = time.monotonic() + LOAD_S
+        while not np.isfinite(link2()):  # the master device's rows reach the console
+            assert time.monotonic() < deadline and teleop.proc.poll() is None, "no theta_m"
+            pg.wait_for_timeout(500)
+        q0 = link2()
+        # the sliders: time, then the jog of base, link2, end_effector
+        thumb = pg.locator("[role=slider]").nth(2)
+        thumb.focus()
+        thumb.press("End")  # +1: the virtual master's full rate
+        assert float(thumb.get_attribute("aria-valuenow")) == 1.0
+        pg.wait_for_function(
+            f"Number(document.querySelector('.smcspo-master').dataset.link2) > {q0 + JOG_MOVED_DEG}")
+        pg.get_by_role("button", name="jog: all to 0", exact=True).click()
+        pg.wait_for_function("Number(document.querySelectorAll('[role=slider]')[2]"
+                             ".getAttribute('aria-valuenow')) === 0")
+        pg.wait_for_timeout(2000)  # the hand settles on the intention
+        q1 = link2()
+        pg.wait_for_timeout(1000)
+        assert abs(link2() - q1) < JOG_HELD_DEG, (q1, link2())
+        assert q1 > q0 + JOG_MOVED_DEG
+        pg.screenshot(path=str(tmp_path / "live-jog.png"), timeout=LOAD_S * 1000)
+    assert teleop.proc.poll() is None, "the run ended before the checks"
 
 
 def test_teleop_ends_its_processes(teleop):

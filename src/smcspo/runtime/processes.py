@@ -455,8 +455,11 @@ class _DeviceProcess(_Part):
         if cfg.get("virtual"):
             from smcspo.runtime.virtual_master import VirtualMasterDevice
 
+            jog = cfg.get("jog")  # the live console's jog commands instead of SDL
             self.device = VirtualMasterDevice(self.sc, clock=self.now,
-                                              watchdog_s=self.limits.watchdog_s)
+                                              watchdog_s=self.limits.watchdog_s,
+                                              input="sdl" if jog is None else "console",
+                                              jog_port=jog)
         else:
             self.device = SimulatedDevice(self.side, self.sc, clock=self.now,
                                           watchdog_s=self.limits.watchdog_s)
@@ -543,12 +546,16 @@ def part_command(role: str, scenario: str, out, *args: str) -> list[str]:
 def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
            watchdog_s: float = 0.02, realtime: bool = False,
            startup_timeout_s: float = 600.0, progress=None,
-           console_port: int | None = None, console_host: str = LOOPBACK) -> dict:
+           console_port: int | None = None, console_host: str = LOOPBACK,
+           virtual: bool = False) -> dict:
     """Run the four parts as processes on loopback (module docstring) and write
     ``out``; returns the merged timing. ``console_port``: also serve the live operator
     console there (:mod:`smcspo.view.live`, a process apart from the parts, which send
     it every :data:`TAP_EVERY`-th log row; the requests of its buttons come back here,
-    on its standard output, and go out as this console's requests)."""
+    on its standard output, and go out as this console's requests). ``virtual`` (with
+    ``console_port`` only): the master device is the virtual master, driven by the
+    console page's jog controls over loopback UDP
+    (:class:`smcspo.runtime.virtual_master.VirtualMasterDevice`, ``input="console"``)."""
     from smcspo.config import load_scenario
     from smcspo.config.runtime import PARTS
     from smcspo.runtime.records import CONTROL_REQUEST, REQ_SHUTDOWN
@@ -562,8 +569,12 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
         if f.name in ("key", "events.jsonl", "config.json") or f.name.startswith(("timing-", "log-")):
             f.unlink()
     key = write_key(out / "key")
-    ports = dict(zip((*ROLES, CONSOLE, "tap"), _free_ports(len(ROLES) + 2)))
+    if virtual and console_port is None:
+        raise RuntimeSetupError("--virtual: the virtual master of teleop takes its input "
+                                "from the live console: give --console too")
+    ports = dict(zip((*ROLES, CONSOLE, "tap", "jog"), _free_ports(len(ROLES) + 3)))
     tap = ["--tap", str(ports.pop("tap"))] if console_port is not None else []
+    jog = ["--jog", str(ports.pop("jog"))] if virtual else []
     sets = [f"duration_s={duration_s!r}", f"runtime.watchdog_s={watchdog_s!r}",
             f"runtime.realtime={'true' if realtime else 'false'}", 'runtime.clock="monotonic"',
             *(f"runtime.ports.{p}={ports[p.replace('_', '-')]}" for p in PARTS),
@@ -582,11 +593,12 @@ def teleop(scenario: str, *, duration_s: float, out: Path, injections=(),
         if console_port is not None:
             viewer = subprocess.Popen(
                 [sys.executable, "-m", "smcspo.view.live", str(scenario), "--out", str(out),
-                 "--duration", repr(duration_s), *tap, "--port", str(console_port),
+                 "--duration", repr(duration_s), *tap, *jog, "--port", str(console_port),
                  "--host", console_host], stdout=subprocess.PIPE, text=True)
         for role in ROLES:
             extra = ["--no-merge"] if role == "master" else []
             extra += through.get(role, [])
+            extra += ["--virtual", *jog] if role == "device-master" and virtual else []
             own = ",".join(f"{i.kind}:{i.arg!r}@{i.t!r}" for i in injections
                            if i.kind in IN_STATION) if role == "slave" else ""
             procs[role] = subprocess.Popen(part_command(role, scenario, out, *args, *extra),
@@ -805,7 +817,8 @@ def add_cli(sub) -> None:
                     "summary.json, timing.json, events.jsonl.",
         **examples("smcspo teleop examples/free-motion --duration 5 --out runs/teleop",
                    "smcspo teleop examples/free-motion --duration 3 --inject kill-slave@1.5",
-                   "smcspo teleop examples/free-motion --duration 60 --console --port 8080"))
+                   "smcspo teleop examples/free-motion --duration 60 --console --port 8080",
+                   "smcspo teleop examples/free-motion --duration 60 --console --virtual"))
     p.add_argument("scenario")
     p.add_argument("--duration", type=float, default=5.0, help="seconds to run [s]")
     p.add_argument("--out", type=Path, default=Path("teleop-out"), metavar="DIR")
@@ -822,6 +835,9 @@ def add_cli(sub) -> None:
                         "(smcspo view's page; a process apart from the parts; "
                         "docs/console.md)")
     p.add_argument("--port", type=int, default=8080, help="the console's port (default 8080)")
+    p.add_argument("--virtual", action="store_true",
+                   help="with --console: the master device is the virtual master, driven "
+                        "by the page's jog sliders (the mouse; docs/console.md)")
     p.add_argument("--realtime", action="store_true",
                    help="ask for SCHED_FIFO (the loops spin before each deadline: on a "
                         "shared machine this takes the CPUs from everything else)")
@@ -868,6 +884,10 @@ def add_cli(sub) -> None:
                    help="master only: the virtual master, whose hand follows keyboard "
                         "(arrows, S/W), mouse drags or a gamepad instead of the "
                         "scenario's moves (pygame-ce: pip install 'smcspo[virtual-master]')")
+    p.add_argument("--jog", type=int, default=None, metavar="PORT",
+                   help=f"with --virtual: take the velocity commands from the live console's "
+                        f"page, sent to {LOOPBACK}:PORT, instead of SDL (smcspo teleop "
+                        "--console --virtual sets it)")
     p.set_defaults(handler=_part_main, role=None)
 
 
@@ -890,6 +910,10 @@ def _part_main(a) -> int:
     cfg = part_config(sc, role, out=a.out, bind=a.bind, key_file=a.key,
                       start_at=a.start_at, merge=not getattr(a, "no_merge", True))
     cfg["virtual"] = bool(getattr(a, "virtual", False))
+    jog = getattr(a, "jog", None)
+    if jog is not None and not (cfg["virtual"] and 1024 <= jog <= 65535):
+        raise RuntimeSetupError(f"--jog {jog}: needs --virtual, and a port in 1024..65535")
+    cfg["jog"] = jog
     cfg["tap"] = a.tap
     run_part(cfg, sc)
     if role == "master" and cfg["merge"]:
@@ -913,11 +937,14 @@ def _main(a) -> int:
             raise RuntimeSetupError(f"--inject {i.kind}: the time must be >= 0 s")
     if not a.duration > 0:
         raise RuntimeSetupError("--duration: must be > 0 s")
+    if a.virtual and not a.console:
+        raise RuntimeSetupError("--virtual: the virtual master of teleop takes its input "
+                                "from the live console: give --console too")
     if a.console and not 1024 <= a.port <= 65535:
         raise RuntimeSetupError(f"--port {a.port}: the console's port must be in 1024..65535")
     timing = teleop(a.scenario, duration_s=a.duration, out=a.out, injections=inj,
                     watchdog_s=a.watchdog, realtime=a.realtime, progress=lambda s: print(s, file=sys.stderr),
-                    console_port=a.port if a.console else None)
+                    console_port=a.port if a.console else None, virtual=a.virtual)
     _print_timing(timing)
     print(f"wrote {a.out}")
     return 0

@@ -14,7 +14,15 @@ The page's engage, stop and reset are printed on this process's standard output
 (:func:`request`); ``teleop`` reads it and sends them to the stations as its own signed
 requests (:func:`smcspo.runtime.processes._relay_to`), the path its shutdown takes. The
 state shown is the one the stations write to ``events.jsonl``, so a stop shows once a
-station has made it. No keyboard, mouse or gamepad drives the master yet
+station has made it.
+
+With ``--jog PORT`` (``smcspo teleop --console --virtual``) the page has the virtual
+master's jog sliders (:class:`smcspo.view.server.Console`), and this process sends
+their velocity command every :data:`JOG_EVERY_S` as one non-blocking datagram to the
+master device on ``127.0.0.1:PORT``
+(:func:`smcspo.runtime.virtual_master.jog_message`); the device takes a command older
+than :data:`smcspo.runtime.virtual_master.JOG_STALE_S` as zero, so the master stops if
+this process ends. The mouse on the sliders is the input: no keyboard, no gamepad
 (docs/console.md).
 """
 
@@ -42,6 +50,9 @@ ROW_LAYOUT = {"master": ("tau_h_hat_Nm", "tau_e_hat_Nm", None, None),
 #: Redraws of the arm and the state per second (the plots: server.LIVE_PLOT_HZ); a
 #: browser drawing with software WebGL on a loaded machine keeps up with this.
 LIVE_HZ = 5.0
+#: How often the jog command is sent to the virtual master [s] (well inside its
+#: JOG_STALE_S, so one lost datagram does not stop it).
+JOG_EVERY_S = 0.05
 
 
 class LiveRun:
@@ -105,6 +116,24 @@ def listen(live: LiveRun, port: int, stop: threading.Event, clock=time.monotonic
         sock.close()
 
 
+def send_jog(command, port: int, stop: threading.Event, every_s: float = JOG_EVERY_S) -> None:
+    """Until ``stop``, send ``command()`` (each joint's velocity command) to the virtual
+    master on loopback ``port`` every ``every_s``; a send that fails is not retried."""
+    from smcspo.runtime.processes import LOOPBACK
+    from smcspo.runtime.virtual_master import jog_message
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setblocking(False)
+    try:
+        while not stop.wait(every_s):
+            try:
+                sock.sendto(jog_message(command()), (LOOPBACK, port))
+            except OSError:  # the device not there (yet, or any more)
+                pass
+    finally:
+        sock.close()
+
+
 def main(argv=None) -> int:
     """``python -m smcspo.view.live SCENARIO --out DIR --duration S --tap PORT --port P``
     (what ``smcspo teleop --console`` starts)."""
@@ -116,6 +145,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="the run's folder (events.jsonl)")
     ap.add_argument("--duration", type=float, required=True, help="the run's duration [s]")
     ap.add_argument("--tap", type=int, required=True, help="the UDP port the parts send to")
+    ap.add_argument("--jog", type=int, default=None, help="the virtual master's UDP port")
     ap.add_argument("--port", type=int, default=8080)
     ap.add_argument("--host", default="127.0.0.1")
     a = ap.parse_args(argv)
@@ -124,7 +154,11 @@ def main(argv=None) -> int:
     stop = threading.Event()
     threading.Thread(target=listen, args=(live, a.tap, stop), daemon=True).start()
     with contextlib.redirect_stdout(sys.stderr):  # stdout carries the requests only
-        console = Console(live.run, host=a.host, port=a.port, live=True, on_request=request)
+        console = Console(live.run, host=a.host, port=a.port, live=True, on_request=request,
+                          jog=a.jog is not None)
+    if a.jog is not None:
+        threading.Thread(target=send_jog, args=(console.jog_command, a.jog, stop),
+                         daemon=True).start()
     print(f"console (live): http://{a.host}:{console.port}/", flush=True)
     try:
         while True:

@@ -18,6 +18,14 @@ In replay the controls act on the display: stop shows ``protective_stop`` and pa
 reset returns to the recorded state; engage plays on (refused while stopped, as the
 state machine refuses an engage before a reset). Live (:mod:`smcspo.view.live`), they
 are passed on to the stations, and the state shown is the one the stations report.
+
+Live with the virtual master (``smcspo teleop --console --virtual``), a "Virtual master"
+folder holds a jog slider per joint: the velocity command of
+:class:`smcspo.runtime.virtual_master.VirtualMasterDevice`, a share in [-1, 1] of its
+rate, moved with the mouse (viser passes no key presses and releases to Python, and no
+gamepad). :meth:`Console.jog_command` is what :mod:`smcspo.view.live` sends the device;
+it is zero while no page is connected, and a page that disconnects sets the sliders back
+to zero.
 """
 
 from __future__ import annotations
@@ -73,16 +81,19 @@ class Console:
     """The page of one run. ``clock``: seconds, monotonic (injected so a test can drive
     the playback without the wall clock). ``live``: the run is being filled as it
     happens (:mod:`smcspo.view.live`): no playback, and engage, stop and reset call
-    ``on_request`` with their name instead of acting on the display."""
+    ``on_request`` with their name instead of acting on the display. ``jog`` (live):
+    show the virtual master's jog sliders (:meth:`jog_command`)."""
 
     def __init__(self, run: Run, *, host: str = "127.0.0.1", port: int = 8080,
                  clock: Callable[[], float] = time.monotonic, live: bool = False,
-                 on_request: Callable[[str], None] | None = None):
+                 on_request: Callable[[str], None] | None = None, jog: bool = False):
         import viser
 
         self.run = run
         self.live = live
         self.on_request = on_request
+        self.jog = bool(jog and live)
+        self.jog_sliders = []
         #: live: seconds since each process's last row reached the tap (smcspo.view.live)
         self.live_status: dict[str, float] = {}
         self.clock = clock
@@ -161,6 +172,17 @@ class Console:
             self.engage_button = gui.add_button("engage")
             self.stop_button = gui.add_button("stop", color="red")
             self.reset_button = gui.add_button("reset")
+        if self.jog:
+            with gui.add_folder("Virtual master"):
+                gui.add_markdown("Jog: each joint's velocity command, a share of the "
+                                 "virtual master's rate (held until set back to 0).")
+                self.jog_sliders = [gui.add_slider(f"jog {name}", min=-1.0, max=1.0,
+                                                   step=0.05, initial_value=0.0)
+                                    for name in JOINTS]
+                self.jog_zero_button = gui.add_button("jog: all to 0")
+                self.jog_html = gui.add_html("")
+            self.jog_zero_button.on_click(lambda ev: self.jog_zero())
+            self.server.on_client_disconnect(lambda client: self._jog_disconnected())
         with gui.add_folder("Link and loop"):
             self.link_html = gui.add_html("")
             self.timing_html = gui.add_html(self._timing_html())
@@ -257,6 +279,22 @@ class Console:
                 self.note = f"{name} sent at t = {self.t:.3f} s"
             self._show_state()
         return True
+
+    def jog_command(self) -> np.ndarray:
+        """Live with ``jog``: the velocity command of each joint in [-1, 1] (zero while no
+        page is connected)."""
+        if not self.jog_sliders or not self.server.get_clients():
+            return np.zeros(len(JOINTS))
+        return np.clip([float(h.value) for h in self.jog_sliders], -1.0, 1.0)
+
+    def jog_zero(self) -> None:
+        """Set every jog slider to 0 (the virtual master holds its intention)."""
+        for h in self.jog_sliders:
+            h.value = 0.0
+
+    def _jog_disconnected(self) -> None:
+        if not self.server.get_clients():
+            self.jog_zero()
 
     def engage(self) -> None:
         if not self._ask("engage"):
@@ -380,6 +418,13 @@ class Console:
                                       "<p><b>link</b>: none (an offline simulation: the "
                                       "channel is simulated, no packets)<br><b>watchdogs</b>: "
                                       "none (no events.jsonl)</p>")
+            if self.jog:
+                self.jog_html.content = (
+                    "<p class='smcspo-master' " + " ".join(
+                        f"data-{name.replace('_', '-')}='{s['theta_m_deg'][j]:.3f}'"
+                        for j, name in enumerate(JOINTS)) + "><b>theta_m [deg]</b>: "
+                    + ", ".join(f"{name} {s['theta_m_deg'][j]:.1f}"
+                                for j, name in enumerate(JOINTS)) + "</p>")
             self._show_state()
             self._update_plots()
 

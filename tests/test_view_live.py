@@ -199,10 +199,9 @@ def test_a_jog_slider_drives_the_virtual_master(teleop, tmp_path):
             return float(master.get_attribute("data-link2"))
 
         deadline = time.monotonic() + LOAD_S
-        while not np.isfinite(link2()):  # the master device's rows reach the console
+        while not np.isfinite(q0 := link2()):  # the master device's rows reach the console
             assert time.monotonic() < deadline and teleop.proc.poll() is None, "no theta_m"
             pg.wait_for_timeout(500)
-        q0 = link2()
         # the sliders: time, then the jog of base, link2, end_effector
         thumb = pg.locator("[role=slider]").nth(2)
         thumb.focus()

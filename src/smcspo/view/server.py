@@ -94,6 +94,7 @@ class Console:
         self.on_request = on_request
         self.jog = bool(jog and live)
         self.jog_sliders = []
+        self._jog_theta = np.full(len(JOINTS), np.nan)
         #: live: seconds since each process's last row reached the tap (smcspo.view.live)
         self.live_status: dict[str, float] = {}
         self.clock = clock
@@ -419,11 +420,14 @@ class Console:
                                       "channel is simulated, no packets)<br><b>watchdogs</b>: "
                                       "none (no events.jsonl)</p>")
             if self.jog:
+                # the newest angle received (the time shown may be a slave row's, ahead)
+                th = s["theta_m_deg"]
+                self._jog_theta = np.where(np.isfinite(th), th, self._jog_theta)
                 self.jog_html.content = (
                     "<p class='smcspo-master' " + " ".join(
-                        f"data-{name.replace('_', '-')}='{s['theta_m_deg'][j]:.3f}'"
+                        f"data-{name.replace('_', '-')}='{self._jog_theta[j]:.3f}'"
                         for j, name in enumerate(JOINTS)) + "><b>theta_m [deg]</b>: "
-                    + ", ".join(f"{name} {s['theta_m_deg'][j]:.1f}"
+                    + ", ".join(f"{name} {self._jog_theta[j]:.1f}"
                                 for j, name in enumerate(JOINTS)) + "</p>")
             self._show_state()
             self._update_plots()

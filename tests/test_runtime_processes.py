@@ -69,12 +69,21 @@ def test_events_are_json_lines_and_no_process_is_left(run):
     (["--inject", "loss-burst@1"], "give its duration"),
     (["--inject", "link-cut@-1"], "the time must be >= 0 s"),
     (["--duration", "0"], "--duration"),
+    (["--virtual"], "give --console too"),
 ])
 def test_teleop_refuses_bad_arguments_without_a_traceback(args, says, tmp_path):
     r = subprocess.run([sys.executable, "-m", "smcspo", "teleop", "examples/free-motion",
                         "--out", str(tmp_path / "x"), *args], capture_output=True, text=True,
                        env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_jog_port_needs_the_virtual_master(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "smcspo", "device", "master", "examples/free-motion",
+                        "--out", str(tmp_path / "x"), "--jog", "5000"], capture_output=True,
+                       text=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert r.returncode == 2 and "--jog 5000: needs --virtual" in r.stderr
+    assert "Traceback" not in r.stderr
 
 
 def test_the_link_faults_pass_through_the_consoles_relay(tmp_path):

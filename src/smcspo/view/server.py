@@ -95,6 +95,8 @@ class Console:
         self.jog = bool(jog and live)
         self.jog_sliders = []
         self._jog_theta = np.full(len(JOINTS), np.nan)
+        #: the angles drawn last [rad], held where a sample has none (render)
+        self._drawn = {k: np.zeros(len(JOINTS)) for k in ("theta_s_deg", "theta_m_deg")}
         #: live: seconds since each process's last row reached the tap (smcspo.view.live)
         self.live_status: dict[str, float] = {}
         self.clock = clock
@@ -375,8 +377,13 @@ class Console:
             run = self.run
             self.t = float(np.clip(t, 0.0, run.duration_s))
             s = run.sample(self.t)
-            # live: nothing received yet is drawn at zero
-            th_s, th_m = (np.nan_to_num(s[k] * DEG) for k in ("theta_s_deg", "theta_m_deg"))
+            # live: a joint with no value at t yet (the newest time may come from another
+            # part's row) keeps the angle drawn last; nothing received yet is drawn at zero
+            drawn = self._drawn
+            for k in drawn:
+                v = np.asarray(s[k], float) * DEG
+                drawn[k] = np.where(np.isfinite(v), v, drawn[k])
+            th_s, th_m = drawn["theta_s_deg"], drawn["theta_m_deg"]
             p_s, p_m = scene.forward(self.geom, th_s), scene.forward(self.geom, th_m)
             self.h_slave.points = np.stack([p_s[:-1], p_s[1:]], axis=1).astype(np.float32)
             for h, p in zip(self.h_slave_joints, p_s[1:]):

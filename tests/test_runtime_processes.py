@@ -39,6 +39,20 @@ def test_teleop_writes_the_run(run):
     assert len(df) == 2000
 
 
+def test_teleop_writes_log_mcap_with_its_events_on_their_own_channel(run):
+    pytest.importorskip("mcap")
+    from smcspo.logs import read_mcap
+
+    _, out = run
+    m = read_mcap(out / "log.mcap")
+    assert m.complete and len(m.columns["t"]) == 2000
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    # every state change, fault and refusal of events.jsonl, in time order, on /safety
+    assert m.topics.get("/safety") == len(events) > 0
+    assert sorted(m.safety, key=lambda e: e["t"]) == sorted(events, key=lambda e: e["t"])
+    assert m.scenario is not None and m.summary is not None
+
+
 def test_every_process_reports_its_timing_and_packets(run):
     _, out = run
     timing = json.loads((out / "timing.json").read_text())

@@ -4,7 +4,8 @@ The log is read from the folder's ``log.parquet`` or, if it has none (a run reco
 MCAP only), its ``log.mcap`` (:func:`smcspo.logs.read_mcap`); the output is written whole
 or not at all (:func:`smcspo.io.atomic_write`), by default into the run folder as
 ``log.<format>``. An MCAP export carries what ``--mcap`` writes: the scenario
-(``scenario.json``) as metadata, the events, and the summary (``summary.json``).
+(``scenario.json``) as metadata, the events, and the summary (``summary.json``); and, for
+a ``teleop`` run, its ``events.jsonl`` on the ``/safety`` channel.
 """
 
 from __future__ import annotations
@@ -124,8 +125,27 @@ def _mcap_writer(run: Path, batches):
                 log.write(cols)
             for cols in batches:
                 log.write(cols)
+            for event in _runtime_events(run):
+                log.safety_event(event)
             log.close(summary)
     return write
+
+
+def _runtime_events(run: Path) -> list[dict]:
+    """The run's ``events.jsonl`` (a ``teleop`` run's state changes, faults and
+    refusals), in time order; none for a run without it. A line cut by a kill is skipped."""
+    path = run / "events.jsonl"
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            e = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(e, dict) and "t" in e:
+            out.append(e)
+    return sorted(out, key=lambda e: float(e["t"]))
 
 
 def _cli(args: argparse.Namespace) -> int:

@@ -65,6 +65,18 @@ CHANNELS: tuple[tuple[str, str, tuple[str, ...], tuple[str, ...]], ...] = (
 MAGIC = b"\x89MCAP0\r\n"
 #: The events' topic (``foxglove.Log`` messages).
 EVENTS_TOPIC = "/events"
+#: The runtime's state-machine events (``teleop``'s ``events.jsonl``, one JSON object a
+#: line: ``t``, ``source``, ``event`` and the event's own fields), a channel of their own.
+SAFETY_TOPIC = "/safety"
+SAFETY_SCHEMA = {
+    "title": "smcspo.SafetyEvent", "type": "object",
+    "description": "A state change, fault or refusal of the runtime's safety layer "
+                   "(smcspo.runtime.safety.EventLog), as events.jsonl holds it.",
+    "properties": {"t": {"type": "number", "description": "time since the run's start [s]"},
+                   "source": {"type": "string", "description": "the process that logged it"},
+                   "event": {"type": "string", "description": "what happened"}},
+    "required": ["t", "event"], "additionalProperties": True,
+}
 #: ``foxglove.Log`` levels.
 INFO, WARNING, ERROR = 2, 3, 4
 #: Most events of one kind and joint written (a chattering contact would flood the
@@ -222,6 +234,7 @@ class McapLog:
         sid = self._w.register_schema("foxglove.Log", "jsonschema",
                                       json.dumps(FOXGLOVE_LOG_SCHEMA).encode())
         self._events = self._w.register_channel(EVENTS_TOPIC, "json", sid)
+        self._safety: int | None = None  # registered with its first event (teleop's)
         lo_s, hi_s, lo_m, hi_m = end_stop_angles(scenario)
         #: (what, column, lo [deg], hi [deg], who) of the end stops watched
         self._stops = (("slave", "theta_s_deg", lo_s / DEG, hi_s / DEG),
@@ -294,6 +307,16 @@ class McapLog:
                 "level": level, "message": message, "name": name, "file": "", "line": 0}
         self._w.add_message(self._events, stamp, json.dumps(body).encode(), stamp)
 
+    def safety_event(self, event: dict) -> None:
+        """One runtime event (a dict of ``events.jsonl``, with ``t`` [s]) on
+        :data:`SAFETY_TOPIC`."""
+        if self._safety is None:
+            self._safety = self._w.register_channel(
+                SAFETY_TOPIC, "json", self._w.register_schema(
+                    SAFETY_SCHEMA["title"], "jsonschema", json.dumps(SAFETY_SCHEMA).encode()))
+        stamp = max(0, int(round(float(event.get("t", 0.0)) * 1e9)))
+        self._w.add_message(self._safety, stamp, json.dumps(event).encode(), stamp)
+
     def flush(self) -> None:
         """End the chunk being built now and hand it to the file (a live recorder's
         state change, say): what a kill can lose is then only what comes after."""
@@ -341,7 +364,7 @@ class McapLog:
 class McapContents:
     """What :func:`read_mcap` read: ``columns`` (``t`` and ``<stem>.<joint>`` as in
     ``log.parquet``, in its order), ``events`` (the ``foxglove.Log`` messages as dicts,
-    with ``t`` [s]), ``metadata`` (name -> map), ``topics`` (topic -> message count) and
+    with ``t`` [s]), ``safety`` (the runtime's events, :data:`SAFETY_TOPIC`), ``metadata`` (name -> map), ``topics`` (topic -> message count) and
     whether the file was ``complete`` (its footer read; False for a cut file, read up to
     its last whole chunk)."""
 
@@ -350,6 +373,7 @@ class McapContents:
     metadata: dict[str, dict[str, str]]
     topics: dict[str, int] = field(default_factory=dict)
     complete: bool = False
+    safety: list[dict] = field(default_factory=list)
 
     @property
     def scenario(self) -> dict | None:
@@ -377,6 +401,7 @@ def read_mcap(path: str | Path) -> McapContents:
     topics: dict[int, str] = {}
     data: dict[str, list[list[float]]] = {}
     events: list[dict] = []
+    safety: list[dict] = []
     metadata: dict[str, dict[str, str]] = {}
     counts: dict[str, int] = {}
     complete = False
@@ -399,6 +424,8 @@ def read_mcap(path: str | Path) -> McapContents:
                     msg = json.loads(rec.data)
                     if topic == EVENTS_TOPIC:
                         events.append({"t": rec.log_time * 1e-9, **msg})
+                    elif topic == SAFETY_TOPIC:
+                        safety.append(msg)
                     elif topic in groups:
                         stems, joints = groups[topic]
                         rows = data.setdefault(topic, [])
@@ -425,7 +452,7 @@ def read_mcap(path: str | Path) -> McapContents:
             columns[name] = block[:, 1 + i]
     order = column_names("/slave/hydraulic" in declared)
     columns = {c: columns[c] for c in order if c in columns}
-    return McapContents(columns, events, metadata, counts, complete)
+    return McapContents(columns, events, metadata, counts, complete, safety)
 
 
 def _nan(v) -> float:

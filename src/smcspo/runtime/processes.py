@@ -772,7 +772,22 @@ def merge(out: Path, sc) -> dict:
         f = out / f"timing-{role}.json"
         timing[role] = json.loads(f.read_text()) if f.exists() else {"missing": True}
     write_json(out / "timing.json", timing)
+    _write_mcap(out)
     return timing
+
+
+def _write_mcap(out: Path) -> None:
+    """``log.mcap`` beside ``log.parquet`` (:func:`smcspo.logs.export.export`: the log's
+    channels, the scenario and summary as metadata, ``events.jsonl`` on ``/safety``),
+    where the ``mcap`` extra is installed; without it the run says so and goes on."""
+    import importlib.util
+
+    if importlib.util.find_spec("mcap") is None:
+        print("smcspo: log.mcap not written (pip install 'smcspo[mcap]')", file=sys.stderr)
+        return
+    from smcspo.logs.export import export
+
+    export(out, "mcap")
 
 
 def _add_part_options(p, *, merge: bool = False) -> None:

@@ -158,34 +158,47 @@ def test_a_part_refuses_a_bad_bind_without_a_traceback(tmp_path):
 
 # ------------------------------------------------------------------ one station's period
 
+def _slave_on_loopback(tmp_path, **overrides):
+    """The slave station's part in this process on loopback (``examples/free-motion``
+    with ``overrides``), its time zero set as ``run()`` sets it, and what feeds it: the
+    device's and the master's senders, one reading, master message and control request
+    (zeros), a socket and the station's address."""
+    import types
+
+    from smcspo.control.params import MASTER_MESSAGE
+    from smcspo.runtime.processes import _Station
+    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING
+    from smcspo.runtime.wire import SOURCES, Sender, load_key
+
+    sc = load_scenario("examples/free-motion", overrides=overrides)
+    cfg = part_config(sc, "slave", out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = _Station(cfg, sc)
+    part.t0 = part._source()  # the run's time zero, as run() sets it
+    key = load_key(cfg["key_file"])
+    return types.SimpleNamespace(
+        part=part, device=Sender(key, source=SOURCES["device-slave"]),
+        master=Sender(key, source=SOURCES["master"]), reading=np.zeros(1, DEVICE_READING),
+        message=np.zeros(1, MASTER_MESSAGE), request=np.zeros(1, CONTROL_REQUEST),
+        tx=socket.socket(socket.AF_INET, socket.SOCK_DGRAM),
+        to=(LOOPBACK, cfg["ports"]["slave"]))
+
+
 def test_a_station_judges_its_period_after_the_packets_it_took(tmp_path):
     """A station's process stamps each packet with the clock's time when it takes it,
     after its period's start: the period must go on from then, or every message just
     received is "from the future" and the first period of ``aligning`` is a stop.
     The slave station, in this process, on loopback: fed a fresh device reading and
     master message every period, asked to align, it stays aligning (or engaged)."""
-    from smcspo.control.params import MASTER_MESSAGE
-    from smcspo.runtime.processes import _Station
-    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING, REQ_ALIGN
+    from smcspo.runtime.records import REQ_ALIGN
     from smcspo.runtime.safety import ALIGNING, ENGAGED
-    from smcspo.runtime.wire import (
-        KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
-    )
+    from smcspo.runtime.wire import KIND_CONTROL, KIND_MASTER, KIND_READING
 
     # a watchdog of 1 s: the shared machine may hold this process up for a while
-    sc = load_scenario("examples/free-motion", overrides={"runtime.watchdog_s": 1.0})
-    cfg = part_config(sc, "slave", out=tmp_path)
-    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
-    part = _Station(cfg, sc)
-    part.t0 = part._source()  # the run's time zero, as run() sets it
-    key = load_key(cfg["key_file"])
-    device = Sender(key, source=SOURCES["device-slave"])
-    master = Sender(key, source=SOURCES["master"])
-    reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
-    request = np.zeros(1, CONTROL_REQUEST)
+    f = _slave_on_loopback(tmp_path, **{"runtime.watchdog_s": 1.0})
+    part, device, master, reading, message, request, tx, to = (
+        f.part, f.device, f.master, f.reading, f.message, f.request, f.tx, f.to)
     request[0]["request"] = REQ_ALIGN
-    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    to = (LOOPBACK, cfg["ports"]["slave"])
     states = []
     try:
         for k in range(40):
@@ -257,27 +270,13 @@ def test_a_stations_period_keeps_nothing(tmp_path):
     import gc
     import tracemalloc
 
-    from smcspo.control.params import MASTER_MESSAGE
-    from smcspo.runtime.processes import _Station
-    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING, REQ_ALIGN, REQ_ENGAGE
-    from smcspo.runtime.wire import (
-        KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
-    )
+    from smcspo.runtime.records import REQ_ALIGN, REQ_ENGAGE
+    from smcspo.runtime.wire import KIND_CONTROL, KIND_MASTER, KIND_READING
 
     # a watchdog of 5 s: the shared machine may hold this process up for a while
-    sc = load_scenario("examples/free-motion", overrides={"duration_s": 30.0,
-                                                          "runtime.watchdog_s": 5.0})
-    cfg = part_config(sc, "slave", out=tmp_path)
-    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
-    part = _Station(cfg, sc)
-    part.t0 = part._source()
-    key = load_key(cfg["key_file"])
-    device = Sender(key, source=SOURCES["device-slave"])
-    master = Sender(key, source=SOURCES["master"])
-    reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
-    request = np.zeros(1, CONTROL_REQUEST)
-    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    to = (LOOPBACK, cfg["ports"]["slave"])
+    f = _slave_on_loopback(tmp_path, **{"duration_s": 30.0, "runtime.watchdog_s": 5.0})
+    part, device, master, reading, message, request, tx, to = (
+        f.part, f.device, f.master, f.reading, f.message, f.request, f.tx, f.to)
     k = [0]
 
     def periods(n):
@@ -328,29 +327,17 @@ def test_a_station_injects_into_itself_what_teleop_hands_it(tmp_path, monkeypatc
     its environment, reads NaN angles or has its clock jump at T, logs the injection,
     and its guard stops it: a NaN at once, a clock step by a watchdog (the master's
     packets or the device's readings stale, or "from the future")."""
-    from smcspo.control.params import MASTER_MESSAGE
-    from smcspo.runtime.processes import INJECT_ENV, _Station
-    from smcspo.runtime.records import CONTROL_REQUEST, DEVICE_READING, REQ_ALIGN
+    from smcspo.runtime.processes import INJECT_ENV
+    from smcspo.runtime.records import REQ_ALIGN
     from smcspo.runtime.safety import STOPPED
-    from smcspo.runtime.wire import (
-        KIND_CONTROL, KIND_MASTER, KIND_READING, SOURCES, Sender, load_key,
-    )
+    from smcspo.runtime.wire import KIND_CONTROL, KIND_MASTER, KIND_READING
 
     monkeypatch.setenv(INJECT_ENV, fault)
     # a watchdog of 0.2 s (the shared machine may hold this process up), below the steps
-    sc = load_scenario("examples/free-motion", overrides={"runtime.watchdog_s": 0.2})
-    cfg = part_config(sc, "slave", out=tmp_path)
-    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
-    part = _Station(cfg, sc)
-    part.t0 = part._source()
-    key = load_key(cfg["key_file"])
-    device = Sender(key, source=SOURCES["device-slave"])
-    master = Sender(key, source=SOURCES["master"])
-    reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, MASTER_MESSAGE)
-    request = np.zeros(1, CONTROL_REQUEST)
+    f = _slave_on_loopback(tmp_path, **{"runtime.watchdog_s": 0.2})
+    part, device, master, reading, message, request, tx, to = (
+        f.part, f.device, f.master, f.reading, f.message, f.request, f.tx, f.to)
     request[0]["request"] = REQ_ALIGN
-    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    to = (LOOPBACK, cfg["ports"]["slave"])
     clock = part._source  # the senders' clock: the run's, which does not jump
     t0 = part.t0
     try:

@@ -395,13 +395,6 @@ class Job:
     extra: tuple = ()
 
 
-def _check_workers(workers) -> None:
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):
-        raise ScenarioError("<--workers>", "workers",
-                            f"must be a whole number >= 1, got {workers!r}")
-
-
 class Runner:
     """A pool of ``workers`` processes (default: all cores), each warmed once
     (:func:`smcspo.sweep.worker.warm_up`), kept over every round of runs of one
@@ -410,8 +403,9 @@ class Runner:
 
     def __init__(self, workers: int | None = None,
                  progress: Callable[[str], None] = print):
-        _check_workers(workers)
-        self.workers = max(1, workers or os.cpu_count() or 1)
+        from smcspo.sweep.run import check_workers
+
+        self.workers = check_workers(workers)[0]
         self.progress = progress
         self.pool = None
         self.t0 = time.perf_counter()
@@ -796,7 +790,9 @@ def compare(out: str | Path = "compare", *, slave: str = "identified",
     from smcspo.analysis.plots import check_format
 
     slave_overrides(slave)  # refuse an unknown model, worker count or format before running
-    _check_workers(workers)
+    from smcspo.sweep.run import check_workers
+
+    check_workers(workers)
     check_format(figure_format)
     t0 = time.perf_counter()
     cpu0 = time.process_time()

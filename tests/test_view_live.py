@@ -149,6 +149,9 @@ def test_the_live_page_shows_the_arm_the_time_and_passes_the_buttons_on(teleop, 
             f"Number(document.querySelector('[role=slider]').getAttribute('aria-valuenow')) > {t1}")
         state = pg.locator(".smcspo-state")
         assert "live" in state.inner_text()
+        # the loops' timing, carried by the tap, is shown while they run
+        pg.wait_for_function("document.body.innerText.includes('longest recent period')",
+                             timeout=LOAD_S * 1000)
 
         if "protective_stop" in (state.get_attribute("data-master"), state.get_attribute("data-slave")):
             # stopped by itself (a loaded machine: a watchdog): reset it first
@@ -241,6 +244,7 @@ def test_the_live_tap_carries_the_stations_rows_onto_the_grid():
     run) arrive in the console's grid in the log's units: angles in degrees, each row
     held back to the previous one, the error from both sides' newest angles."""
     from smcspo.config import load_scenario
+    from smcspo.runtime.loop import LoopStats
     from smcspo.runtime.processes import LOOPBACK, ROLES, TAP_EVERY, _Part
     from smcspo.view.live import LiveRun, listen
 
@@ -252,9 +256,17 @@ def test_the_live_tap_carries_the_stations_rows_onto_the_grid():
     th.start()
     send = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 
+    # the slave device's loop: 2 TAP_EVERY periods done, 3 overruns, the longest of the
+    # last TAP_EVERY 4 ms (an older, longer one not among them)
+    stats = LoopStats(100)
+    stats.n, stats.overruns = 2 * TAP_EVERY, 3
+    stats.period_s[:stats.n] = 1e-3
+    stats.period_s[2], stats.period_s[2 * TAP_EVERY - 5] = 9e-3, 4e-3
+
     def part(role, k):
         return types.SimpleNamespace(tap_addr=(LOOPBACK, port), k=k, sock=send,
-                                     tap_head=np.array([ROLES.index(role)], np.float64).tobytes())
+                                     tap_head=np.array([ROLES.index(role)], np.float64).tobytes(),
+                                     **({"stats": stats} if role == "device-slave" else {}))
 
     slave_deg, master_deg = np.array([5.0, 20.0, 40.0]), np.array([5.0, 21.0, 42.0])
     deadline = time.monotonic() + 60
@@ -275,3 +287,5 @@ def test_the_live_tap_carries_the_stations_rows_onto_the_grid():
     np.testing.assert_allclose(s["tau_e_Nm"][k], [0.0, 7.5, 0.0])
     np.testing.assert_allclose(s["error_deg"][k], master_deg - slave_deg)
     assert np.isnan(s["theta_s_deg"][k + 1:]).all()
+    assert live.timing["device-slave"] == (2 * TAP_EVERY, 3, 4e-3)
+    assert live.timing["device-master"][:2] == (0, 0)  # a part without its loop's stats

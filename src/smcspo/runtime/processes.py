@@ -80,6 +80,9 @@ ENGAGE_AT = 0.3
 SHUTDOWN_PERIODS = 50
 #: Every how many periods a part sends its log row to the live console's tap (``--tap``).
 TAP_EVERY = 20
+#: Values after the row in a tap datagram: the part's periods done, its overruns, and
+#: the longest of its last TAP_EVERY periods [s] (the live console's loop timing).
+TAP_TIMING = 3
 
 
 def _free_ports(n: int) -> list[int]:
@@ -231,9 +234,15 @@ class _Part:
         socket, unsigned (it only reports; nothing reads it back into a loop), and
         nothing waits for it (a console that is not there costs an ICMP error)."""
         if self.tap_addr is not None and self.k % TAP_EVERY == 0:
+            # the loop's timing rides along: periods done, overruns, the longest of the
+            # last TAP_EVERY periods [s] (TAP_TIMING values after the row)
+            st = getattr(self, "stats", None)
+            timing = ((st.n, st.overruns, float(st.period_s[max(1, st.n - TAP_EVERY):
+                                                            max(1, st.n)].max(initial=0.0)))
+                      if st is not None else (0.0, 0.0, float("nan")))
             try:
-                self.sock.sendto(self.tap_head + np.asarray(row, np.float64).tobytes(),
-                                 self.tap_addr)
+                self.sock.sendto(self.tap_head + np.asarray(row, np.float64).tobytes()
+                                 + np.asarray(timing, np.float64).tobytes(), self.tap_addr)
             except OSError:
                 pass
 
@@ -301,7 +310,10 @@ class _Part:
             def sleep_until(self_inner, d):
                 clock.sleep_until(d + t0)
 
-        stats = run_loop(self.step, self.dt, _Clock(), self.n)
+        from smcspo.runtime.loop import LoopStats
+
+        self.stats = LoopStats(self.n)  # made before the loop; the tap reports from it
+        stats = run_loop(self.step, self.dt, _Clock(), self.n, self.stats)
         self.finish(stats, rt)
 
     def finish(self, stats, rt) -> None:

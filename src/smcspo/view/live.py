@@ -69,6 +69,9 @@ class LiveRun:
                         "theta_s_deg": np.full(N_JOINTS, np.nan)}
         self.t = 0.0
         self.heard = {role: float("nan") for role in ROW_LAYOUT}
+        #: each part's loop as its newest datagram told it: (periods, overruns, longest
+        #: of its last TAP_EVERY periods [s])
+        self.timing: dict[str, tuple[float, float, float]] = {}
 
     def put(self, role: str, row: np.ndarray, now: float) -> None:
         """Write ``row`` (a log row of ``role``, its time first) at its period, holding
@@ -95,7 +98,7 @@ class LiveRun:
 
 def listen(live: LiveRun, port: int, stop: threading.Event, clock=time.monotonic) -> None:
     """Receive the tap's datagrams on ``port`` (loopback) into ``live`` until ``stop``."""
-    from smcspo.runtime.processes import LOOPBACK, ROLES
+    from smcspo.runtime.processes import LOOPBACK, ROLES, TAP_TIMING
 
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind((LOOPBACK, port))
@@ -110,8 +113,11 @@ def listen(live: LiveRun, port: int, stop: threading.Event, clock=time.monotonic
             if a.size < 2 or not 0 <= a[0] < len(ROLES):
                 continue
             role = ROLES[int(a[0])]
-            if a.size == 2 + len(ROW_LAYOUT[role]) * N_JOINTS:  # role, t, the values
-                live.put(role, a[1:], clock())
+            n_row = 2 + len(ROW_LAYOUT[role]) * N_JOINTS  # role, t, the values
+            if a.size in (n_row, n_row + TAP_TIMING):
+                live.put(role, a[1:n_row], clock())
+                if a.size > n_row:
+                    live.timing[role] = tuple(float(v) for v in a[n_row:])
     finally:
         sock.close()
 
@@ -166,6 +172,7 @@ def main(argv=None) -> int:
             live.run.events = _read_events(a.out / "events.jsonl")
             now = time.monotonic()
             console.live_status = {r: now - h for r, h in live.heard.items()}
+            console.live_timing = dict(live.timing)
             console.follow(live.t)
     except KeyboardInterrupt:
         return 0

@@ -99,6 +99,8 @@ class Console:
         self._drawn = {k: np.zeros(len(JOINTS)) for k in ("theta_s_deg", "theta_m_deg")}
         #: live: seconds since each process's last row reached the tap (smcspo.view.live)
         self.live_status: dict[str, float] = {}
+        #: live: each process's loop, (periods, overruns, longest recent period [s])
+        self.live_timing: dict[str, tuple[float, float, float]] = {}
         self.clock = clock
         self.geom = scene.ArmGeometry.from_scenario(run.scenario)
         self.obstacles = list((run.scenario.get("environment") or {}).get("obstacles") or ())
@@ -419,9 +421,13 @@ class Console:
             wd = "; ".join(link["watchdog"]) or "none tripped"
             heard = ", ".join(f"{r} {a * 1e3:.0f} ms" if np.isfinite(a) else f"{r} not yet"
                               for r, a in self.live_status.items())
+            loop = ", ".join(f"{r} {int(o)}/{int(n)} overruns, longest recent period "
+                             f"{p * 1e3:.2f} ms" for r, (n, o, p) in self.live_timing.items())
             self.link_html.content = (f"<p><b>link</b>: packets refused: {escape(refused)}"
                                       f"<br><b>watchdogs</b>: {escape(wd)}"
-                                      + (f"<br><b>last row from</b>: {escape(heard)}" if self.live else "")
+                                      + (f"<br><b>last row from</b>: {escape(heard)}"
+                                         f"<br><b>loop</b>: {escape(loop or 'not yet')}"
+                                         if self.live else "")
                                       + "</p>" if run.events or self.live else
                                       "<p><b>link</b>: none (an offline simulation: the "
                                       "channel is simulated, no packets)<br><b>watchdogs</b>: "

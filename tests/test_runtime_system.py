@@ -114,15 +114,66 @@ def test_soft_limits_and_deceleration_zone_hold_the_slave(scenario):
     assert s.state_names()["slave"] == "engaged"
 
 
+def test_engaged_in_contact_follows_the_offline_simulation():
+    """The paper's end-effector contact (12 s: the press starts at 10.4 s) under the
+    safety layer follows ``simulate`` on the moving joint: the slave's reference keeps
+    the master observer's derivatives while link 2, resting on its lower soft limit at
+    0 deg, is clipped there by its sensor noise, and the default force-feedback limit
+    (the master motor's torque) lets the estimate through. Before both were so, the
+    slave pressed 1900 N m less and lagged the master by 12 deg."""
+    sc = smcspo.load_scenario("paper/end-effector-contact", overrides={"duration_s": 12.0})
+    s = System(sc, audit=False)
+    s.run(12.0)
+    assert s.state_names() == {"master": "engaged", "slave": "engaged"}
+    ref = smcspo.simulate(sc)
+    ee = 2
+    for name in ("theta_m", "theta_s", "tau_e", "tau_e_hat", "u_m"):
+        i = LOG_SIGNALS.index(name)
+        peak = np.abs(ref.log[:, i, ee]).max()
+        assert np.abs(s.log[:, i, ee] - ref.log[:, i, ee]).max() <= 1e-3 * peak, name
+    # the contact torque the slave applies: the press is there
+    tau_e = np.abs(s.log[:, LOG_SIGNALS.index("tau_e"), ee]).max()
+    assert tau_e > 900.0
+
+
+def test_a_joint_at_its_soft_limit_leaves_the_others_reference_alone(scenario):
+    """Per joint: the clipped joint takes the limited position, its velocity as its
+    rate and no acceleration; the other joints keep the message's fields exactly."""
+    from smcspo.control.params import MASTER_MESSAGE
+
+    lim = SafetyLimits.for_scenario(scenario, soft_lo=np.array([-np.inf, 0.0, -np.inf]))
+    s = System(scenario, limits=lim)
+    s.run(0.05)
+    g = s.sguard
+    m = np.zeros(1, MASTER_MESSAGE)[0]
+    m["xhat1_m"] = g._ref[0]["xhat1_m"] + np.array([1e-5, -1.0, 1e-5])
+    m["xhat1_m"][1] = -1e-4  # below link 2's soft limit
+    m["xhat2_m"] = [0.01, -0.02, 0.03]
+    m["xhat1_m_dot"] = [0.011, -0.021, 0.031]
+    m["xhat2_m_dot"] = [0.5, -0.6, 0.7]
+    g._limit_reference(m)
+    r = g._ref[0]
+    for j in (0, 2):
+        for f in ("xhat1_m", "xhat2_m", "xhat1_m_dot", "xhat2_m_dot"):
+            assert r[f][j] == m[f][j], (j, f)
+    assert 0.0 <= r["xhat1_m"][1] != m["xhat1_m"][1]  # held at the limit, rate-limited
+    assert r["xhat2_m_dot"][1] == 0.0
+    assert r["xhat1_m_dot"][1] == r["xhat2_m"][1]
+
+
 def test_force_feedback_is_limited(scenario):
-    lim = SafetyLimits.for_scenario(scenario, force_feedback_max=np.full(3, 0.2))
+    """``force_feedback_max`` bounds the reflected torque at the master, ``k_f
+    tau_e_hat`` (eq. 40-41); by default it is the master motor's torque limit."""
+    s0 = System(scenario)
+    assert np.allclose(s0.limits.force_feedback_max, scenario.master.torque_limit_Nm)
+    k_f = np.asarray(scenario.impedance.force_scale, float)
+    lim = SafetyLimits.for_scenario(scenario, force_feedback_max=np.full(3, 0.01))
     s = System(scenario, limits=lim)
     s.run(0.4)
     fb = s.log[:, LOG_SIGNALS.index("tau_e_hat")]
-    assert np.abs(fb).max() <= 0.2 + 1e-12
-    ref = System(scenario)
-    ref.run(0.4)
-    assert np.abs(ref.log[:, LOG_SIGNALS.index("tau_e_hat")]).max() > 0.3  # it did bite
+    assert (np.abs(fb) * k_f).max() <= 0.01 * (1 + 1e-12)
+    s0.run(0.4)
+    assert (np.abs(s0.log[:, LOG_SIGNALS.index("tau_e_hat")]) * k_f).max() > 0.02  # it did bite
 
 
 @pytest.mark.parametrize("kind", FAULTS)

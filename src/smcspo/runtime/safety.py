@@ -31,7 +31,11 @@ The slave lags its reference (by some degrees at 90 deg/s on the identified slav
 the paper's gains) and overshoots a stopped one, so a measured angle more than
 ``limit_margin`` beyond a soft limit is a fault too.
 The actuator commands change by at most ``command_rate_max`` [unit/s] a period; the
-reflected reaction torque is clipped to ``force_feedback_max`` [N m].
+reflected reaction torque at the master, ``k_f tau_e_hat`` (eq. 40-41), is clipped to
+``force_feedback_max`` [N m at the master], by default the master motor's torque limit
+(``master.torque_limit_Nm``): the estimate the master station is given is clipped to
+``force_feedback_max / k_f`` (no clip on a joint with ``k_f = 0``, which reflects
+nothing).
 
 Every transition, fault and refusal is an event (:class:`EventLog`, JSON lines).
 """
@@ -77,14 +81,15 @@ class SafetyLimits:
     limit_margin: np.ndarray = field(default_factory=lambda: np.full(N_JOINTS, 2.0 * DEG))
     velocity_max: np.ndarray = field(default_factory=lambda: np.full(N_JOINTS, 120.0 * DEG))
     speed_trip: float = 1.5
-    force_feedback_max: np.ndarray = field(default_factory=lambda: np.full(N_JOINTS, 50.0))
+    force_feedback_max: np.ndarray = field(default_factory=lambda: np.full(N_JOINTS, np.inf))
     command_rate_max: np.ndarray = field(default_factory=lambda: np.full(N_JOINTS, np.inf))
 
     @classmethod
     def for_scenario(cls, sc, **overrides) -> "SafetyLimits":
         """Limits for a scenario: soft limits at the slave's joint range (none on a joint
         that turns a full circle), the command rate at the slave's full input range in
-        5 ms; ``overrides`` replace any field."""
+        5 ms, the reflected torque at the master motor's torque limit; ``overrides``
+        replace any field."""
         from smcspo.control.compile import slave_params
 
         lo = np.multiply(sc.slave.min_deg, DEG)
@@ -95,7 +100,9 @@ class SafetyLimits:
         span = np.where(itf["u_max"] > 0, 2 * itf["u_max"], 2 * Ps["u_max"])
         kw: dict[str, Any] = dict(soft_lo=np.where(free, -np.inf, lo),
                                   soft_hi=np.where(free, np.inf, hi),
-                                  command_rate_max=span / 0.005)
+                                  command_rate_max=span / 0.005,
+                                  force_feedback_max=np.asarray(sc.master.torque_limit_Nm,
+                                                                float).copy())
         kw.update(overrides)
         return cls(**kw)
 
@@ -217,6 +224,8 @@ class SlaveGuard(_Guard):
         self._v_per_zone = limits.velocity_max / limits.decel_zone
         self._x, self._v, self._w = np.zeros(N_JOINTS), np.zeros(N_JOINTS), np.zeros(N_JOINTS)
         self._up, self._down = np.zeros(N_JOINTS), np.zeros(N_JOINTS)
+        self._limited = np.zeros(N_JOINTS, bool)  # the joints whose reference was limited
+        self._limited_v = np.zeros(N_JOINTS, bool)
         self._lo_step, self._hi_step = np.zeros(N_JOINTS), np.zeros(N_JOINTS)
 
     def _begin_stop(self) -> None:
@@ -332,16 +341,21 @@ class SlaveGuard(_Guard):
         np.minimum(x, np.add(last, np.multiply(up, self.dt, out=w), out=w), out=x)
         np.maximum(x, np.subtract(last, np.multiply(down, self.dt, out=w), out=w), out=x)
         np.minimum(np.maximum(m["xhat2_m"], np.negative(down, out=w), out=v), up, out=v)
-        if (x != m["xhat1_m"]).any() or (v != m["xhat2_m"]).any():
-            ref["xhat1_m"] = x
-            ref["xhat2_m"] = v
-            ref["xhat1_m_dot"] = v
-            ref["xhat2_m_dot"] = 0.0
-        else:
-            ref["xhat1_m"] = m["xhat1_m"]
-            ref["xhat2_m"] = m["xhat2_m"]
-            ref["xhat1_m_dot"] = m["xhat1_m_dot"]
-            ref["xhat2_m_dot"] = m["xhat2_m_dot"]
+        # a joint whose position or velocity was limited follows the limited ones, with
+        # the limited velocity as its rate and no acceleration; every other joint follows
+        # the master's message as it is, with the observer's own derivatives (eq. 26's
+        # x_d, x_d', x_d''): one joint at a soft limit changes nothing of the others
+        limited, lv = self._limited, self._limited_v
+        np.not_equal(x, m["xhat1_m"], out=limited)
+        np.not_equal(v, m["xhat2_m"], out=lv)
+        np.logical_or(limited, lv, out=limited)
+        ref["xhat1_m"] = x
+        ref["xhat2_m"] = v
+        ref["xhat1_m_dot"] = m["xhat1_m_dot"]
+        ref["xhat2_m_dot"] = m["xhat2_m_dot"]
+        if limited.any():
+            np.copyto(ref["xhat1_m_dot"], v, where=limited)
+            np.copyto(ref["xhat2_m_dot"], 0.0, where=limited)
         ref["t_sent"] = m["t_sent"]
         ref["seq"] = m["seq"]
 
@@ -366,6 +380,10 @@ class MasterGuard(_Guard):
         self._fb = np.zeros(1, SLAVE_MESSAGE)
         self._gain_from = 0.0
         self.gain = 0.0  # the share of the reaction torque reflected
+        # the estimate's clip: the reflected torque k_f tau_e_hat within force_feedback_max
+        k_f = np.abs(np.asarray(station.params["impedance"]["k_f"], float)).reshape(N_JOINTS)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self._fb_max = np.where(k_f > 0, limits.force_feedback_max / k_f, np.inf)
 
     def _begin_stop(self) -> None:
         self._gain_from = self.gain
@@ -416,8 +434,7 @@ class MasterGuard(_Guard):
             self.gain = 0.0
         fb = self._fb[0]
         fb["status"] = m["status"]
-        np.clip(m["tau_e_hat"], -lim.force_feedback_max, lim.force_feedback_max,
-                out=fb["tau_e_hat"])
+        np.clip(m["tau_e_hat"], -self._fb_max, self._fb_max, out=fb["tau_e_hat"])
         fb["tau_e_hat"] *= self.gain
         y = y_m if np.isfinite(y_m).all() else self.station.state[0]["obs"][:, 0]
         motor_on = self.state != STOPPED or self.gain > 0.0

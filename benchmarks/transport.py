@@ -1,5 +1,5 @@
 """``python -m benchmarks.transport [--seconds S] [--size B] [--gaps N] [--gap S]
-[--transports udp,zmq,zenoh] [--out FILE]``: the one-way latency of the runtime's
+[--transports udp,zmq,zenoh] [--realtime] [--out FILE]``: the one-way latency of the runtime's
 messages on loopback, by transport, to choose the runtime's by measurement.
 
 One process publishes a message of ``--size`` bytes (160 by default: the runtime's
@@ -24,7 +24,11 @@ Transports, each as the runtime would use it:
 Prints one row per transport: messages sent and received, latency p50, p99, p99.9 and
 max [us] of the steady stream, and the worst first message after a gap [us]; writes
 them as JSON to ``--out``. A transport whose package is missing (the ``transport``
-extra) is skipped, saying so. tests/test_runtime_transport.py runs a bounded form.
+extra) is skipped, saying so. With ``--realtime`` both processes ask for SCHED_FIFO,
+the receiver pinned to CPU 0 and the sender to the last CPU
+(:func:`smcspo.runtime.loop.realtime_setup`, as ``teleop --realtime`` does for its
+parts; Zenoh's threads, made after it, inherit the policy); each row says what the OS
+allowed. tests/test_runtime_transport.py runs a bounded form.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from smcspo.runtime.loop import MonotonicClock  # noqa: E402
+from smcspo.runtime.loop import MonotonicClock, realtime_setup  # noqa: E402
 
 TRANSPORTS = ("udp", "zmq", "zenoh")
 #: A message: send time [s], sequence number, what it is; then zero padding.
@@ -67,9 +71,11 @@ def available(name: str) -> bool:
 
 # ------------------------------------------------------------------ the receiver
 
-def _receive(name: str, port: int, n_max: int, conn) -> None:
+def _receive(name: str, port: int, n_max: int, conn, realtime: bool = False) -> None:
     """The receiving process: latencies of the steady and the after-gap messages,
-    sent back through ``conn`` when the STOP message arrives (or 10 s after the last)."""
+    sent back through ``conn`` when the STOP message arrives (or 10 s after the last);
+    with ``realtime``, on SCHED_FIFO pinned to CPU 0 (what the OS allowed goes back too)."""
+    rt = realtime_setup(cpu=0) if realtime else None
     steady = np.zeros(n_max)
     gaps = np.zeros(n_max)
     counts = [0, 0]
@@ -137,7 +143,7 @@ def _receive(name: str, port: int, n_max: int, conn) -> None:
         ended.wait(timeout=10.0 + n_max * PERIOD_S * 2)
         sub.undeclare()
         session.close()
-    conn.send({"steady": steady[:counts[0]], "gaps": gaps[:counts[1]]})
+    conn.send({"steady": steady[:counts[0]], "gaps": gaps[:counts[1]], "realtime": rt})
 
 
 def _zenoh_config(*, listen: int | None = None, connect: int | None = None):
@@ -214,14 +220,17 @@ def _free_port() -> int:
 
 
 def measure(name: str, *, seconds: float, size: int = 160, gaps: int = 5,
-            gap_s: float = 1.0) -> dict:
+            gap_s: float = 1.0, realtime: bool = False) -> dict:
     """One transport's run (module docstring): counts and latency quantiles [us]."""
     n = int(round(seconds / PERIOD_S))
     port = _free_port()
     ctx = mp.get_context("spawn")
     here, there = ctx.Pipe()
-    rx = ctx.Process(target=_receive, args=(name, port, n + gaps, there), daemon=True)
+    rx = ctx.Process(target=_receive, args=(name, port, n + gaps, there, realtime),
+                     daemon=True)
     rx.start()
+    policy = os.sched_getscheduler(0), os.sched_getparam(0), os.sched_getaffinity(0)
+    tx_rt = realtime_setup(cpu=(os.cpu_count() or 1) - 1) if realtime else None
     try:
         if not here.poll(120.0):
             raise RuntimeError(f"{name}: the receiver did not start")
@@ -250,6 +259,9 @@ def measure(name: str, *, seconds: float, size: int = 160, gaps: int = 5,
         res = here.recv()
         tx.close()
     finally:
+        if realtime:  # this process goes back to the policy it had
+            os.sched_setscheduler(0, policy[0], policy[1])
+            os.sched_setaffinity(0, policy[2])
         rx.join(timeout=10)
         if rx.is_alive():
             rx.kill()
@@ -257,6 +269,8 @@ def measure(name: str, *, seconds: float, size: int = 160, gaps: int = 5,
     out = {"transport": name, "sent": n, "received": int(lat.size), "dropped_at_send": tx.dropped,
            "size_bytes": size, "gaps_sent": gaps, "gaps_received": int(after.size),
            "gap_s": gap_s}
+    if realtime:
+        out["realtime"] = {"receiver": res["realtime"], "sender": tx_rt}
     if lat.size:
         q = np.percentile(lat, [50, 99, 99.9])
         out.update({"p50_us": float(q[0]), "p99_us": float(q[1]), "p99.9_us": float(q[2]),
@@ -287,6 +301,8 @@ def main(argv=None) -> int:
     ap.add_argument("--gaps", type=int, default=5, help="idle gaps after the stream")
     ap.add_argument("--gap", type=float, default=1.0, help="idle gap [s]")
     ap.add_argument("--transports", default=",".join(TRANSPORTS))
+    ap.add_argument("--realtime", action="store_true",
+                    help="both processes on SCHED_FIFO, each pinned to a CPU (where allowed)")
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON")
     a = ap.parse_args(argv)
     if a.size < STAMP.size:
@@ -300,7 +316,12 @@ def main(argv=None) -> int:
             print(f"{name}: skipped (pip install 'smcspo[transport]')", file=sys.stderr)
             continue
         print(f"{name}: {a.seconds:g} s at 1 kHz ...", file=sys.stderr)
-        rows.append(measure(name, seconds=a.seconds, size=a.size, gaps=a.gaps, gap_s=a.gap))
+        rows.append(measure(name, seconds=a.seconds, size=a.size, gaps=a.gaps, gap_s=a.gap,
+                            realtime=a.realtime))
+        if a.realtime:
+            rt = rows[-1]["realtime"]
+            print(f"  SCHED_FIFO: receiver {(rt['receiver'] or {}).get('sched_fifo')}, "
+                  f"sender {(rt['sender'] or {}).get('sched_fifo')}", file=sys.stderr)
     print(f"load average before: {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} on "
           f"{os.cpu_count()} CPUs; after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
     print(format_rows(rows))

@@ -26,3 +26,19 @@ def test_transport_measurement(name):
         assert r["received"] == r["sent"] and r["gaps_received"] == 1
     if r["gaps_received"]:
         assert 0 < r["after_gap_max_us"] < MAX_LATENCY_US
+
+
+def test_realtime_measurement_reports_the_policy_and_gives_it_back():
+    """--realtime: each side says what the OS allowed (SCHED_FIFO may be refused, as
+    on an unprivileged CI runner: then the notes say why); the benchmark's own process
+    ends on the scheduling policy and CPUs it had."""
+    import os
+
+    before = os.sched_getscheduler(0), os.sched_getaffinity(0)
+    r = measure("udp", seconds=0.2, gaps=1, gap_s=0.05, realtime=True)
+    assert (os.sched_getscheduler(0), os.sched_getaffinity(0)) == before
+    for side in ("receiver", "sender"):
+        rt = r["realtime"][side]
+        assert isinstance(rt["sched_fifo"], bool)
+        assert rt["sched_fifo"] or rt["notes"]
+    assert r["received"] == r["sent"]

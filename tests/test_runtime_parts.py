@@ -14,6 +14,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -262,14 +263,36 @@ def test_a_device_process_logs_its_own_safe_state_when_its_station_falls_silent(
     assert part.device.safe(part.now())
 
 
+def _retained(periods, warm: int = 200) -> dict:
+    """Bytes kept by ``periods(n)`` for n = 1000 and 10000, after ``warm`` periods,
+    with the garbage collector frozen and disabled as in the loop."""
+    import gc
+    import tracemalloc
+
+    tracemalloc.start()
+    grown = {}
+    try:
+        periods(warm)
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        for n in (1000, 10000):
+            first = tracemalloc.take_snapshot()
+            periods(n)
+            last = tracemalloc.take_snapshot()
+            grown[n] = sum(s.size_diff for s in last.compare_to(first, "filename"))
+    finally:
+        tracemalloc.stop()
+        gc.enable()
+        gc.unfreeze()
+    return grown
+
+
 def test_a_stations_period_keeps_nothing(tmp_path):
     """The slave station's period in its process (packets taken, guard, station kernel,
     commands and message sent, the log row), engaged, with the garbage collector
     frozen as in the loop: ten times the periods keep no more memory (a byte kept a
     period would be 10 kB more)."""
-    import gc
-    import tracemalloc
-
     from smcspo.runtime.records import REQ_ALIGN, REQ_ENGAGE
     from smcspo.runtime.wire import KIND_CONTROL, KIND_MASTER, KIND_READING
 
@@ -291,28 +314,85 @@ def test_a_stations_period_keeps_nothing(tmp_path):
             k[0] += 1
             part.step(part.now())
 
-    grown = {}
     try:
-        periods(200)
-        assert part.guard.state_name == "engaged"
-        gc.collect()
-        gc.freeze()
-        gc.disable()
-        for n in (1000, 10000):
-            tracemalloc.start()
-            before = tracemalloc.take_snapshot()
-            periods(n)
-            after = tracemalloc.take_snapshot()
-            tracemalloc.stop()
-            grown[n] = sum(s.size_diff for s in after.compare_to(before, "filename"))
+        grown = _retained(periods)
     finally:
-        gc.enable()
-        gc.unfreeze()
         tx.close()
         part.sock.close()
         part.events.close()
     assert part.guard.state_name == "engaged"  # no stop: the packets kept coming
     assert grown[10000] < 10000 and grown[1000] < 64 * 1024, grown
+
+
+@pytest.mark.parametrize("role", ["master", "device-master", "device-slave"])
+def test_the_other_parts_periods_keep_nothing(tmp_path, role):
+    """As the slave station's test above, for the master station (fed device readings
+    and an engaged slave's messages, it aligns and engages by its own session) and both
+    devices (fed enabling commands, their worlds stepped to the clock): ten times the
+    periods keep no more memory. The devices are judged by their resident memory
+    (Linux's /proc/self/statm) over 10000 periods, not by tracemalloc: traced, their
+    world kernel call (``SimWorld.step``, a Numba dispatcher call) showed 50-350 kB held
+    at the end of a window whatever its length, 1000 or 10000 periods, while 400,000
+    calls of it left the resident memory unchanged."""
+    from smcspo.control.params import SLAVE_MESSAGE
+    from smcspo.runtime.processes import _DeviceProcess, _Station
+    from smcspo.runtime.records import DEVICE_COMMAND, DEVICE_READING
+    from smcspo.runtime.safety import ENGAGED, STATE_SHIFT
+    from smcspo.runtime.wire import KIND_COMMAND, KIND_READING, KIND_SLAVE, SOURCES, Sender, load_key
+
+    sc = load_scenario("examples/free-motion",
+                       overrides={"duration_s": 30.0, "runtime.watchdog_s": 5.0,
+                                  "runtime.startup_s": 0.01})
+    cfg = part_config(sc, role, out=tmp_path)
+    cfg["ports"] = dict(zip(ROLES, _free_ports(len(ROLES))))
+    part = (_Station if role == "master" else _DeviceProcess)(cfg, sc)
+    part.t0 = part._source()
+    key = load_key(cfg["key_file"])
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    to = (LOOPBACK, cfg["ports"][role])
+    k = [0]
+    if role == "master":
+        device, slave = Sender(key, source=SOURCES["device-master"]), Sender(key, source=SOURCES["slave"])
+        reading, message = np.zeros(1, DEVICE_READING), np.zeros(1, SLAVE_MESSAGE)
+        message[0]["status"] = ENGAGED << STATE_SHIFT
+
+        def feed(now):
+            reading[0]["t"], reading[0]["seq"] = now, k[0]
+            tx.sendto(device.seal(KIND_READING, reading, now), to)
+            tx.sendto(slave.seal(KIND_SLAVE, message, now), to)
+    else:
+        station = Sender(key, source=SOURCES["master" if role == "device-master" else "slave"])
+        command = np.zeros(1, DEVICE_COMMAND)
+        command[0]["enable"] = 1
+
+        def feed(now):
+            tx.sendto(station.seal(KIND_COMMAND, command, now), to)
+
+    def periods(n):
+        for _ in range(n):
+            feed(part.now())
+            k[0] += 1
+            part.step(part.now())
+
+    def resident() -> int:
+        return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+    try:
+        if role == "master":
+            grown = _retained(periods)
+            assert part.guard.state_name == "engaged"  # it went through its session
+            assert grown[10000] < 10000 and grown[1000] < 64 * 1024, grown
+        else:
+            periods(1000)
+            before = resident()
+            periods(10000)
+            kept = resident() - before
+            assert part.enabled_flag == 1 and part.k > 0  # enabled, its world stepped
+            assert kept < 512 * 1024, kept  # 50 B a period would be 500 kB
+    finally:
+        tx.close()
+        part.sock.close()
+        part.events.close()
 
 
 @pytest.mark.parametrize("fault, reasons", [

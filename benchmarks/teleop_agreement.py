@@ -197,8 +197,14 @@ def main(argv=None) -> int:
         ap.error(f"--duration: more than --settle + 2 s ({a.settle + 2.0:g} s)")
     out = a.out or Path(tempfile.mkdtemp(prefix="teleop-agreement-"))
     say = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
-    report = compare(a.scenario, duration_s=a.duration, out=out, realtime=a.realtime,
-                     settle_s=a.settle, progress=say)
+    from smcspo.errors import SmcspoError
+
+    try:
+        report = compare(a.scenario, duration_s=a.duration, out=out, realtime=a.realtime,
+                         settle_s=a.settle, progress=say)
+    except SmcspoError as e:  # a scenario refused, a part that could not start
+        print(f"teleop_agreement: {e}", file=sys.stderr)
+        return 2
     (out / "agreement.json").write_text(json.dumps(report, indent=1, default=float))
     print(format_report(report))
     print(f"wrote {out / 'agreement.json'}")

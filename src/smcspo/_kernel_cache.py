@@ -46,9 +46,88 @@ def configure() -> None:
     _install_locator()
     if os.environ.get("NUMBA_CACHE_DIR"):
         _BASE = Path(os.environ["NUMBA_CACHE_DIR"])
-        return
-    _BASE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "smcspo" / "numba"
-    numba.config.CACHE_DIR = str(_BASE / _SOURCE)
+    else:
+        _BASE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "smcspo" / "numba"
+        numba.config.CACHE_DIR = str(_BASE / _SOURCE)
+    seed_from_package()
+
+
+def source_dir() -> Path:
+    """The folder this source's kernels are cached in: ``<cache>/<source hash>/``, or
+    ``$NUMBA_CACHE_DIR/smcspo-<source hash>/`` when the user set ``NUMBA_CACHE_DIR``."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(numba.config.CACHE_DIR) / f"smcspo-{_SOURCE}"
+    return Path(numba.config.CACHE_DIR)
+
+
+#: Where a wheel's build puts the kernels it compiled (``setup.py``): one folder per
+#: source hash, with the :data:`MANIFEST` of what they were compiled for.
+PACKAGED = _PACKAGE / "_kernels"
+MANIFEST = "manifest.json"
+
+
+def host_key() -> dict:
+    """What a cached kernel is valid for, as Numba keys its cache: the kernels' source
+    (:func:`source_hash`, Numba's version included), Python's version tag (the index
+    file's name) and Numba's codegen key, the target triple and the CPU's name and
+    features (``CPUCodegen.magic_tuple``, honouring ``NUMBA_CPU_NAME`` and
+    ``NUMBA_CPU_FEATURES``)."""
+    import sys
+
+    import llvmlite.binding as ll
+    from numba.core.codegen import get_host_cpu_features
+
+    cfg = numba.config
+    return {"source": _SOURCE, "numba": numba.__version__,
+            "python": sys.implementation.cache_tag, "triple": ll.get_process_triple(),
+            "cpu_name": cfg.CPU_NAME if cfg.CPU_NAME is not None else ll.get_host_cpu_name(),
+            "cpu_features": (cfg.CPU_FEATURES if cfg.CPU_FEATURES is not None
+                             else get_host_cpu_features())}
+
+
+def seed_from_package(packaged: Path | None = None, target: Path | None = None) -> bool:
+    """Copy the kernels a wheel's build compiled (``PACKAGED/<source hash>/``) into this
+    source's user cache (``target``, default :func:`source_dir`), if they were compiled
+    for this host (their manifest equals :func:`host_key`) and the user cache of this
+    source holds no kernel yet; returns whether it copied.
+
+    The copy, not the package's folder, is what Numba then reads and writes (a new
+    signature adds to its index; site-packages may be read-only). A manifest of another
+    CPU, Python or Numba, a missing or unreadable one, or a failed copy: nothing is
+    copied and the kernels compile on first use as without a packaged cache (Numba
+    itself would also pass over entries of another CPU, as it keys each by the CPU).
+    """
+    src = (PACKAGED if packaged is None else packaged) / _SOURCE
+    target = source_dir() if target is None else target
+    try:
+        if not src.is_dir() or any(target.rglob("*.nbi")):
+            return False
+        if json.loads((src / MANIFEST).read_text()) != host_key():
+            return False
+        for f in src.rglob("*"):
+            if f.is_file() and f.name != MANIFEST:
+                dest = target / f.relative_to(src)
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                tmp = dest.with_name(f".{dest.name}.{os.getpid()}")
+                tmp.write_bytes(f.read_bytes())
+                os.replace(tmp, dest)  # another process seeding at once writes the same
+        return True
+    except (OSError, ValueError):
+        return False
+
+
+def package_cache(dest: Path) -> Path:
+    """Copy this source's user cache (:func:`source_dir`, filled by
+    :func:`smcspo.warmup.warmup`) to ``dest/<source hash>/`` with its manifest
+    (:func:`host_key`): what a wheel's build ships (``setup.py``); returns the folder."""
+    import shutil
+
+    out = Path(dest) / _SOURCE
+    shutil.rmtree(out, ignore_errors=True)
+    shutil.copytree(source_dir(), out,
+                    ignore=shutil.ignore_patterns(".*", "compile_times.json"))
+    (out / MANIFEST).write_text(json.dumps(host_key(), indent=1, sort_keys=True) + "\n")
+    return out
 
 
 #: :func:`source_hash` of this install, set by :func:`configure`.
@@ -83,10 +162,7 @@ def _install_locator() -> None:
             rel = Path(py_file).resolve().relative_to(_PACKAGE).parent
             where = "_".join(("smcspo",) + rel.parts)
             # a user's NUMBA_CACHE_DIR has no source-keyed folder: add one
-            base = numba.config.CACHE_DIR
-            if os.environ.get("NUMBA_CACHE_DIR"):
-                base = os.path.join(base, f"smcspo-{_SOURCE}")
-            self._cache_path = os.path.join(base, where)
+            self._cache_path = os.path.join(source_dir(), where)
 
         @classmethod
         def from_function(cls, py_func, py_file):

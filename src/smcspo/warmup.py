@@ -44,6 +44,9 @@ SLAVE_MODELS = ("identified", "hydraulic")
 #: The scenario each warm-up runs (any scenario has the same argument types), for two
 #: control periods.
 SCENARIO = "paper/end-effector-contact"
+#: The one of the hydraulic slave: the paper's scenarios set a model mismatch, which the
+#: hydraulic slave refuses (its physical model is the true plant).
+SCENARIO_HYDRAULIC = "examples/free-motion"
 PERIODS = 2
 #: ``[channel]`` keys that make the channel non-ideal (its compiled variant).
 _CHANNEL_OVERRIDES = {"channel.delay_s": 0.005}
@@ -98,7 +101,8 @@ def warmup(*, kernels: Iterable[str] = ("simulate",), models: Iterable[str] = SL
         for link in ((False, True) if channel else (False,)):
             overrides = {"duration_s": PERIODS / 1000.0, "control_rate_hz": 1000.0,
                          "slave.model": model, **(_CHANNEL_OVERRIDES if link else {})}
-            sc = load_scenario(SCENARIO, overrides=overrides)
+            sc = load_scenario(SCENARIO_HYDRAULIC if model == "hydraulic" else SCENARIO,
+                               overrides=overrides)
             for kernel in kernels:
                 if progress is not None:
                     progress(f"{kernel}, {model} slave" + (", non-ideal channel" if link else ""))
@@ -111,6 +115,34 @@ def warmup(*, kernels: Iterable[str] = ("simulate",), models: Iterable[str] = SL
                             "seconds": time.perf_counter() - t0,
                             "cpu_s": time.process_time() - c0})
     return out
+
+
+def build_package_cache(dest: Path, kernels: Iterable[str] = ("simulate",)) -> Path:
+    """Warm ``kernels`` up for every slave model and copy the cache to ``dest/<source
+    hash>/`` with its manifest (:func:`smcspo._kernel_cache.package_cache`): what the
+    wheel's build runs (``setup.py``), in a process whose user cache is a fresh folder.
+
+    If the user's own cache (``~/.cache/smcspo/numba``, the ``SMCSPO_USER_CACHE`` the
+    build passes) already holds this source's kernels, they are copied in first, so that
+    a rebuild of an unchanged source loads them instead of compiling again.
+    """
+    import os
+    import shutil
+
+    from smcspo import _kernel_cache
+
+    user = os.environ.get("SMCSPO_USER_CACHE")
+    if user:
+        seen = Path(user) / _kernel_cache._SOURCE
+        if seen.is_dir() and seen.resolve() != _kernel_cache.source_dir().resolve():
+            shutil.copytree(seen, _kernel_cache.source_dir(), dirs_exist_ok=True,
+                            ignore=shutil.ignore_patterns(".*"))
+    rows = warmup(kernels=kernels, models=SLAVE_MODELS)
+    for r in rows:
+        print(f"smcspo: precompiled {r['kernel']} ({r['slave']} slave): "
+              + (f"compiled in {r['cpu_s']:.1f} s of CPU" if r["compiled"]
+                 else "from the user's cache"), file=sys.stderr)
+    return _kernel_cache.package_cache(dest)
 
 
 def _main(args: argparse.Namespace) -> int:

@@ -5,10 +5,18 @@ vision deficiencies (and lines differ in style as well); an axes whose data span
 than its quantity's :data:`MIN_SPAN` is drawn over that span, so that an idle joint shows
 a flat line, not its noise autoscaled to full height.
 
+A long run's lines are drawn through :func:`envelope`, the points that a line drawn at
+the figure's resolution passes through (M4: first, last, least and greatest of each
+pixel column): the same picture from a fraction of the points, which makes drawing,
+the legend's placement and saving the figure cheaper (docs/performance.md, "Cold start").
+
 References
 ----------
 M. Okabe and K. Ito, "Color Universal Design (CUD): how to make figures and
 presentations that are friendly to colorblind people", 2002 (the palette's hex values).
+
+U. Jugel, Z. Jerzak, G. Hackenbroich and V. Markl, "M4: a visualization-oriented time
+series data aggregation", Proc. VLDB Endowment 7(10), 2014 (:func:`envelope`).
 """
 
 from __future__ import annotations
@@ -39,6 +47,54 @@ FORMATS = ("png", "svg", "pdf")
 #: Least span of a y axis by quantity, in the plotted unit: angles [deg], master-slave
 #: errors [deg], torques [N m], normalised perturbations [-].
 MIN_SPAN = {"angle": 1.0, "error": 0.05, "torque": 1.0, "normalised": 0.2}
+
+
+#: Columns per inch of figure width that :func:`envelope` keeps a line's extremes in:
+#: twice the 120 dpi the figures are saved at (:func:`smcspo.io.write_figure`), so that a
+#: pixel column of the saved figure spans at least two of them.
+COLUMNS_PER_INCH = 240
+
+
+def envelope(x: np.ndarray, y: np.ndarray, columns: int) -> np.ndarray:
+    """Indices of the points of the line ``(x, y)`` that draw it over ``columns`` columns
+    of equal width in x: in each column its first and last point and the first points of
+    its least and its greatest ``y``, in order (M4, Jugel et al. 2014). The line through
+    them has, in every column, the same extremes as the whole line, and joins the
+    neighbouring columns at the same points; so it draws the same picture at that
+    resolution, from at most ``4 columns`` points.
+
+    ``x`` is non-decreasing (time). A line of at most ``4 columns`` points, or with a
+    non-finite value (a diverged run's last rows), or a decreasing or constant ``x``, is
+    kept whole: ``arange(len(x))``.
+    """
+    n = len(x)
+    every = np.arange(n)
+    if n <= 4 * columns or columns < 1:
+        return every
+    span = x[-1] - x[0]
+    if not (span > 0 and np.isfinite(span) and np.isfinite(y).all()) or np.any(np.diff(x) < 0):
+        return every
+    col = np.minimum(((x - x[0]) * (columns / span)).astype(np.intp), columns - 1)
+    starts = np.flatnonzero(np.r_[True, col[1:] != col[:-1]])
+    ends = np.r_[starts[1:], n] - 1
+    seg = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, n]))
+
+    def first(where: np.ndarray) -> np.ndarray:  # the first index of each column in where
+        idx = np.flatnonzero(where)
+        s = seg[idx]
+        return idx[np.r_[True, s[1:] != s[:-1]]]
+
+    lo = first(y == np.minimum.reduceat(y, starts)[seg])
+    hi = first(y == np.maximum.reduceat(y, starts)[seg])
+    return np.unique(np.concatenate((starts, ends, lo, hi)))
+
+
+def plot_line(ax, x, y, **kwargs):
+    """``ax.plot(x, y, **kwargs)`` of the points of :func:`envelope` at the figure's
+    width times :data:`COLUMNS_PER_INCH` columns."""
+    x, y = np.asarray(x), np.asarray(y)
+    keep = envelope(x, y, int(ax.figure.get_figwidth() * COLUMNS_PER_INCH))
+    return ax.plot(x[keep], y[keep], **kwargs)
 
 
 def pyplot():
@@ -111,24 +167,24 @@ def figure(result, kind: str, joints=None, title: bool | str = True):
     for ax, j in zip(axes[:, 0], joints):
         name = LABELS[j]
         if kind == "trajectories":
-            ax.plot(t, result.signal("theta_m", j) / DEG, color=MASTER, label="master")
-            ax.plot(t, result.signal("theta_s", j) / DEG, color=SLAVE, ls="--", label="slave")
+            plot_line(ax, t, result.signal("theta_m", j) / DEG, color=MASTER, label="master")
+            plot_line(ax, t, result.signal("theta_s", j) / DEG, color=SLAVE, ls="--", label="slave")
             ax.set_ylabel(f"{name} [deg]")
             min_span(ax, MIN_SPAN["angle"])
         elif kind == "error":
-            ax.plot(t, result.signal("error", j) / DEG, color=SLAVE)
+            plot_line(ax, t, result.signal("error", j) / DEG, color=SLAVE)
             ax.set_ylabel(f"{name} error [deg]")
             min_span(ax, MIN_SPAN["error"])
         elif kind == "torques":
-            ax.plot(t, result.signal("tau_e", j), color=TRUE, label=r"$\tau_e$ (true)")
-            ax.plot(t, result.signal("tau_e_hat", j), color=SLAVE, ls="--", label=r"$\hat\tau_e$")
-            ax.plot(t, result.signal("tau_h", j), color=TRUE_H, label=r"$\tau_h$ (true)")
-            ax.plot(t, result.signal("tau_h_hat", j), color=MASTER, ls="--", label=r"$\hat\tau_h$")
+            plot_line(ax, t, result.signal("tau_e", j), color=TRUE, label=r"$\tau_e$ (true)")
+            plot_line(ax, t, result.signal("tau_e_hat", j), color=SLAVE, ls="--", label=r"$\hat\tau_e$")
+            plot_line(ax, t, result.signal("tau_h", j), color=TRUE_H, label=r"$\tau_h$ (true)")
+            plot_line(ax, t, result.signal("tau_h_hat", j), color=MASTER, ls="--", label=r"$\hat\tau_h$")
             ax.set_ylabel(f"{name} [N m]")
             min_span(ax, MIN_SPAN["torque"])
         else:
-            ax.plot(t, result.signal("perturbation_m", j), color=MASTER, label=r"master $J_m\hat\psi_m$")
-            ax.plot(t, result.signal("perturbation_s", j), color=SLAVE, ls="--",
+            plot_line(ax, t, result.signal("perturbation_m", j), color=MASTER, label=r"master $J_m\hat\psi_m$")
+            plot_line(ax, t, result.signal("perturbation_s", j), color=SLAVE, ls="--",
                     label=r"slave $J_s\hat\psi_s$")
             ax.set_ylabel(f"{name} [N m]")
             min_span(ax, MIN_SPAN["torque"])

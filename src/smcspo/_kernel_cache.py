@@ -5,7 +5,9 @@ Numba's ``cache=True`` revalidates a cached function against its *own* file only
 kernel in ``sim/loop.py`` would keep running an old ``control/spo.py`` after an edit.
 Keying the cache folder by a hash of every kernel source file makes any edit start a
 fresh cache; inside it, a file's cache is found by its path in the package, not on
-disk, so that installs of the same source share it (:func:`_install_locator`). Imported by :mod:`smcspo.models`, :mod:`smcspo.control` and
+disk, so that installs of the same source share it (:func:`_install_locator`). A wheel
+built with ``pip install .`` carries the kernels its build compiled (``setup.py``), which
+:func:`seed_from_package` copies into the user cache when they fit this host. Imported by :mod:`smcspo.models`, :mod:`smcspo.control` and
 :mod:`smcspo.world` before any kernel is defined; a ``NUMBA_CACHE_DIR`` set by the user is
 respected.
 """
@@ -49,7 +51,12 @@ def configure() -> None:
     else:
         _BASE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "smcspo" / "numba"
         numba.config.CACHE_DIR = str(_BASE / _SOURCE)
-    seed_from_package()
+    global SEEDED
+    SEEDED = seed_from_package()
+
+
+#: Whether :func:`configure` copied a wheel's precompiled kernels into the user cache.
+SEEDED = False
 
 
 def source_dir() -> Path:

@@ -126,3 +126,29 @@ def test_the_envelope_keeps_a_short_or_non_finite_line_whole():
     y = np.sin(np.arange(10_000.0))
     y[-1] = np.nan                                                        # a diverged run
     assert np.array_equal(envelope(np.arange(10_000.0), y, 10), np.arange(10_000))
+
+
+def test_a_figure_laid_out_once_saves_the_same_picture_as_with_its_layout_engine(tmp_path):
+    """:func:`smcspo.analysis.plots.finish` drops the placeholder layout engine that
+    ``tight_layout`` leaves (which makes ``savefig`` draw twice): the file is the same."""
+    import matplotlib.image as mpimg
+
+    from smcspo.analysis import plots
+    from smcspo.sim.params import LOG_SIGNALS, N_LOG
+    from smcspo.sim.result import Result
+
+    t = np.arange(2000) * 1e-3
+    log = np.zeros((t.size, N_LOG, 3))
+    log[:, LOG_SIGNALS.index("tau_e"), 2] = 40.0 * np.sin(7 * t)
+    log[:, LOG_SIGNALS.index("tau_e_hat"), 2] = 40.0 * np.sin(7 * t) + np.cos(300 * t)
+    r = Result(scenario=smcspo.load_scenario("examples/free-motion"), time=t, log=log,
+               wall_time_s=0.0)
+    once = plots.figure(r, "torques")
+    assert once.get_layout_engine() is None
+    with_engine = plots.figure(r, "torques")
+    with_engine.tight_layout()  # the placeholder engine back, as tight_layout leaves it
+    assert with_engine.get_layout_engine() is not None
+    for name, fig in (("once", once), ("engine", with_engine)):
+        fig.savefig(tmp_path / f"{name}.png", dpi=120)
+        plots.pyplot().close(fig)
+    assert np.array_equal(mpimg.imread(tmp_path / "once.png"), mpimg.imread(tmp_path / "engine.png"))

@@ -119,10 +119,16 @@ def min_span(ax, span: float) -> None:
 
 def finish(fig, title: str | None):
     """Set the figure's title (none when ``title`` is None or empty: the caption is then
-    in the report) and lay it out; returns ``fig``."""
+    in the report) and lay it out; returns ``fig``.
+
+    The layout is done once, here: ``tight_layout`` leaves a placeholder layout engine
+    behind, for which ``savefig`` draws the whole figure once more before drawing it
+    into the file; removing it keeps the layout and saves that draw (the file is the
+    same)."""
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
+    fig.set_layout_engine(None)
     return fig
 
 

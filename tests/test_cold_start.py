@@ -152,3 +152,47 @@ def test_a_figure_laid_out_once_saves_the_same_picture_as_with_its_layout_engine
         fig.savefig(tmp_path / f"{name}.png", dpi=120)
         plots.pyplot().close(fig)
     assert np.array_equal(mpimg.imread(tmp_path / "once.png"), mpimg.imread(tmp_path / "engine.png"))
+
+
+def _torque_run():
+    from smcspo.sim.params import LOG_SIGNALS, N_LOG
+    from smcspo.sim.result import Result
+
+    t = np.arange(3000) * 1e-3
+    log = np.zeros((t.size, N_LOG, 3))
+    for i, name in enumerate(("theta_m", "theta_s", "tau_e", "tau_e_hat", "perturbation_s")):
+        log[:, LOG_SIGNALS.index(name), 2] = (1 + i) * np.sin((3 + i) * t)
+    return Result(scenario=smcspo.load_scenario("examples/free-motion"), time=t, log=log,
+                  wall_time_s=0.0)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or (os.cpu_count() or 1) < 2,
+                    reason="the pool forks, on a machine of two cores or more")
+def test_the_figure_pool_draws_the_same_files_as_one_process(tmp_path):
+    import matplotlib.image as mpimg
+
+    from smcspo.analysis.plots import KINDS, FigurePool, write_figures
+
+    r = _torque_run()
+    alone = write_figures(r, tmp_path / "alone")
+    with FigurePool(2) as pool:
+        assert pool.workers == 2
+        pooled = write_figures(r, tmp_path / "pooled", pool=pool)
+    assert [p.name for p in alone] == [p.name for p in pooled] == [f"{k}.png" for k in KINDS]
+    for a, b in zip(alone, pooled):
+        assert np.array_equal(mpimg.imread(a), mpimg.imread(b)), a.name
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or (os.cpu_count() or 1) < 2,
+                    reason="the pool forks, on a machine of two cores or more")
+def test_figures_a_dead_pool_did_not_draw_are_drawn_by_the_caller(tmp_path):
+    from smcspo.analysis.plots import KINDS, FigurePool, write_figures
+
+    pool = FigurePool(2)
+    for p, _ in pool._procs:
+        p.kill()
+        p.join()
+    paths = write_figures(_torque_run(), tmp_path, pool=pool)
+    assert [p.name for p in paths] == [f"{k}.png" for k in KINDS]
+    assert all(p.stat().st_size > 0 for p in paths)
+    assert pool.workers == 0  # closed

@@ -201,3 +201,134 @@ def figure(result, kind: str, joints=None, title: bool | str = True):
     if title is True:
         title = f"{result.scenario.name}: {kind}"
     return finish(fig, title or None)
+
+
+#: Relative drawing cost of each kind (measured, docs/performance.md "Cold start"), to
+#: share the figures out evenly between :class:`FigurePool`'s processes.
+_COST = {"torques": 4, "perturbation": 3, "trajectories": 2, "error": 2}
+
+
+def write_figures(result, folder, *, kinds=KINDS, figure_format: str = "png",
+                  titles: bool = True, pool: "FigurePool | None" = None) -> list:
+    """Draw and save ``result``'s figures of ``kinds`` as ``folder/<kind>.<figure_format>``
+    (``titles``: with a title); returns the paths. With a started ``pool``, its
+    processes draw them side by side; without one (or for what they fail to draw),
+    this process does."""
+    from pathlib import Path
+
+    from smcspo.io import write_figure
+
+    jobs = [(Path(folder) / f"{kind}.{check_format(figure_format)}", kind, titles) for kind in kinds]
+    left = pool.draw(result, jobs) if pool is not None else jobs
+    for path, kind, title in left:
+        write_figure(path, figure(result, kind, title=title))
+    return [path for path, _, _ in jobs]
+
+
+class FigurePool:
+    """Processes that draw a run's figures beside each other, started before the run.
+
+    On a machine of several cores, the figures of ``smcspo simulate`` (Matplotlib's
+    import and four figures, more than the rest of a short warm run) are drawn by up to
+    ``workers`` processes forked before the run: each imports Matplotlib while the run
+    goes on, then draws its share of the figures (:data:`_COST`) when it is sent the
+    result (pickled through a pipe). The picture is the same as drawn in one process.
+
+    Forked processes only (Linux): elsewhere, on one core, or with ``workers < 1``, the
+    pool starts none and :func:`write_figures` draws in this process. A process that
+    fails leaves its figures to the caller (:meth:`draw` returns them). Use as a
+    context manager: leaving it stops the processes.
+    """
+
+    def __init__(self, workers: int = 2):
+        import os
+        import sys
+
+        self._procs: list = []
+        n = min(workers, os.cpu_count() or 1)
+        if n < 2 or not sys.platform.startswith("linux"):
+            return
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        for _ in range(n):
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=_figure_worker, args=(child,), daemon=True)
+            p.start()
+            child.close()
+            self._procs.append((p, parent))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    @property
+    def workers(self) -> int:
+        return len(self._procs)
+
+    def draw(self, result, jobs: list) -> list:
+        """Have the processes draw ``jobs`` (``(path, kind, title)``) of ``result``;
+        returns the jobs not drawn (all of them if the pool has no process)."""
+        if not self._procs:
+            return list(jobs)
+        shares: list[list] = [[] for _ in self._procs]
+        for job in sorted(jobs, key=lambda j: -_COST.get(j[1], 1)):
+            min(shares, key=lambda s: sum(_COST.get(j[1], 1) for j in s)).append(job)
+        sent = []
+        for (p, conn), share in zip(self._procs, shares):
+            try:
+                conn.send((result, share) if share else None)
+                sent.append((conn, share))
+            except (OSError, EOFError, ValueError):
+                sent.append((None, share))
+        left = []
+        for conn, share in sent:
+            try:
+                ok = conn is not None and (not share or conn.recv() == "ok")
+            except (OSError, EOFError):
+                ok = False
+            if not ok:
+                left.extend(share)
+        self.close()
+        return left
+
+    def close(self) -> None:
+        for p, conn in self._procs:
+            try:
+                conn.send(None)
+            except (OSError, ValueError):
+                pass
+            conn.close()
+        for p, _ in self._procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.kill()
+                p.join()
+        self._procs = []
+
+
+def _figure_worker(conn) -> None:
+    """:class:`FigurePool`'s process: import Matplotlib, then draw what is sent."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops it
+    try:
+        pyplot()
+        msg = conn.recv()
+        if msg is None:
+            return
+        result, jobs = msg
+        from smcspo.io import write_figure
+
+        for path, kind, title in jobs:
+            write_figure(path, figure(result, kind, title=title))
+        conn.send("ok")
+    except (EOFError, OSError, KeyboardInterrupt):
+        pass
+    except Exception as exc:  # noqa: BLE001  (the parent draws what is left, and says why)
+        try:
+            conn.send(f"{type(exc).__name__}: {exc}")
+        except (OSError, ValueError):
+            pass

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from smcspo.analysis.plots import add_figure_options
+from smcspo.analysis.plots import FigurePool, add_figure_options
 from smcspo.config.cli import add_overrides_option, add_set_option, load_with_overrides, parse_sets
 from smcspo.errors import ScenarioError
 
@@ -26,9 +26,12 @@ def _simulate(args: argparse.Namespace) -> int:
         chunks = f", streamed in chunks of {CHUNK_PERIODS:,} periods" if periods > CHUNK_PERIODS else ""
         print(f"simulating {sc.name!r}: {sc.duration_s:g} s at {sc.control_rate_hz:g} Hz"
               f"{chunks} ...", file=sys.stderr)
-        run = stream_run(sc, tmp, csv=args.csv, mcap=args.mcap, figures=not args.no_figures,
-                         figure_format=args.figure_format, titles=args.titles,
-                         progress=lambda m: print(f"  {m} ...", file=sys.stderr, flush=True))
+        # the figures' processes import Matplotlib while the run goes on (FigurePool)
+        with FigurePool(0 if args.no_figures else 2) as pool:
+            run = stream_run(sc, tmp, csv=args.csv, mcap=args.mcap, figures=not args.no_figures,
+                             figure_format=args.figure_format, titles=args.titles,
+                             progress=lambda m: print(f"  {m} ...", file=sys.stderr, flush=True),
+                             figure_pool=pool)
     s = run.summary
     for joint in ("base", "link2", "end_effector"):
         m = s[joint]

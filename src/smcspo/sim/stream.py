@@ -113,7 +113,7 @@ def _short(sc):
 def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
                figure_rows: int = FIGURE_ROWS, csv: bool = False, mcap: bool = False,
                figures: bool = True, figure_format: str = "png", titles: bool = True,
-               progress=None) -> StreamedRun:
+               progress=None, figure_pool=None) -> StreamedRun:
     """Simulate ``sc`` and write its ``log.parquet`` (``csv``: also ``log.csv``; ``mcap``:
     also ``log.mcap``, :class:`smcspo.logs.McapLog`), ``summary.json``, ``scenario.json``
     and ``figures/*.<figure_format>`` (``titles``: with a title) into the folder ``out``,
@@ -122,12 +122,13 @@ def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
     The log, the summary and (for a run of at most ``figure_rows`` periods) the figures
     equal those of :func:`smcspo.sim.engine.simulate` and :func:`smcspo.io.write_run`;
     ``chunk_periods`` and ``figure_rows`` are parameters so that tests can force many
-    chunks on a short run.
+    chunks on a short run. ``figure_pool``: a started
+    :class:`smcspo.analysis.plots.FigurePool` that draws the figures.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from smcspo.io import write_figure, write_json
+    from smcspo.io import write_json
     from smcspo.sim.result import Result
 
     if chunk_periods < 1 or figure_rows < 1:
@@ -227,9 +228,8 @@ def stream_run(sc, out: str | Path, *, chunk_periods: int = CHUNK_PERIODS,
     write_json(out / "summary.json", summary)
     write_json(out / "scenario.json", sc.to_dict())
     if figures and done:
-        from smcspo.analysis.plots import KINDS, figure
+        from smcspo.analysis.plots import write_figures
 
-        for kind in KINDS:
-            write_figure(out / "figures" / f"{kind}.{figure_format}",
-                         figure(shown, kind, title=titles))
+        write_figures(shown, out / "figures", figure_format=figure_format, titles=titles,
+                      pool=figure_pool)
     return StreamedRun(summary, divergence, wall, done, shown, stride, compile_s, compiled_now)

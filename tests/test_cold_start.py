@@ -175,7 +175,7 @@ def test_the_figure_pool_draws_the_same_files_as_one_process(tmp_path):
 
     r = _torque_run()
     alone = write_figures(r, tmp_path / "alone")
-    with FigurePool(2) as pool:
+    with FigurePool(2, idle=2.0) as pool:
         assert pool.workers == 2
         pooled = write_figures(r, tmp_path / "pooled", pool=pool)
     assert [p.name for p in alone] == [p.name for p in pooled] == [f"{k}.png" for k in KINDS]
@@ -188,7 +188,8 @@ def test_the_figure_pool_draws_the_same_files_as_one_process(tmp_path):
 def test_figures_a_dead_pool_did_not_draw_are_drawn_by_the_caller(tmp_path):
     from smcspo.analysis.plots import KINDS, FigurePool, write_figures
 
-    pool = FigurePool(2)
+    pool = FigurePool(2, idle=2.0)
+    assert pool.workers == 2
     for p, _ in pool._procs:
         p.kill()
         p.join()
@@ -196,3 +197,12 @@ def test_figures_a_dead_pool_did_not_draw_are_drawn_by_the_caller(tmp_path):
     assert [p.name for p in paths] == [f"{k}.png" for k in KINDS]
     assert all(p.stat().st_size > 0 for p in paths)
     assert pool.workers == 0  # closed
+
+
+def test_the_figure_pool_starts_no_process_on_a_busy_machine():
+    from smcspo.analysis.plots import FigurePool
+
+    assert FigurePool(2, idle=0.3).workers == 0
+    assert FigurePool(0, idle=2.0).workers == 0
+    with FigurePool(2, idle=1.2) as pool:
+        assert pool.workers == (1 if sys.platform.startswith("linux") else 0)

@@ -234,19 +234,24 @@ class FigurePool:
     goes on, then draws its share of the figures (:data:`_COST`) when it is sent the
     result (pickled through a pipe). The picture is the same as drawn in one process.
 
-    Forked processes only (Linux): elsewhere, on one core, or with ``workers < 1``, the
+    It starts no more processes than the machine has idle cores (its core count less
+    the load average of the last minute, rounded): on a busy machine the processes would
+    only add their Matplotlib imports to the work (measured, docs/performance.md). Forked
+    processes only (Linux): elsewhere, with no idle core, or with ``workers < 1``, the
     pool starts none and :func:`write_figures` draws in this process. A process that
     fails leaves its figures to the caller (:meth:`draw` returns them). Use as a
     context manager: leaving it stops the processes.
     """
 
-    def __init__(self, workers: int = 2):
+    def __init__(self, workers: int = 2, idle: float | None = None):
         import os
         import sys
 
         self._procs: list = []
-        n = min(workers, os.cpu_count() or 1)
-        if n < 2 or not sys.platform.startswith("linux"):
+        if idle is None:
+            idle = (os.cpu_count() or 1) - (os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0)
+        n = min(workers, round(idle))
+        if n < 1 or not sys.platform.startswith("linux"):
             return
         import multiprocessing as mp
 

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 from smcspo.analysis.plots import FigurePool, add_figure_options
 from smcspo.config.cli import add_overrides_option, add_set_option, load_with_overrides, parse_sets
-from smcspo.errors import ScenarioError
+from smcspo.errors import ScenarioError, SmcspoError
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -21,13 +22,14 @@ def _simulate(args: argparse.Namespace) -> int:
         from smcspo.runtime.system import run_safety_cli  # the runtime's safety layer, offline
 
         return run_safety_cli(sc, out, args)
+    workers = 0 if args.no_figures else figure_workers()
     with OutputFolder(out) as tmp:  # checked and locked before the run
         periods = round(sc.duration_s * sc.control_rate_hz)
         chunks = f", streamed in chunks of {CHUNK_PERIODS:,} periods" if periods > CHUNK_PERIODS else ""
         print(f"simulating {sc.name!r}: {sc.duration_s:g} s at {sc.control_rate_hz:g} Hz"
               f"{chunks} ...", file=sys.stderr)
         # the figures' processes import Matplotlib while the run goes on (FigurePool)
-        with FigurePool(0 if args.no_figures else 2) as pool:
+        with FigurePool(workers) as pool:
             run = stream_run(sc, tmp, csv=args.csv, mcap=args.mcap, figures=not args.no_figures,
                              figure_format=args.figure_format, titles=args.titles,
                              progress=lambda m: print(f"  {m} ...", file=sys.stderr, flush=True),
@@ -54,6 +56,20 @@ def _simulate(args: argparse.Namespace) -> int:
               f"saturated); the run's log is in {out}", file=sys.stderr)
         return 1
     return 0
+
+
+def figure_workers() -> int:
+    """Processes that draw ``simulate``'s figures (:class:`~smcspo.analysis.plots.FigurePool`):
+    ``SMCSPO_FIGURE_WORKERS``, default 2; 0 or 1 draws them in the command's process."""
+    text = os.environ.get("SMCSPO_FIGURE_WORKERS", "2")
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 16:
+        raise SmcspoError(f"SMCSPO_FIGURE_WORKERS={text!r}: expected a whole number from 0 to 16 "
+                          "(0 or 1: the figures are drawn in the command's process)")
+    return n
 
 
 def timing(result) -> str:

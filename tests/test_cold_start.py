@@ -206,3 +206,27 @@ def test_the_figure_pool_starts_no_process_on_a_busy_machine():
     assert FigurePool(0, idle=2.0).workers == 0
     with FigurePool(2, idle=1.2) as pool:
         assert pool.workers == (1 if sys.platform.startswith("linux") else 0)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or (os.cpu_count() or 1) < 2,
+                    reason="the pool forks, on a machine of two cores or more")
+def test_the_figure_pool_ends_when_the_process_that_started_it_dies(tmp_path):
+    """Killed without a word (SIGKILL), the parent leaves no drawing process behind."""
+    code = ("import os, sys; from smcspo.analysis.plots import FigurePool\n"
+            "pool = FigurePool(2, idle=2.0)\n"
+            "print(' '.join(str(p.pid) for p, _ in pool._procs), flush=True)\n"
+            "os.kill(os.getpid(), 9)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(PACKAGE.parent)}, timeout=120)
+    pids = [int(x) for x in r.stdout.split()]
+    assert len(pids) == 2
+    import time
+
+    deadline = time.monotonic() + 60  # each imports Matplotlib first, then sees the end
+    while time.monotonic() < deadline:
+        alive = [p for p in pids if os.path.exists(f"/proc/{p}")
+                 and "Z" not in Path(f"/proc/{p}/stat").read_text().split()[2]]
+        if not alive:
+            break
+        time.sleep(0.2)
+    assert not alive

@@ -258,7 +258,10 @@ class FigurePool:
         ctx = mp.get_context("fork")
         for _ in range(n):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_figure_worker, args=(child,), daemon=True)
+            # the child closes the parent's ends it inherits, so that it sees the end of
+            # its pipe (and exits) if this process dies
+            ends = [c for _, c in self._procs] + [parent]
+            p = ctx.Process(target=_figure_worker, args=(child, ends), daemon=True)
             p.start()
             child.close()
             self._procs.append((p, parent))
@@ -314,11 +317,13 @@ class FigurePool:
         self._procs = []
 
 
-def _figure_worker(conn) -> None:
+def _figure_worker(conn, inherited=()) -> None:
     """:class:`FigurePool`'s process: import Matplotlib, then draw what is sent."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops it
+    for end in inherited:
+        end.close()
     try:
         pyplot()
         msg = conn.recv()

@@ -195,7 +195,8 @@ def one_repeat(scenario: str, sets: list[str], progress=None, install: dict | No
         res["warm"] = {"wall_s": wall, "cpu_s": cpu, **_printed(err)}
         say("other install of the same source, same cache")
         other = tmp / "other" / "smcspo"
-        shutil.copytree(_package_dir(), other, ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(_package_dir(), other,
+                        ignore=shutil.ignore_patterns("__pycache__", "_kernels"))
         env_other = {**env, "PYTHONPATH": os.pathsep.join([str(other.parent),
                                                            os.environ.get("PYTHONPATH", "")])}
         wall, cpu, err = _timed([sys.executable, "-m", "smcspo", *args,

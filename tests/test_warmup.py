@@ -63,7 +63,8 @@ def test_two_installs_of_the_same_source_share_one_compile(tmp_path):
     out = []
     for name, edit in (("a", False), ("b", False), ("edited", True)):
         dest = tmp_path / name / "smcspo"
-        shutil.copytree(PACKAGE, dest, ignore=shutil.ignore_patterns("__pycache__"))
+        # without the kernels a wheel's build put in (an installed package has them)
+        shutil.copytree(PACKAGE, dest, ignore=shutil.ignore_patterns("__pycache__", "_kernels"))
         if edit:
             with open(dest / "models" / "linkage.py", "a") as fh:
                 fh.write("\n# edited\n")

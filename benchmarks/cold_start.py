@@ -126,7 +126,8 @@ def build_and_install(where: Path, say) -> dict:
     ``python``, the environment's interpreter."""
     res = {}
     base = {k: v for k, v in os.environ.items()
-            if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH", "SMCSPO_NO_PRECOMPILE")}
+            if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH", "SMCSPO_NO_PRECOMPILE",
+                         "SMCSPO_NO_PACKAGED_KERNELS")}
     for name, extra in (("build_plain", {"SMCSPO_NO_PRECOMPILE": "1"}), ("build", {})):
         say(f"pip wheel ({'without' if extra else 'with'} precompiled kernels)")
         cache = where / f"{name}-cache"
@@ -171,7 +172,9 @@ def one_repeat(scenario: str, sets: list[str], progress=None, install: dict | No
     say = progress or (lambda m: None)
     with tempfile.TemporaryDirectory(prefix="smcspo-cold-") as tmp:
         tmp = Path(tmp)
+        # a package that carries a wheel's kernels must not seed the cold run's cache
         env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp / "cache"),
+               "SMCSPO_NO_PACKAGED_KERNELS": "1",
                "PYTHONPATH": os.pathsep.join([str(_package_dir().parent),
                                               os.environ.get("PYTHONPATH", "")])}
         args = ["simulate", scenario, *[x for s in sets for x in ("--set", s)]]

@@ -31,8 +31,11 @@ def _packaged(root: Path, **change) -> Path:
     return root
 
 
-def test_a_packaged_cache_of_this_host_is_copied_into_an_empty_user_cache(tmp_path):
+def test_a_packaged_cache_of_this_host_is_copied_into_an_empty_user_cache(tmp_path, monkeypatch):
     pkg, target = _packaged(tmp_path / "pkg"), tmp_path / "user"
+    monkeypatch.setenv("SMCSPO_NO_PACKAGED_KERNELS", "1")  # unless told not to
+    assert not _kernel_cache.seed_from_package(pkg, target) and not target.exists()
+    monkeypatch.delenv("SMCSPO_NO_PACKAGED_KERNELS")
     assert _kernel_cache.seed_from_package(pkg, target)
     assert (target / "smcspo_sim" / "loop.run-1.py311.nbi").read_bytes() == b"index"
     assert not (target / "manifest.json").exists()
@@ -74,7 +77,8 @@ print(_kernel_cache.SEEDED, sum(f.stats.cache_hits.values()), sum(f.stats.cache_
 
 def _run(package: Path, cache: Path, cpu: str | None, *args) -> list[str]:
     env = {k: v for k, v in os.environ.items()
-           if k not in ("NUMBA_CACHE_DIR", "NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES")}
+           if k not in ("NUMBA_CACHE_DIR", "NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES",
+                        "SMCSPO_NO_PACKAGED_KERNELS")}
     env.update(XDG_CACHE_HOME=str(cache), PYTHONPATH=str(package.parent))
     if cpu:
         env["NUMBA_CPU_NAME"] = cpu

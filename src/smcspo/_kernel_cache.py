@@ -103,7 +103,11 @@ def seed_from_package(packaged: Path | None = None, target: Path | None = None) 
     CPU, Python or Numba, a missing or unreadable one, or a failed copy: nothing is
     copied and the kernels compile on first use as without a packaged cache (Numba
     itself would also pass over entries of another CPU, as it keys each by the CPU).
+    ``SMCSPO_NO_PACKAGED_KERNELS=1`` in the environment: never copies (the first run
+    compiles, as a benchmark of the cold start needs).
     """
+    if os.environ.get("SMCSPO_NO_PACKAGED_KERNELS", "") not in ("", "0"):
+        return False
     src = (PACKAGED if packaged is None else packaged) / _SOURCE
     target = source_dir() if target is None else target
     try:

@@ -60,7 +60,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def figure_workers() -> int:
     """Processes that draw ``simulate``'s figures (:class:`~smcspo.analysis.plots.FigurePool`):
-    ``SMCSPO_FIGURE_WORKERS``, default 2; 0 or 1 draws them in the command's process."""
+    ``SMCSPO_FIGURE_WORKERS``, default 2 (at most the machine's idle cores are used); 0
+    draws them in the command's process."""
     text = os.environ.get("SMCSPO_FIGURE_WORKERS", "2")
     try:
         n = int(text)
@@ -68,7 +69,7 @@ def figure_workers() -> int:
         n = -1
     if not 0 <= n <= 16:
         raise SmcspoError(f"SMCSPO_FIGURE_WORKERS={text!r}: expected a whole number from 0 to 16 "
-                          "(0 or 1: the figures are drawn in the command's process)")
+                          "(0: the figures are drawn in the command's process)")
     return n
 
 

@@ -5,10 +5,18 @@ vision deficiencies (and lines differ in style as well); an axes whose data span
 than its quantity's :data:`MIN_SPAN` is drawn over that span, so that an idle joint shows
 a flat line, not its noise autoscaled to full height.
 
+A long run's lines are drawn through :func:`envelope`, the points that a line drawn at
+the figure's resolution passes through (M4: first, last, least and greatest of each
+pixel column): the same picture from a fraction of the points, which makes drawing,
+the legend's placement and saving the figure cheaper (docs/performance.md, "Cold start").
+
 References
 ----------
 M. Okabe and K. Ito, "Color Universal Design (CUD): how to make figures and
 presentations that are friendly to colorblind people", 2002 (the palette's hex values).
+
+U. Jugel, Z. Jerzak, G. Hackenbroich and V. Markl, "M4: a visualization-oriented time
+series data aggregation", Proc. VLDB Endowment 7(10), 2014 (:func:`envelope`).
 """
 
 from __future__ import annotations
@@ -41,6 +49,54 @@ FORMATS = ("png", "svg", "pdf")
 MIN_SPAN = {"angle": 1.0, "error": 0.05, "torque": 1.0, "normalised": 0.2}
 
 
+#: Columns per inch of figure width that :func:`envelope` keeps a line's extremes in:
+#: twice the 120 dpi the figures are saved at (:func:`smcspo.io.write_figure`), so that a
+#: pixel column of the saved figure spans at least two of them.
+COLUMNS_PER_INCH = 240
+
+
+def envelope(x: np.ndarray, y: np.ndarray, columns: int) -> np.ndarray:
+    """Indices of the points of the line ``(x, y)`` that draw it over ``columns`` columns
+    of equal width in x: in each column its first and last point and the first points of
+    its least and its greatest ``y``, in order (M4, Jugel et al. 2014). The line through
+    them has, in every column, the same extremes as the whole line, and joins the
+    neighbouring columns at the same points; so it draws the same picture at that
+    resolution, from at most ``4 columns`` points.
+
+    ``x`` is non-decreasing (time). A line of at most ``4 columns`` points, or with a
+    non-finite value (a diverged run's last rows), or a decreasing or constant ``x``, is
+    kept whole: ``arange(len(x))``.
+    """
+    n = len(x)
+    every = np.arange(n)
+    if n <= 4 * columns or columns < 1:
+        return every
+    span = x[-1] - x[0]
+    if not (span > 0 and np.isfinite(span) and np.isfinite(y).all()) or np.any(np.diff(x) < 0):
+        return every
+    col = np.minimum(((x - x[0]) * (columns / span)).astype(np.intp), columns - 1)
+    starts = np.flatnonzero(np.r_[True, col[1:] != col[:-1]])
+    ends = np.r_[starts[1:], n] - 1
+    seg = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, n]))
+
+    def first(where: np.ndarray) -> np.ndarray:  # the first index of each column in where
+        idx = np.flatnonzero(where)
+        s = seg[idx]
+        return idx[np.r_[True, s[1:] != s[:-1]]]
+
+    lo = first(y == np.minimum.reduceat(y, starts)[seg])
+    hi = first(y == np.maximum.reduceat(y, starts)[seg])
+    return np.unique(np.concatenate((starts, ends, lo, hi)))
+
+
+def plot_line(ax, x, y, **kwargs):
+    """``ax.plot(x, y, **kwargs)`` of the points of :func:`envelope` at the figure's
+    width times :data:`COLUMNS_PER_INCH` columns."""
+    x, y = np.asarray(x), np.asarray(y)
+    keep = envelope(x, y, int(ax.figure.get_figwidth() * COLUMNS_PER_INCH))
+    return ax.plot(x[keep], y[keep], **kwargs)
+
+
 def pyplot():
     """``matplotlib.pyplot`` on the non-interactive Agg backend (unless one is chosen)."""
     import matplotlib
@@ -63,10 +119,16 @@ def min_span(ax, span: float) -> None:
 
 def finish(fig, title: str | None):
     """Set the figure's title (none when ``title`` is None or empty: the caption is then
-    in the report) and lay it out; returns ``fig``."""
+    in the report) and lay it out; returns ``fig``.
+
+    The layout is done once, here: ``tight_layout`` leaves a placeholder layout engine
+    behind, for which ``savefig`` draws the whole figure once more before drawing it
+    into the file; removing it keeps the layout and saves that draw (the file is the
+    same)."""
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
+    fig.set_layout_engine(None)
     return fig
 
 
@@ -111,24 +173,24 @@ def figure(result, kind: str, joints=None, title: bool | str = True):
     for ax, j in zip(axes[:, 0], joints):
         name = LABELS[j]
         if kind == "trajectories":
-            ax.plot(t, result.signal("theta_m", j) / DEG, color=MASTER, label="master")
-            ax.plot(t, result.signal("theta_s", j) / DEG, color=SLAVE, ls="--", label="slave")
+            plot_line(ax, t, result.signal("theta_m", j) / DEG, color=MASTER, label="master")
+            plot_line(ax, t, result.signal("theta_s", j) / DEG, color=SLAVE, ls="--", label="slave")
             ax.set_ylabel(f"{name} [deg]")
             min_span(ax, MIN_SPAN["angle"])
         elif kind == "error":
-            ax.plot(t, result.signal("error", j) / DEG, color=SLAVE)
+            plot_line(ax, t, result.signal("error", j) / DEG, color=SLAVE)
             ax.set_ylabel(f"{name} error [deg]")
             min_span(ax, MIN_SPAN["error"])
         elif kind == "torques":
-            ax.plot(t, result.signal("tau_e", j), color=TRUE, label=r"$\tau_e$ (true)")
-            ax.plot(t, result.signal("tau_e_hat", j), color=SLAVE, ls="--", label=r"$\hat\tau_e$")
-            ax.plot(t, result.signal("tau_h", j), color=TRUE_H, label=r"$\tau_h$ (true)")
-            ax.plot(t, result.signal("tau_h_hat", j), color=MASTER, ls="--", label=r"$\hat\tau_h$")
+            plot_line(ax, t, result.signal("tau_e", j), color=TRUE, label=r"$\tau_e$ (true)")
+            plot_line(ax, t, result.signal("tau_e_hat", j), color=SLAVE, ls="--", label=r"$\hat\tau_e$")
+            plot_line(ax, t, result.signal("tau_h", j), color=TRUE_H, label=r"$\tau_h$ (true)")
+            plot_line(ax, t, result.signal("tau_h_hat", j), color=MASTER, ls="--", label=r"$\hat\tau_h$")
             ax.set_ylabel(f"{name} [N m]")
             min_span(ax, MIN_SPAN["torque"])
         else:
-            ax.plot(t, result.signal("perturbation_m", j), color=MASTER, label=r"master $J_m\hat\psi_m$")
-            ax.plot(t, result.signal("perturbation_s", j), color=SLAVE, ls="--",
+            plot_line(ax, t, result.signal("perturbation_m", j), color=MASTER, label=r"master $J_m\hat\psi_m$")
+            plot_line(ax, t, result.signal("perturbation_s", j), color=SLAVE, ls="--",
                     label=r"slave $J_s\hat\psi_s$")
             ax.set_ylabel(f"{name} [N m]")
             min_span(ax, MIN_SPAN["torque"])
@@ -139,3 +201,144 @@ def figure(result, kind: str, joints=None, title: bool | str = True):
     if title is True:
         title = f"{result.scenario.name}: {kind}"
     return finish(fig, title or None)
+
+
+#: Relative drawing cost of each kind (measured, docs/performance.md "Cold start"), to
+#: share the figures out evenly between :class:`FigurePool`'s processes.
+_COST = {"torques": 4, "perturbation": 3, "trajectories": 2, "error": 2}
+
+
+def write_figures(result, folder, *, kinds=KINDS, figure_format: str = "png",
+                  titles: bool = True, pool: "FigurePool | None" = None) -> list:
+    """Draw and save ``result``'s figures of ``kinds`` as ``folder/<kind>.<figure_format>``
+    (``titles``: with a title); returns the paths. With a started ``pool``, its
+    processes draw them side by side; without one (or for what they fail to draw),
+    this process does."""
+    from pathlib import Path
+
+    from smcspo.io import write_figure
+
+    jobs = [(Path(folder) / f"{kind}.{check_format(figure_format)}", kind, titles) for kind in kinds]
+    left = pool.draw(result, jobs) if pool is not None else jobs
+    for path, kind, title in left:
+        write_figure(path, figure(result, kind, title=title))
+    return [path for path, _, _ in jobs]
+
+
+class FigurePool:
+    """Processes that draw a run's figures beside each other, started before the run.
+
+    On a machine of several cores, the figures of ``smcspo simulate`` (Matplotlib's
+    import and four figures, more than the rest of a short warm run) are drawn by up to
+    ``workers`` processes forked before the run: each imports Matplotlib while the run
+    goes on, then draws its share of the figures (:data:`_COST`) when it is sent the
+    result (pickled through a pipe). The picture is the same as drawn in one process.
+
+    It starts no more processes than the machine has idle cores (its core count less
+    the load average of the last minute, rounded): on a busy machine the processes would
+    only add their Matplotlib imports to the work (measured, docs/performance.md). Forked
+    processes only (Linux): elsewhere, with no idle core, or with ``workers < 1``, the
+    pool starts none and :func:`write_figures` draws in this process. A process that
+    fails leaves its figures to the caller (:meth:`draw` returns them). Use as a
+    context manager: leaving it stops the processes.
+    """
+
+    def __init__(self, workers: int = 2, idle: float | None = None):
+        import os
+        import sys
+
+        self._procs: list = []
+        if idle is None:
+            idle = (os.cpu_count() or 1) - (os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0)
+        n = min(workers, round(idle))
+        if n < 1 or not sys.platform.startswith("linux"):
+            return
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        for _ in range(n):
+            parent, child = ctx.Pipe()
+            # the child closes the parent's ends it inherits, so that it sees the end of
+            # its pipe (and exits) if this process dies
+            ends = [c for _, c in self._procs] + [parent]
+            p = ctx.Process(target=_figure_worker, args=(child, ends), daemon=True)
+            p.start()
+            child.close()
+            self._procs.append((p, parent))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    @property
+    def workers(self) -> int:
+        return len(self._procs)
+
+    def draw(self, result, jobs: list) -> list:
+        """Have the processes draw ``jobs`` (``(path, kind, title)``) of ``result``;
+        returns the jobs not drawn (all of them if the pool has no process)."""
+        if not self._procs:
+            return list(jobs)
+        shares: list[list] = [[] for _ in self._procs]
+        for job in sorted(jobs, key=lambda j: -_COST.get(j[1], 1)):
+            min(shares, key=lambda s: sum(_COST.get(j[1], 1) for j in s)).append(job)
+        sent = []
+        for (p, conn), share in zip(self._procs, shares):
+            try:
+                conn.send((result, share) if share else None)
+                sent.append((conn, share))
+            except (OSError, EOFError, ValueError):
+                sent.append((None, share))
+        left = []
+        for conn, share in sent:
+            try:
+                ok = conn is not None and (not share or conn.recv() == "ok")
+            except (OSError, EOFError):
+                ok = False
+            if not ok:
+                left.extend(share)
+        self.close()
+        return left
+
+    def close(self) -> None:
+        for p, conn in self._procs:
+            try:
+                conn.send(None)
+            except (OSError, ValueError):
+                pass
+            conn.close()
+        for p, _ in self._procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.kill()
+                p.join()
+        self._procs = []
+
+
+def _figure_worker(conn, inherited=()) -> None:
+    """:class:`FigurePool`'s process: import Matplotlib, then draw what is sent."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops it
+    for end in inherited:
+        end.close()
+    try:
+        pyplot()
+        msg = conn.recv()
+        if msg is None:
+            return
+        result, jobs = msg
+        from smcspo.io import write_figure
+
+        for path, kind, title in jobs:
+            write_figure(path, figure(result, kind, title=title))
+        conn.send("ok")
+    except (EOFError, OSError, KeyboardInterrupt):
+        pass
+    except Exception as exc:  # noqa: BLE001  (the parent draws what is left, and says why)
+        try:
+            conn.send(f"{type(exc).__name__}: {exc}")
+        except (OSError, ValueError):
+            pass

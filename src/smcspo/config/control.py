@@ -252,19 +252,27 @@ class EstimatorConfig(Section):
     (:mod:`smcspo.control.eso`) on the measured angle, Gao's gains at the observer
     bandwidth ``bandwidth`` ``w_o`` [1/s]. ``kind = "sensor"``: the device's joint torque
     sensor (noise: ``[sensors] torque_noise_std_Nm``) through a first-order low pass at
-    ``bandwidth`` [1/s] (:mod:`smcspo.control.torque_sensor`).
+    ``bandwidth`` [1/s] (:mod:`smcspo.control.torque_sensor`). ``kind = "pressure"``
+    (the slave only, hydraulic with ``[hydraulic.transducers]``): the cylinder joints'
+    pressure-derived reaction torque, the base's SPO estimate; its low pass is
+    ``[hydraulic.transducers] estimate_bandwidth_rad_s`` (**uses pressure transducers:
+    not sensorless**).
     """
 
-    kind: Literal["spo", "dob", "eso", "sensor"] = "spo"
+    kind: Literal["spo", "dob", "eso", "sensor", "pressure"] = "spo"
     """``"spo"`` (``J psihat``, eq. 34-37), ``"dob"`` (a disturbance observer), ``"eso"``
-    (a linear extended state observer) or ``"sensor"`` (a joint torque sensor)."""
+    (a linear extended state observer), ``"sensor"`` (a joint torque sensor) or
+    ``"pressure"`` (the slave's pressure transducers: not sensorless)."""
     bandwidth: Optional[PosJoint3] = None
     """The estimator's bandwidth [1/s] (``kind = "dob"``, ``"eso"``, ``"sensor"``)."""
 
     @model_validator(mode="after")
     def _bandwidth_for_dob(self) -> "EstimatorConfig":
-        if self.kind != "spo" and self.bandwidth is None:
+        if self.kind not in ("spo", "pressure") and self.bandwidth is None:
             raise ValueError(f'kind = "{self.kind}" needs a bandwidth [1/s]')
+        if self.kind == "pressure" and self.bandwidth is not None:
+            raise ValueError('kind = "pressure" takes its low pass from [hydraulic.'
+                             "transducers] estimate_bandwidth_rad_s; remove bandwidth")
         if self.kind == "spo" and self.bandwidth is not None:
             raise ValueError('bandwidth belongs to kind = "dob", "eso" or "sensor"; the '
                              "SPO's bandwidth is set in [observer.*]")

@@ -270,15 +270,54 @@ class InterfaceConfig(Section):
     valve_gain_Nm_per_V: Optional[PosCyl2] = None
     """``K_u``, joint torque per valve volt, N m/V (default: the linearised valve's at
     mid-stroke)."""
-    command: Literal["linear", "bridge"] = "bridge"
+    command: Literal["linear", "bridge", "pressure"] = "bridge"
     """How ``u_s`` becomes valve volts: ``"bridge"`` (default), the inverse of the
     valve-cylinder bridge in steady flow at the measured angle and the slave SPO's rate
     estimate, so that the joint delivers eq. 48's ``u_s - D_s th'`` in N m wherever the
-    linkage and the chamber pressures put it; or ``"linear"``, ``u_s / K_u + null_V``
+    linkage and the chamber pressures put it; ``"linear"``, ``u_s / K_u + null_V``
     (exact only at mid-stroke with the valve centred: the reaction-torque estimate is then
-    off by the arm ratio and the orifice's pressure factor, docs/hydraulic-model.md)."""
+    off by the arm ratio and the orifice's pressure factor, docs/hydraulic-model.md); or
+    ``"pressure"``, the bridge plus an inner load-pressure loop on the measured chamber
+    pressures (needs ``[hydraulic.transducers]``; **uses pressure transducers: not
+    sensorless**, a reference for machines that have them)."""
+    pressure_loop_bandwidth_rad_s: Annotated[Num, Field(gt=0, le=2000)] = 200.0
+    """``command = "pressure"``: the load-pressure loop's pole, rad/s; its gain follows
+    from the believed valve and chambers at mid-stroke
+    (:func:`smcspo.control.compile.pressure_loop_gain`). 200 rad/s leaves some 58 deg of
+    phase margin against the spool (100 Hz) and the 1 kHz sampling."""
+    pressure_gain_V_per_bar: Optional[PosCyl2] = None
+    """``command = "pressure"``: the loop's gain, V per bar of load-pressure error
+    ``p_L = p1 - (A2/A1) p2`` (default: from ``pressure_loop_bandwidth_rad_s``)."""
     model: InterfaceModelConfig = InterfaceModelConfig()
     """What the interface believes of the machine (``[hydraulic.interface.model]``)."""
+
+
+class TransducersConfig(Section):
+    """Pressure transducers on both chambers of each cylinder (``[link2,
+    end_effector]``; the two chambers of a cylinder alike), read by the slave station
+    once a period. **Absent by default**: Table 1's rig has none, and the sensorless
+    estimate is the paper's point. Declaring them logs the pressure-derived reaction
+    torque ``tau_e_hat_pressure_Nm`` beside the SPO's estimate, and allows
+    ``[hydraulic.interface] command = "pressure"`` and ``[estimator.slave] kind =
+    "pressure"``. **Uses pressure transducers: not sensorless.** Readings in bar here,
+    Pa inside."""
+
+    noise_std_bar: NonNegCyl2 = (0.0, 0.0)
+    """Standard deviation of each reading's Gaussian noise, bar (a 0.25 % class 250 bar
+    transducer: about 0.3 bar)."""
+    resolution_bar: NonNegCyl2 = (0.0, 0.0)
+    """Quantisation step of the readings, bar; 0: none (a 12-bit 250 bar channel: 0.06
+    bar)."""
+    filter_time_constant_s: Annotated[tuple[Annotated[Num, Field(ge=0, le=1)],
+                                            Annotated[Num, Field(ge=0, le=1)]],
+                                      BeforeValidator(broadcast_per_cylinder)] = (0.0, 0.0)
+    """The station's first-order filter of the readings, s (0 to 1; 0: none)."""
+    estimate_bandwidth_rad_s: Annotated[tuple[Annotated[Num, Field(gt=0, le=5000)],
+                                              Annotated[Num, Field(gt=0, le=5000)]],
+                                        BeforeValidator(broadcast_per_cylinder)] = (
+        100.0, 100.0)
+    """Low pass of the pressure-derived reaction torque, rad/s (a disturbance observer
+    on the pressures' torque less the believed inertia and gravity)."""
 
 
 _OIL = _hp.OilParams()
@@ -343,3 +382,5 @@ class HydraulicConfig(Section):
     interface: InterfaceConfig = InterfaceConfig()
     oil: OilConfig = OilConfig()
     variation: VariationConfig = VariationConfig()
+    transducers: Optional[TransducersConfig] = None
+    """Pressure transducers on the cylinders' chambers; none by default (Table 1)."""

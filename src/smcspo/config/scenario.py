@@ -291,10 +291,19 @@ class Scenario(Section):
     def _check_hydraulic(self, fail: Any) -> None:
         """The ``[hydraulic]`` sections belong to ``slave.model = "hydraulic"``: default
         them there, refuse them elsewhere, and check the cylinders fit the joint range."""
+        if self.estimator.master.kind == "pressure":
+            fail("estimator.master.kind", '"pressure" is the hydraulic slave\'s (its '
+                                          "cylinders' transducers); the master has none: "
+                                          'allowed "spo", "dob", "eso", "sensor"')
         if self.slave.model != "hydraulic":
             if self.hydraulic is not None:
                 fail("hydraulic", 'the [hydraulic] sections need slave.model = "hydraulic" '
                                   f"(slave.model is {self.slave.model!r})")
+            if self.estimator.slave.kind == "pressure":
+                fail("estimator.slave.kind", '"pressure" needs slave.model = "hydraulic" '
+                                             "with [hydraulic.transducers] (slave.model is "
+                                             f"{self.slave.model!r}: no cylinders, no "
+                                             "pressures)")
             return
         if self.hydraulic is None:
             self.__dict__["hydraulic"] = HydraulicConfig()
@@ -305,6 +314,17 @@ class Scenario(Section):
                 fail(f"mismatch.{key}", 'must be 1 with slave.model = "hydraulic": the '
                                         "physical model is the true plant (set its "
                                         "[hydraulic.*] parameters instead)")
+        if h.transducers is None:
+            if h.interface.command == "pressure":
+                fail("hydraulic.interface.command",
+                     '"pressure" closes a load-pressure loop on measured chamber pressures: '
+                     "declare the transducers in [hydraulic.transducers] (Table 1's rig has "
+                     'none), or use "bridge" or "linear"')
+            if self.estimator.slave.kind == "pressure":
+                fail("estimator.slave.kind",
+                     '"pressure" estimates the reaction torque from measured chamber '
+                     "pressures: declare the transducers in [hydraulic.transducers] "
+                     "(Table 1's rig has none)")
         c, g = h.cylinder, h.linkage
         for k, name in enumerate(CYLINDER_JOINTS):
             if not c.rod_diameter_m[k] < c.piston_diameter_m[k]:

@@ -19,7 +19,7 @@ from smcspo import hydraulic_params as hp
 from smcspo.config import Scenario, load_scenario, validate_raw
 from smcspo.control.params import (
     ARCH_POSITION_FORCE, ARCH_POSITION_POSITION, CTRL_PID, CTRL_SMCSPO, EST_DOB, EST_ESO,
-    EST_SENSOR, EST_SPO, ITF_BRIDGE, ITF_LINEAR, ITF_TORQUE,
+    EST_PRESSURE, EST_SENSOR, EST_SPO, ITF_BRIDGE, ITF_LINEAR, ITF_PRESSURE, ITF_TORQUE,
     MASTER_PARAMS, MASTER_STATE, REF_DIRECT, REF_FILTERED, SLAVE_PARAMS, SLAVE_STATE,
     readonly,
 )
@@ -75,6 +75,8 @@ def slave_state(P: np.ndarray, start) -> np.ndarray:
         spo_reset(P[j]["spo"]["alpha3"], S["obs"][0, j], float(q), 0.0)
         S["x_d"][0, j] = float(q)
         S["eso"][0, j] = (float(q), 0.0, 0.0)
+        if P[j]["pressure"]["declared"] > 0.0:  # the first reading starts the filter
+            S["transducers"]["p"][0, j] = np.nan
     return S
 
 
@@ -88,8 +90,10 @@ def _spo(rec: np.ndarray, observer, J, B) -> None:
     rec["B"] = B
 
 
-#: ``[estimator.*] kind`` -> ``EST_*``.
-ESTIMATOR_KINDS = {"spo": EST_SPO, "dob": EST_DOB, "eso": EST_ESO, "sensor": EST_SENSOR}
+#: ``[estimator.*] kind`` -> ``EST_*`` (``"pressure"``: the cylinder joints only, the
+#: base keeps the SPO's, :func:`_pressure_transducers`).
+ESTIMATOR_KINDS = {"spo": EST_SPO, "dob": EST_DOB, "eso": EST_ESO, "sensor": EST_SENSOR,
+                   "pressure": EST_SPO}
 
 
 def _estimator(P: np.ndarray, cfg, J, B, dt: float) -> None:
@@ -233,7 +237,8 @@ def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
         jp = getattr(m, name)
         v, cy, g = jp.valve, jp.cylinder, jp.linkage
         rec = itf[j]
-        rec["kind"] = ITF_BRIDGE if itf_cfg.command == "bridge" else ITF_LINEAR
+        rec["kind"] = {"bridge": ITF_BRIDGE, "pressure": ITF_PRESSURE}.get(itf_cfg.command,
+                                                                          ITF_LINEAR)
         K_u = (itf_cfg.valve_gain_Nm_per_V[k] if itf_cfg.valve_gain_Nm_per_V is not None
                else hp.valve_torque_gain(m, name))
         rec["cmd_gain"] = 1.0 / K_u
@@ -252,3 +257,57 @@ def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
         rec["ps"], rec["pt"] = ps, pt
         if itf_cfg.gravity_compensation:
             P[j]["spo"]["g_amp"], P[j]["spo"]["g_phase"] = jp.link.gravity_amp_phase()
+        if itf_cfg.command == "pressure":
+            rec["p_gain"] = (itf_cfg.pressure_gain_V_per_bar[k] / (hp.BAR * cy.A1)
+                             if itf_cfg.pressure_gain_V_per_bar is not None else
+                             pressure_loop_gain(m, name, itf_cfg.pressure_loop_bandwidth_rad_s))
+    if sc.hydraulic.transducers is not None:
+        _pressure_transducers(sc, P, m)
+
+
+def pressure_loop_gain(m: hp.HydraulicSlaveParams, name: str, bandwidth: float) -> float:
+    """The load-pressure loop's gain [V per N of piston force error] that puts the
+    loop's pole at ``bandwidth`` [rad/s] on the machine ``m`` as the interface believes
+    it, at mid-stroke with the piston held (Merritt 1967, ch. 9; Jelali & Kroll 2003,
+    ch. 7).
+
+    With the piston held, a spool step ``dxv`` changes the force at the rate
+    ``F' = beta (A1/V1 + A2/V2) k_q dxv`` (A7, each land's flow gain ``k_q`` at the
+    centred operating point, :func:`smcspo.hydraulic_params.centred_flow_gain`; the
+    chambers' volumes ``V1``, ``V2`` at mid-stroke), so the loop ``xv = K (F_ref - F)``
+    has its pole at ``K beta (A1/V1 + A2/V2) k_q``. The leakage only adds to it (a
+    little damping). The default 200 rad/s (32 Hz) leaves the spool (100 Hz, 0.7) 26 deg
+    and the period's zero-order hold (0.5 ms) 6 deg of phase at the crossover: some 58
+    deg of margin at 1 kHz, a well-damped inner loop."""
+    jp = getattr(m, name)
+    cy, v = jp.cylinder, jp.valve
+    V1 = cy.V0 + cy.A1 * 0.5 * cy.stroke
+    V2 = cy.V0 + cy.A2 * 0.5 * cy.stroke
+    rate = cy.beta * (cy.A1 / V1 + cy.A2 / V2) * hp.centred_flow_gain(m, name)
+    return v.u_max * bandwidth / rate
+
+
+def _pressure_transducers(sc: Scenario, P: np.ndarray, m: hp.HydraulicSlaveParams) -> None:
+    """The slave station's use of ``[hydraulic.transducers]``: the readings' filter, the
+    pressure-derived reaction torque's low pass on the believed inertia and gravity of
+    each cylinder joint, and, with ``[estimator.slave] kind = "pressure"``, that
+    estimate as the reaction torque sent to the master (the base keeps the SPO's: it
+    has no cylinder). Uses pressure transducers: not sensorless."""
+    tc = sc.hydraulic.transducers
+    dt = sc.dt_s
+    for k, name in enumerate(CYLINDER_JOINTS):
+        j = JOINTS.index(name)
+        jp = getattr(m, name)
+        pr = P[j]["pressure"]
+        pr["declared"] = 1.0
+        tau = tc.filter_time_constant_s[k]
+        pr["decay"] = np.exp(-dt / tau) if tau > 0.0 else 0.0
+        pr["g_amp"], pr["g_phase"] = jp.link.gravity_amp_phase()
+        g = tc.estimate_bandwidth_rad_s[k]
+        r = moment_arm(jp.linkage.a, jp.linkage.b, jp.linkage.phi0, hp.mid_stroke_angle(jp))
+        pr["dob"]["g"] = g
+        pr["dob"]["J"] = jp.link.J_link + jp.cylinder.M_p * r * r
+        pr["dob"]["B"] = 0.0
+        pr["dob"]["decay"] = np.exp(-g * dt)
+        if sc.estimator.slave.kind == "pressure":
+            P[j]["estimator"] = EST_PRESSURE

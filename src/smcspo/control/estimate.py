@@ -14,17 +14,21 @@ so that ``psihat`` holds only what the model leaves out. The two readings give t
 Each station reports its estimate by its estimator (``[estimator.*]``): the SPO's
 ``J psihat`` by default, a disturbance observer (:mod:`smcspo.control.dob`) on the
 same model and the SPO's rate estimate, a linear extended state observer
-(:mod:`smcspo.control.eso`) on the measured angle, or a torque sensor through a low pass
-(:mod:`smcspo.control.torque_sensor`).
+(:mod:`smcspo.control.eso`) on the measured angle, a torque sensor through a low pass
+(:mod:`smcspo.control.torque_sensor`), or, on the hydraulic slave's cylinder joints with
+pressure transducers, the pressure-derived reaction torque (``kind = "pressure"``:
+**uses pressure transducers, not sensorless**; :func:`pressure_update`).
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from smcspo.control.dob import dob_estimate, dob_update
 from smcspo.control.eso import eso_estimate, eso_update
-from smcspo.control.params import EST_DOB, EST_ESO, EST_SENSOR
+from smcspo.control.interface import pressure_joint_torque
+from smcspo.control.params import EST_DOB, EST_ESO, EST_PRESSURE, EST_SENSOR
 from smcspo.control.torque_sensor import sensor_update
 from smcspo.models.gravity import gravity_torque
 
@@ -79,3 +83,51 @@ def update_estimator(p, S, j, th, om, u, y, d_meas):
         eso_update(p.eso, z, y, u - gravity_torque(sp.g_amp, sp.g_phase, z[0]))
     elif p.estimator == EST_SENSOR:
         sensor_update(p.sensor, S.estimator, j, d_meas)
+
+
+@njit(cache=True, inline="always")
+def pressure_update(p, S, j, om, y, p_meas):
+    """The slave station's pressure transducers of joint ``j`` over the period, when
+    declared (``p.pressure.declared``): filter the readings ``p_meas = [p1, p2]`` [Pa abs]
+    (first order, ``decay``; the first sample starts the filter), then advance the
+    pressure-derived estimate, a disturbance observer (:mod:`smcspo.control.dob`) on
+
+        J th'' + tau_g(th) = T_p + d,    T_p = r (A1 p1 - A2 p2 - F_seal)
+
+    (:func:`smcspo.control.interface.pressure_joint_torque`, the believed areas, seal
+    friction and linkage; ``J`` the believed mechanical inertia, ``tau_g`` the believed
+    gravity, eq. 3-4), so that ``-d_hat`` is the reaction torque ``tau_e`` (eq. 39) the
+    pressures show: **uses pressure transducers, not sensorless**. ``om``: the SPO's
+    rate estimate at the period's start [rad/s]; ``y``: the measured angle [rad].
+    Returns the filtered ``(p1, p2)`` [Pa abs]."""
+    pp = p.pressure
+    tr = S.transducers
+    for i in range(2):
+        m = p_meas[i]
+        z = tr.p[j, i]
+        tr.p[j, i] = m if z != z else m + pp.decay * (z - m)
+    p1 = tr.p[j, 0]
+    p2 = tr.p[j, 1]
+    T = pressure_joint_torque(p.interface, y, om, p1, p2)
+    dob_update(pp.dob, tr.est, j, om, T - gravity_torque(pp.g_amp, pp.g_phase, y))
+    return p1, p2
+
+
+@njit(cache=True, inline="always")
+def pressure_reaction_hat(p, S, j, om):
+    """The pressure-derived reaction torque ``tau_e`` estimate [N m] (eq. 39's sign) of
+    joint ``j`` of the slave station from its filter state and the rate ``om``; NaN
+    without transducers."""
+    if p.pressure.declared > 0.0:
+        return reaction_torque_hat(dob_estimate(p.pressure.dob, S.transducers.est[j], om))
+    return np.nan
+
+
+@njit(cache=True, inline="always")
+def slave_external_torque_hat(p, S, j, psi, om):
+    """:func:`external_torque_hat` of the slave station, which may also report its
+    pressure-derived estimate (``EST_PRESSURE``; the master's records have no
+    transducers)."""
+    if p.estimator == EST_PRESSURE:
+        return dob_estimate(p.pressure.dob, S.transducers.est[j], om)
+    return external_torque_hat(p, S, j, psi, om)

@@ -17,8 +17,24 @@ Three kinds (``kind``):
 - ``ITF_BRIDGE``: the volts whose steady joint torque at the measured angle and the
   slave SPO's rate is eq. 48's ``u_s - D_s th'`` (:func:`bridge_command_volts`), less
   the valve's null as the interface believes it (``xv_null``, 0 unless commissioned).
+- ``ITF_PRESSURE`` (**uses pressure transducers: not sensorless**): the bridge's volts
+  as feedforward plus an inner load-pressure (force) loop on the measured chamber
+  pressures, ``p_gain (F_ref - (A1 p1 - A2 p2))`` [V] (:func:`load_force_error`), with
+  ``F_ref`` the piston force the bridge aims at for ``u_s - D_s th'``. The classical
+  force/pressure control of a valve-controlled cylinder (Merritt, *Hydraulic Control
+  Systems*, 1967, ch. 9, the pressure-control servo; Jelali & Kroll, *Hydraulic Servo-
+  systems*, 2003, ch. 7, force control with the load pressure ``p_L = p1 - (A2/A1)
+  p2``): the loop removes what the believed valve gets wrong (leakage, null, flow gain)
+  from the force, down to ``1 / (1 + loop gain)`` of it in steady state. The gain is
+  chosen from the believed valve and chambers so that the loop's pole lies at
+  ``[hydraulic.interface] pressure_loop_bandwidth_rad_s`` (:func:`smcspo.control.
+  compile.pressure_loop_gain`), well below the spool's and the 1 kHz sampling's.
 
-References: paper Appendix A (A1-A2, A7, A12-A13); docs/hydraulic-model.md.
+The pressure-derived joint torque :func:`pressure_joint_torque` is also the reference
+estimate of the reaction torque the slave station logs beside the SPO's when a scenario
+declares transducers (``tau_e_hat_pressure``; it makes a sensorless estimate moot).
+
+References: paper Appendix A (A1-A2, A7, A8, A12-A13); docs/hydraulic-model.md.
 """
 
 from __future__ import annotations
@@ -27,24 +43,29 @@ import numpy as np
 from numba import njit
 
 from smcspo._kernel_cache import NO_REFCOUNT
-from smcspo.control.params import ITF_BRIDGE, ITF_TORQUE
+from smcspo.control.params import ITF_BRIDGE, ITF_PRESSURE, ITF_TORQUE
 from smcspo.models.linkage import moment_arm
 from smcspo.models.smooth import smooth_sign
 
 
 @njit(cache=True, inline="always")
-def actuator_command(itf, u_s, y_s, om_s=np.nan, previous=np.nan):
+def actuator_command(itf, u_s, y_s, om_s=np.nan, previous=np.nan, p1=np.nan, p2=np.nan):
     """The actuator command of one joint for ``u_s`` [N m of eq. 48] at the measured
     angle ``y_s`` [rad] and the slave SPO's rate estimate ``om_s`` [rad/s] (module
     docstring). The bridge needs a rate: without one (NaN) it takes the linear map.
-    ``previous`` (the last command) starts the bridge inversion's Newton iteration."""
+    ``previous`` (the last command) starts the bridge inversion's Newton iteration.
+    ``p1``, ``p2``: the measured chamber pressures [Pa abs] the pressure kind's loop
+    closes on (without them, NaN, it commands the bridge's volts alone)."""
     if itf.kind == ITF_TORQUE:
         return u_s
-    if itf.kind == ITF_BRIDGE and om_s == om_s:
+    if (itf.kind == ITF_BRIDGE or itf.kind == ITF_PRESSURE) and om_s == om_s:
         # the inversion is in spool; the valve's believed null shifts it to volts
         v0 = itf.u_max * itf.xv_null
-        return bridge_command_volts(itf, u_s - itf.D_s * om_s, y_s, om_s, itf.ps, itf.pt,
-                                    previous + v0) - v0
+        T = u_s - itf.D_s * om_s
+        v = bridge_command_volts(itf, T, y_s, om_s, itf.ps, itf.pt, previous + v0) - v0
+        if itf.kind == ITF_PRESSURE:
+            v += itf.p_gain * load_force_error(itf, T, y_s, om_s, p1, p2)
+        return v
     g = itf.cmd_gain
     if itf.arm_ref > 0.0:
         g *= itf.arm_ref / moment_arm(itf.a, itf.b, itf.phi0, y_s)
@@ -72,7 +93,7 @@ def actuator_range(itf, y_s, om):
     motor can push would otherwise report the shortfall as reaction."""
     if itf.kind == ITF_TORQUE or not (itf.u_max > 0.0):
         return -np.inf, np.inf
-    if itf.kind == ITF_BRIDGE:
+    if itf.kind == ITF_BRIDGE or itf.kind == ITF_PRESSURE:
         d = itf.D_s * om
         # the command's +-u_max moves the spool over [-1, 1] shifted by the believed null
         a = steady_joint_torque(itf, max(-1.0, itf.xv_null - 1.0), y_s, 0.0, itf.ps,
@@ -220,7 +241,43 @@ def bridge_command_volts(cy, T, th, om, ps, pt, guess_volts=np.nan):
     ``T`` [N m] (inverse of :func:`steady_joint_torque`; the valve's own null offset
     ``xv_bias`` is taken as unknown, i.e. 0). ``guess_volts``, e.g. the previous
     period's command, starts the inversion's Newton iteration."""
+    xd = moment_arm(cy.a, cy.b, cy.phi0, th) * om
+    F = piston_force_reference(cy, T, th, om)
+    return cy.u_max * spool_for_force(cy, F, xd, ps, pt, guess_volts / cy.u_max)
+
+
+# ------------------------------------------- measured pressures (transducers)
+
+
+@njit(cache=True, inline="always")
+def piston_force_reference(cy, T, th, om):
+    """The hydraulic force ``A1 p1 - A2 p2`` [N] whose joint torque at angle ``th`` and
+    rate ``om`` is ``T`` [N m] by the interface's model (A8 without the piston's
+    inertia): ``T / r + B_p x' + F_c tanh(x'/v_c)`` with ``x' = r om``; the force
+    :func:`bridge_command_volts` inverts the bridge for."""
     r = moment_arm(cy.a, cy.b, cy.phi0, th)
     xd = r * om
-    F = T / r + cy.B_p * xd + cy.F_c * smooth_sign(xd / cy.v_c)
-    return cy.u_max * spool_for_force(cy, F, xd, ps, pt, guess_volts / cy.u_max)
+    return T / r + cy.B_p * xd + cy.F_c * smooth_sign(xd / cy.v_c)
+
+
+@njit(cache=True, inline="always")
+def load_force_error(cy, T, th, om, p1, p2):
+    """The inner loop's error [N]: the piston force wanted for the joint torque ``T``
+    [N m] (:func:`piston_force_reference`) less the measured ``A1 p1 - A2 p2`` (``p1``,
+    ``p2`` the filtered readings [Pa abs]); ``A1`` times the load-pressure error
+    ``p_L,ref - (p1 - (A2/A1) p2)`` of Jelali & Kroll (2003). 0 when a reading is
+    missing (NaN): the bridge's feedforward alone then."""
+    e = piston_force_reference(cy, T, th, om) - (cy.A1 * p1 - cy.A2 * p2)
+    return e if e == e else 0.0
+
+
+@njit(cache=True, inline="always")
+def pressure_joint_torque(cy, th, om, p1, p2):
+    """The joint torque [N m] the measured chamber pressures ``p1``, ``p2`` [Pa abs]
+    make at angle ``th`` [rad] and rate ``om`` [rad/s], by the interface's areas, seal
+    friction and linkage: ``r (A1 p1 - A2 p2 - B_p x' - F_c tanh(x'/v_c))``, ``x' = r om``
+    (A8 without the piston's inertia and the end stops). **Uses pressure transducers:
+    not sensorless.**"""
+    r = moment_arm(cy.a, cy.b, cy.phi0, th)
+    xd = r * om
+    return r * (cy.A1 * p1 - cy.A2 * p2 - cy.B_p * xd - cy.F_c * smooth_sign(xd / cy.v_c))

@@ -45,6 +45,7 @@ PID_PARAMS = np.dtype([
 ITF_TORQUE = 0.0  # the actuator takes u_s itself (the identified slave)
 ITF_LINEAR = 1.0  # cmd_gain u_s (arm_ref / r(y_s)) + cmd_offset: motor N m or valve V
 ITF_BRIDGE = 2.0  # the inverse of the interface's own steady valve-cylinder bridge
+ITF_PRESSURE = 3.0  # the bridge plus a load-pressure loop on the measured chamber pressures
 
 #: The actuator interface of one joint, with the interface's *own* model of the valve,
 #: cylinder and linkage (what the controller believes; by default the plant's values):
@@ -55,14 +56,16 @@ ITF_BRIDGE = 2.0  # the inverse of the interface's own steady valve-cylinder bri
 #: 0: unbounded] (:func:`smcspo.control.interface.actuator_range`), areas ``A1``, ``A2``
 #: [m^2], seal friction ``B_p`` [N s/m], ``F_c`` [N], ``v_c`` [m/s], linkage ``a``,
 #: ``b`` [m], ``phi0`` [rad], the supply and tank pressures it assumes ``ps``,
-#: ``pt`` [Pa abs], and the valve's null it believes ``xv_null`` [-, normalised spool;
-#: the bridge commands ``xv - xv_null``].
+#: ``pt`` [Pa abs], the valve's null it believes ``xv_null`` [-, normalised spool;
+#: the bridge commands ``xv - xv_null``], and the load-pressure loop's gain ``p_gain``
+#: [V per N of piston force error, ``ITF_PRESSURE`` only; a load-pressure gain in V/Pa is
+#: ``p_gain A1``].
 INTERFACE_PARAMS = np.dtype([
     ("kind", "f8"), ("cmd_gain", "f8"), ("cmd_offset", "f8"), ("arm_ref", "f8"),
     ("D_s", "f8"),
     ("k_orifice", "f8"), ("c_leak", "f8"), ("u_max", "f8"), ("A1", "f8"), ("A2", "f8"),
     ("B_p", "f8"), ("F_c", "f8"), ("v_c", "f8"), ("a", "f8"), ("b", "f8"), ("phi0", "f8"),
-    ("ps", "f8"), ("pt", "f8"), ("xv_null", "f8"),
+    ("ps", "f8"), ("pt", "f8"), ("xv_null", "f8"), ("p_gain", "f8"),
 ])
 
 #: Torque estimators a station can report (``MASTER_PARAMS.estimator``,
@@ -71,6 +74,7 @@ EST_SPO = 0.0  # J psihat of the station's SPO (eq. 34-37)
 EST_DOB = 1.0  # a disturbance observer on the SPO's rate (smcspo.control.dob)
 EST_ESO = 2.0  # a linear extended state observer on the measured angle (smcspo.control.eso)
 EST_SENSOR = 3.0  # a torque sensor through a low pass (smcspo.control.torque_sensor)
+EST_PRESSURE = 4.0  # the cylinder's pressures (transducers: not sensorless; control.interface)
 
 #: Disturbance observer (:mod:`smcspo.control.dob`): bandwidth ``g`` [1/s], the joint
 #: model ``J`` [kg m^2], ``B`` [N m s/rad], and ``decay = exp(-g dt)`` [-].
@@ -80,6 +84,19 @@ DOB_PARAMS = np.dtype([("g", "f8"), ("J", "f8"), ("B", "f8"), ("decay", "f8")])
 #: inertia ``J`` [kg m^2] (``d_hat = J z3``) and the exact step ``z <- phi z + gam [y,
 #: u]`` over the period.
 ESO_PARAMS = np.dtype([("w", "f8"), ("J", "f8"), ("phi", "f8", (3, 3)), ("gam", "f8", (3, 2))])
+
+#: The hydraulic slave's pressure transducers as the slave station uses them, per joint
+#: (:mod:`smcspo.control.interface`; all 0 on the base and without transducers):
+#: ``declared`` [1: the cylinder has transducers on both chambers], the station's
+#: first-order filter of the readings ``decay = exp(-dt / tau)`` [-] (0: none), the
+#: links' gravity as the station believes it ``g_amp`` [N m], ``g_phase`` [rad], and the
+#: pressure-derived reaction torque's low pass ``dob`` (a disturbance observer on the
+#: pressures' joint torque, :mod:`smcspo.control.dob`, with the joint's believed
+#: mechanical inertia ``J`` and ``B = 0``: the seal friction is in the torque).
+PRESSURE_PARAMS = np.dtype([
+    ("declared", "f8"), ("decay", "f8"), ("g_amp", "f8"), ("g_phase", "f8"),
+    ("dob", DOB_PARAMS),
+])
 
 #: Torque sensor's filter (:mod:`smcspo.control.torque_sensor`): bandwidth ``g`` [1/s] and
 #: ``decay = exp(-g dt)`` [-].
@@ -120,6 +137,7 @@ SLAVE_PARAMS = np.dtype([
     ("spo", SPO_PARAMS), ("controller", "f8"), ("smc", SMC_PARAMS), ("pid", PID_PARAMS),
     ("u_max", "f8"), ("interface", INTERFACE_PARAMS), ("estimator", "f8"),
     ("dob", DOB_PARAMS), ("eso", ESO_PARAMS), ("sensor", SENSOR_PARAMS), ("reference", "f8"),
+    ("pressure", PRESSURE_PARAMS),
 ])
 
 #: The master station's state: its SPO per joint ``[xhat1, xhat2, xhat3]``, its torque
@@ -130,15 +148,22 @@ MASTER_STATE = np.dtype([
     ("eso", "f8", (N_JOINTS, 3)), ("seq", "i8"),
 ])
 
+#: The slave station's memory of its pressure transducers: the filtered chamber pressures
+#: ``p`` [Pa abs] per joint ``[p1, p2]`` (NaN until the first sample) and the
+#: pressure-derived estimate's filter state ``est`` [N m] (:mod:`smcspo.control.dob`'s
+#: ``z``). A nested record, so that the linear analysis (:mod:`smcspo.analysis.linear`),
+#: which takes the per-joint float fields as states, leaves it out.
+PRESSURE_STATE = np.dtype([("p", "f8", (N_JOINTS, 2)), ("est", "f8", (N_JOINTS,))])
+
 #: The slave station's state: its SPO per joint, the desired angle ``x_d`` [rad]
 #: (:mod:`smcspo.control.reference`), the PID's ``[integral, filtered error]``, the last
 #: actuator command (the bridge inversion starts its iteration there), its torque
-#: estimator's state per joint, the ESO's per joint and the sequence number of the last
-#: message it sent.
+#: estimator's state per joint, the ESO's per joint, the sequence number of the last
+#: message it sent and its pressure transducers' (``PRESSURE_STATE``).
 SLAVE_STATE = np.dtype([
     ("obs", "f8", (N_JOINTS, 3)), ("x_d", "f8", (N_JOINTS,)), ("pid", "f8", (N_JOINTS, 2)),
     ("command", "f8", (N_JOINTS,)), ("estimator", "f8", (N_JOINTS,)),
-    ("eso", "f8", (N_JOINTS, 3)), ("seq", "i8"),
+    ("eso", "f8", (N_JOINTS, 3)), ("seq", "i8"), ("transducers", PRESSURE_STATE),
 ])
 
 #: Master -> slave, once a period: the master SPO's position and rate estimates
@@ -172,11 +197,14 @@ SLAVE_COMMANDS = np.dtype([("u_s", "f8", (N_JOINTS,)), ("actuator", "f8", (N_JOI
 
 #: What a station reports about its period besides its outputs (for logs and displays):
 #: the master's ``tau_h_hat = J_m psihat_m`` [N m]; each SPO's ``J psihat`` at the
-#: period's start, the perturbation as the paper plots it [N m].
+#: period's start, the perturbation as the paper plots it [N m]; the slave's
+#: pressure-derived reaction torque at the period's start [N m] (NaN on the base and
+#: without transducers; uses pressure transducers: not sensorless).
 MASTER_TELEMETRY = np.dtype([
     ("tau_h_hat", "f8", (N_JOINTS,)), ("perturbation", "f8", (N_JOINTS,)),
 ])
-SLAVE_TELEMETRY = np.dtype([("perturbation", "f8", (N_JOINTS,))])
+SLAVE_TELEMETRY = np.dtype([("perturbation", "f8", (N_JOINTS,)),
+                            ("tau_e_hat_pressure", "f8", (N_JOINTS,))])
 
 
 def readonly(a: np.ndarray) -> np.ndarray:

@@ -5,6 +5,8 @@ of this period (:data:`~smcspo.control.params.MASTER_MESSAGE`):
 
     desired trajectory (eq. 42-46)     x_d and its rates (:mod:`.reference`)
     slave controller                   SMCSPO (eq. 26, 47) or the PID baseline
+    pressure transducers (if declared) filtered readings, pressure-derived tau_e (a
+                                       reference: uses transducers, not sensorless)
     actuator interface                 u_s (N m of eq. 48) -> motor torque, valve volts
     slave SPO update (eq. 9-11)        on y_s and the applied u_s, forward Euler
     message to the master              tau_e_hat = -J_s psihat_s (eq. 36-37), xhat_s
@@ -22,7 +24,8 @@ from numba import njit
 
 from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.control.estimate import (
-    external_torque_hat, reaction_torque_hat, update_estimator,
+    pressure_reaction_hat, pressure_update, reaction_torque_hat, slave_external_torque_hat,
+    update_estimator,
 )
 from smcspo.control.interface import actuator_command, actuator_range
 from smcspo.control.limits import saturate
@@ -40,7 +43,7 @@ from smcspo.paper import N_JOINTS
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
-def slave_step(P, S, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
+def slave_step(P, S, y_s, d_s, p_s, msg_in, t, dt, cmd, msg_out, tel):
     """One period ``[t, t + dt)`` of the slave station, in place.
 
     Parameters
@@ -53,6 +56,10 @@ def slave_step(P, S, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
     d_s : (3,) float array
         Its torque sensors' readings of ``-tau_e`` at ``t`` [N m] (read by
         ``estimator.kind = "sensor"`` only).
+    p_s : (3, 2) float array
+        Its pressure transducers' readings ``[p1, p2]`` per joint at ``t`` [Pa abs] (read
+        on the joints that declare transducers only, ``P[j].pressure.declared``; NaN
+        where there are none: the pressure interface then commands the bridge alone).
     msg_in : ``MASTER_MESSAGE`` record
         The master's message the slave follows.
     t, dt : float
@@ -62,18 +69,23 @@ def slave_step(P, S, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
     msg_out : ``SLAVE_MESSAGE`` record
         Receives the message to the master (:func:`slave_message`).
     tel : ``SLAVE_TELEMETRY`` record
-        Receives ``J_s psihat_s`` at ``t`` [N m].
+        Receives ``J_s psihat_s`` and the pressure-derived reaction torque at ``t``
+        [N m].
     """
     for j in range(N_JOINTS):
         p = P[j]
         sp = p.spo
         obs = S.obs[j]
         tel.perturbation[j] = sp.J * psi_hat(sp.alpha3, obs[1], obs[2])
+        tel.tau_e_hat_pressure[j] = pressure_reaction_hat(p, S, j, obs[1])
         # the desired trajectory (filtered: x_d is a controller state; see control.reference)
         x_d, xd_dot, xd_ddot = desired_trajectory(
             p.reference, p.smc.c, msg_in.xhat1_m[j], msg_in.xhat2_m[j],
             msg_in.xhat1_m_dot[j], msg_in.xhat2_m_dot[j], S.x_d[j])
         y = y_s[j]
+        p1 = p2 = np.nan
+        if p.pressure.declared > 0.0:
+            p1, p2 = pressure_update(p, S, j, obs[1], y, p_s[j])
         if p.controller == CTRL_PID:
             u = pid_control(p.pid, p.u_max, S.pid[j], x_d - y, dt)
         else:
@@ -84,7 +96,7 @@ def slave_step(P, S, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
         u_applied = min(max(saturate(u, p.u_max), lo), hi)
         cmd.u_s[j] = u_applied
         # the actuator interface, on the SPO's rate at the period's start
-        a = actuator_command(p.interface, u_applied, y, obs[1], S.command[j])
+        a = actuator_command(p.interface, u_applied, y, obs[1], S.command[j], p1, p2)
         cmd.actuator[j] = a
         S.command[j] = a
         update_estimator(p, S, j, obs[0], obs[1], u_applied, y, d_s[j])
@@ -106,7 +118,7 @@ def slave_message(P, S, cmd, t, msg_out):
         obs = S.obs[j]
         psi = psi_hat(p.spo.alpha3, obs[1], obs[2])
         msg_out.tau_e_hat[j] = reaction_torque_hat(
-            external_torque_hat(p, S, j, psi, obs[1]))
+            slave_external_torque_hat(p, S, j, psi, obs[1]))
         msg_out.xhat1_s[j] = obs[0]
         msg_out.xhat2_s[j] = obs[1]
         for i in range(3):
@@ -120,11 +132,23 @@ def slave_message(P, S, cmd, t, msg_out):
     msg_out.t_sent = t
 
 
+#: The pressure readings of a slave station that has no transducers [Pa abs].
+NO_PRESSURES = np.full((N_JOINTS, 2), np.nan)
+
+
 @njit(cache=True, **NO_REFCOUNT)
 def slave_period(P, state, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
     """:func:`slave_step` on one-element arrays of its records (the entry point from
-    Python)."""
-    slave_step(P, state[0], y_s, d_s, msg_in[0], t, dt, cmd[0], msg_out[0], tel[0])
+    Python), without pressure readings (:data:`NO_PRESSURES`)."""
+    slave_step(P, state[0], y_s, d_s, NO_PRESSURES, msg_in[0], t, dt, cmd[0], msg_out[0],
+               tel[0])
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def slave_period_pressures(P, state, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel, p_s):
+    """:func:`slave_period` with the pressure transducers' readings ``p_s`` (3, 2)
+    [Pa abs] (a scenario with ``[hydraulic.transducers]``)."""
+    slave_step(P, state[0], y_s, d_s, p_s, msg_in[0], t, dt, cmd[0], msg_out[0], tel[0])
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -159,6 +183,13 @@ class SlaveStation(Station):
         from smcspo.control.compile import slave_params
 
         self.params = slave_params(sc)
+        #: whether the station reads pressure transducers (``[hydraulic.transducers]``)
+        self.has_transducers = bool((self.params["pressure"]["declared"] > 0.0).any())
+        self._pressures = NO_PRESSURES.copy()
+        self._pressures_given = False
+        if self.has_transducers:
+            self._period = slave_period_pressures
+            self._extra = (self._pressures,)
         self.state = np.zeros(1, SLAVE_STATE)
         self.commands = self._output = np.zeros(1, SLAVE_COMMANDS)
         self.message = np.zeros(1, SLAVE_MESSAGE)
@@ -174,10 +205,28 @@ class SlaveStation(Station):
         self.commands[:] = 0
         first_message(self.params, self.state, self.commands, 0.0, self.message)
 
-    def step(self, y_s, message_from_master: np.ndarray, t: float, torques=None):
+    def step(self, y_s, message_from_master: np.ndarray, t: float, torques=None,
+             pressures=None):
         """One period at time ``t`` [s] on the measured angles ``y_s`` [rad] and the
         master's ``MASTER_MESSAGE`` (a record array of shape (1,), as
         :meth:`MasterStation.step` returns it); ``torques``: the torque sensors' readings
         of ``-tau_e`` [N m] (``estimator.kind = "sensor"``; kept from the last step when
-        omitted). Returns ``(commands, message_to_master)``."""
+        omitted); ``pressures``: the pressure transducers' readings, shape (2, 2)
+        ``[[p1, p2] of link2, [p1, p2] of the end effector]`` [Pa abs] (a scenario with
+        ``[hydraulic.transducers]``: required at the first step, then kept from the last
+        step when omitted). Returns ``(commands, message_to_master)``."""
+        if pressures is not None:
+            if not self.has_transducers:
+                raise ValueError("pressures: the scenario declares no pressure transducers "
+                                 "([hydraulic.transducers]); give none")
+            p = np.asarray(pressures, dtype=np.float64)
+            if p.shape != (2, 2):
+                raise ValueError("pressures: expected shape (2, 2) [Pa abs] ([p1, p2] of "
+                                 f"link2 and of the end effector), got {p.shape}")
+            self._pressures[1:] = p
+            self._pressures_given = True
+        elif self.has_transducers and not self._pressures_given:
+            raise ValueError("pressures: the scenario declares pressure transducers "
+                             "([hydraulic.transducers]); pass their readings, shape (2, 2) "
+                             "[Pa abs], to the first step")
         return self._step(y_s, message_from_master, t, torques)

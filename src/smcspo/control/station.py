@@ -16,7 +16,8 @@ class Station:
 
     Subclasses name their kernel (``_period``, taking ``(params, state, y, d, message_in,
     t, dt, output, message_out, telemetry)`` on one-element record arrays, ``d`` the
-    torque sensors' readings), how they
+    torque sensors' readings, then the buffers of ``_extra``: the slave's pressure
+    readings when it has transducers), how they
     compile and reset (``_compile``, :meth:`reset`), and the dtypes of their buffers.
     Every buffer is the station's own and is rewritten by the next step; the compiled
     kernel is called directly (:func:`smcspo._kernel_cache.entry_point`), since the
@@ -26,6 +27,8 @@ class Station:
     _period: Any = None
     #: (name of the measurement, dtype of the message it takes, its name, who sends it)
     _inputs: tuple[str, np.dtype, str, str] = ("y", np.dtype("f8"), "", "")
+    #: further measurement buffers the kernel takes last (set by ``_compile``)
+    _extra: tuple = ()
 
     def __init__(self, scenario: Any, *, overrides=None):
         from smcspo.control.compile import as_scenario, start_angles
@@ -38,7 +41,7 @@ class Station:
         self._kernel = entry_point(self._period, (
             self.params, self.state, self._y, self._d, np.zeros(1, self._inputs[1]), 0.0,
             self.dt,
-            self._output, self.message, self.telemetry))
+            self._output, self.message, self.telemetry, *self._extra))
         self.reset(start_angles(self.scenario))
 
     def _compile(self, sc) -> None:
@@ -64,5 +67,5 @@ class Station:
                                  f"{d.shape}")
             self._d[:] = d
         self._kernel(self.params, self.state, self._y, self._d, message, float(t), self.dt,
-                     self._output, self.message, self.telemetry)
+                     self._output, self.message, self.telemetry, *self._extra)
         return self._output, self.message

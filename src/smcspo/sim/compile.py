@@ -36,6 +36,9 @@ class Compiled(NamedTuple):
     slave_model: int = SLAVE_IDENTIFIED
     #: the non-ideal channel (:func:`smcspo.sim.channel.compile_link`), None if ideal
     link: Link | None = None
+    #: whether the hydraulic slave has pressure transducers (``[hydraulic.transducers]``:
+    #: the log then has ``PRESSURE_LOG_SIGNALS``)
+    pressure: bool = False
 
 
 def compile_scenario(sc) -> Compiled:
@@ -53,4 +56,10 @@ def compile_scenario(sc) -> Compiled:
     return Compiled(world, Pm, Ps, sm, ss, 1.0 / sc.control_rate_hz, int(sc.plant_substeps),
                     float(sc.plant_tolerance) if hydraulic and sc.plant_integrator == "adaptive"
                     else 0.0, n_steps, SLAVE_HYDRAULIC if hydraulic else SLAVE_IDENTIFIED,
-                    compile_link(sc, start, n_steps))
+                    compile_link(sc, start, n_steps), has_transducers(sc))
+
+
+def has_transducers(sc) -> bool:
+    """Whether a scenario's hydraulic slave has pressure transducers
+    (``[hydraulic.transducers]``)."""
+    return sc.hydraulic is not None and sc.hydraulic.transducers is not None

@@ -26,7 +26,7 @@ from smcspo.paper import CYLINDER_JOINTS, JOINTS, N_JOINTS
 from smcspo.sim.channel import link_bytes
 from smcspo.sim.params import (
     CHANNEL_LOG_SIGNALS, HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG, N_LOG_CHANNEL,
-    N_LOG_HYDRAULIC, SLAVE_HYDRAULIC,
+    N_LOG_HYDRAULIC, N_LOG_PRESSURE, PRESSURE_LOG_SIGNALS, SLAVE_HYDRAULIC,
     SLOT_HYDRAULIC, SLOT_MASTER_OBSERVER, SLOT_SLAVE_OBSERVER, STATE_SIGNALS,
 )
 from smcspo.world.hydraulics import Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV
@@ -35,18 +35,25 @@ from smcspo.world.params import (
 )
 
 
+def _log_rows(hydraulic: bool, channel: bool, pressure: bool) -> int:
+    return ((N_LOG_PRESSURE if pressure else N_LOG_HYDRAULIC if hydraulic else N_LOG)
+            + (N_LOG_CHANNEL if channel else 0))
+
+
 def log_rows(compiled: Compiled) -> int:
     """Rows of the log per period: the hydraulic slave logs its pressures, spools and
-    valve commands too, a non-ideal channel its energies last."""
-    return ((N_LOG_HYDRAULIC if compiled.slave_model == SLAVE_HYDRAULIC else N_LOG)
-            + (N_LOG_CHANNEL if compiled.link is not None else 0))
+    valve commands too (and, with pressure transducers, the pressure-derived reaction
+    torque), a non-ideal channel its energies last."""
+    return _log_rows(compiled.slave_model == SLAVE_HYDRAULIC, compiled.link is not None,
+                     compiled.pressure)
 
 
-def signal_names(hydraulic: bool, channel: bool) -> tuple[str, ...]:
+def signal_names(hydraulic: bool, channel: bool, pressure: bool = False) -> tuple[str, ...]:
     """The names of a log's rows: :data:`smcspo.sim.params.LOG_SIGNALS`, then
-    ``HYDRAULIC_LOG_SIGNALS`` on the hydraulic slave, then ``CHANNEL_LOG_SIGNALS`` with
-    a ``[channel]`` section."""
+    ``HYDRAULIC_LOG_SIGNALS`` on the hydraulic slave (and ``PRESSURE_LOG_SIGNALS`` with
+    pressure transducers), then ``CHANNEL_LOG_SIGNALS`` with a ``[channel]`` section."""
     return (LOG_SIGNALS + (HYDRAULIC_LOG_SIGNALS if hydraulic else ())
+            + (PRESSURE_LOG_SIGNALS if pressure else ())
             + (CHANNEL_LOG_SIGNALS if channel else ()))
 
 
@@ -99,8 +106,10 @@ def row_is_finite(row: np.ndarray) -> bool:
     hydraulic rows give the base (it has no cylinder) aside."""
     if not np.isfinite(row[:N_LOG]).all():
         return False
-    hyd = row.shape[0] in (N_LOG_HYDRAULIC, N_LOG_HYDRAULIC + N_LOG_CHANNEL)
-    end = N_LOG_HYDRAULIC if hyd else N_LOG
+    n = row.shape[0]
+    end = (N_LOG_PRESSURE if n in (N_LOG_PRESSURE, N_LOG_PRESSURE + N_LOG_CHANNEL) else
+           N_LOG_HYDRAULIC if n in (N_LOG_HYDRAULIC, N_LOG_HYDRAULIC + N_LOG_CHANNEL) else
+           N_LOG)
     return bool(np.isfinite(row[N_LOG:end, 1:]).all() and np.isfinite(row[end:]).all())
 
 
@@ -160,8 +169,10 @@ def run_bytes(sc) -> dict[str, int]:
     from smcspo.world.compile import noise_columns
 
     n = int(round(sc.duration_s * sc.control_rate_hz))
-    rows = ((N_LOG_HYDRAULIC if sc.slave.model == "hydraulic" else N_LOG)
-            + (N_LOG_CHANNEL if sc.channel is not None else 0))
+    from smcspo.sim.compile import has_transducers
+
+    rows = _log_rows(sc.slave.model == "hydraulic", sc.channel is not None,
+                     has_transducers(sc))
     return {"log": n * rows * N_JOINTS * _F8, "noise": n * noise_columns(sc) * _F8,
             "channel": link_bytes(sc)}
 
@@ -442,7 +453,7 @@ class Stepper:
     def signal_names(self) -> tuple[str, ...]:
         """The names of :meth:`step`'s rows (:func:`signal_names`)."""
         return signal_names(self.compiled.slave_model == SLAVE_HYDRAULIC,
-                            self.compiled.link is not None)
+                            self.compiled.link is not None, self.compiled.pressure)
 
     def step_named(self, y=None) -> dict[str, np.ndarray]:
         """:meth:`step`, its signals by name: ``{"theta_m": (3,) array, ...}``, one value

@@ -31,7 +31,8 @@ from smcspo.sim.channel import (
 from smcspo.sim.metrics import accumulate_period
 from smcspo.sim.params import (
     L_P1, L_P2, L_PERT_M, L_PERT_S, L_SPOOL, L_TAU_CONTACT, L_TAU_DIST, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT,
-    L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_LOG, PERIOD_SIGNALS, CHANNEL,
+    L_TAU_E_HAT_PRESSURE, L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_LOG,
+    N_LOG_CHANNEL, N_LOG_PRESSURE, PERIOD_SIGNALS, CHANNEL,
     SLOT_HYDRAULIC, SLOT_MASTER_OBSERVER, SLOT_SLAVE_OBSERVER,
 )
 from smcspo.world.environment import contact_torque
@@ -41,7 +42,7 @@ from smcspo.world.identified import integrate_world
 from smcspo.world.inputs import world_inputs
 from smcspo.world.operator import hand_torque
 from smcspo.world.params import N_JOINTS, N_X, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z
-from smcspo.world.sensors import sense_angles, sense_torques
+from smcspo.world.sensors import sense_angles, sense_pressures, sense_torques
 
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
@@ -91,7 +92,8 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
         The period's measurements, commands and the stations' reports.
     log_row : (N_LOG, 3) or (N_LOG_HYDRAULIC, 3) float array
         Receives the logged signals at ``t`` (:data:`smcspo.sim.params.LOG_SIGNALS`,
-        then, if it has the rows, ``HYDRAULIC_LOG_SIGNALS``; with a ``link``, its last
+        then, if it has the rows, ``HYDRAULIC_LOG_SIGNALS`` and, with pressure
+        transducers, ``PRESSURE_LOG_SIGNALS``; with a ``link``, its last
         rows ``CHANNEL_LOG_SIGNALS`` at the period's end).
 
     Returns
@@ -105,6 +107,8 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     if not measured:
         sense_angles(Pw, x, draws, io.y_m, io.y_s)
         sense_torques(Pw, obstacles, stage, x, draws, io.d_m, io.d_s)
+    if cyl is not None:  # the pressure transducers (read if declared), always simulated
+        sense_pressures(Pw, x, draws, io.p_s)
     # master station, on its measurement and the slave's last message
     master_step(Pm, sm, io.y_m, io.d_m, ch.master_received, t, dt, io.u_m, ch.master_sent,
                 io.master)
@@ -116,8 +120,8 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     # log at t: the world's true signals and what the stations saw and did
     log_period(Pw, obstacles, stage, x, ch, io, log_row)
     # slave station
-    slave_step(Ps, ss, io.y_s, io.d_s, ch.slave_received, t, dt, io.commands, ch.slave_sent,
-               io.slave)
+    slave_step(Ps, ss, io.y_s, io.d_s, io.p_s, ch.slave_received, t, dt, io.commands,
+               ch.slave_sent, io.slave)
     log_slave(io, log_row)
     # channel slave -> master
     if link is None:
@@ -173,7 +177,8 @@ def log_slave(io, log_row):
 def log_hydraulic(cyl, x, io, log_row):
     """The hydraulic slave's rows of the log, if ``log_row`` has them: chamber
     pressures and spools at the period's start, and the valve commands after the
-    amplifier's saturation (NaN for the base)."""
+    amplifier's saturation (NaN for the base); with pressure transducers, the
+    pressure-derived reaction torque at the period's start (``PRESSURE_LOG_SIGNALS``)."""
     if log_row.shape[0] > N_LOG:
         log_row[L_P1, 0] = np.nan
         log_row[L_P2, 0] = np.nan
@@ -185,6 +190,10 @@ def log_hydraulic(cyl, x, io, log_row):
             log_row[L_P2, k + 1] = x[o + Z_P2]
             log_row[L_SPOOL, k + 1] = x[o + Z_XV]
             log_row[L_VALVE_V, k + 1] = valve_volts(cyl[k], io.commands.actuator[k + 1])
+        n = log_row.shape[0]
+        if n == N_LOG_PRESSURE or n == N_LOG_PRESSURE + N_LOG_CHANNEL:
+            for j in range(N_JOINTS):
+                log_row[L_TAU_E_HAT_PRESSURE, j] = io.slave.tau_e_hat_pressure[j]
 
 
 @njit(cache=True, **NO_REFCOUNT)

@@ -20,11 +20,14 @@ SLAVE_HYDRAULIC = 1
 
 #: The signals of one period, from stage to stage: the sensors' angles ``y_m``, ``y_s``
 #: [rad] and torques ``d_m``, ``d_s`` [N m] (the external torque along positive motion,
-#: :func:`smcspo.world.sensors.sense_torques`), the master's motor command ``u_m`` [N m],
+#: :func:`smcspo.world.sensors.sense_torques`), the hydraulic slave's chamber pressures
+#: as its transducers report them ``p_s`` ``[p1, p2]`` per joint [Pa abs] (the base's
+#: row unused), the master's motor command ``u_m`` [N m],
 #: the slave's commands, and what the stations report (:mod:`smcspo.control.params`).
 PERIOD_SIGNALS = np.dtype([
     ("y_m", "f8", (N_JOINTS,)), ("y_s", "f8", (N_JOINTS,)),
-    ("d_m", "f8", (N_JOINTS,)), ("d_s", "f8", (N_JOINTS,)), ("u_m", "f8", (N_JOINTS,)),
+    ("d_m", "f8", (N_JOINTS,)), ("d_s", "f8", (N_JOINTS,)), ("p_s", "f8", (N_JOINTS, 2)),
+    ("u_m", "f8", (N_JOINTS,)),
     ("commands", SLAVE_COMMANDS), ("master", MASTER_TELEMETRY), ("slave", SLAVE_TELEMETRY),
 ])
 
@@ -80,6 +83,14 @@ N_LOG = len(LOG_SIGNALS)
 HYDRAULIC_LOG_SIGNALS = ("p1", "p2", "spool", "valve_V")
 N_LOG_HYDRAULIC = N_LOG + len(HYDRAULIC_LOG_SIGNALS)
 L_P1, L_P2, L_SPOOL, L_VALVE_V = range(N_LOG, N_LOG_HYDRAULIC)
+
+#: Extra signal logged on the hydraulic slave with pressure transducers
+#: (``[hydraulic.transducers]``), after ``HYDRAULIC_LOG_SIGNALS`` (row
+#: ``N_LOG_HYDRAULIC``): the pressure-derived reaction torque [N m] at the period's start
+#: (NaN for the base; **uses pressure transducers: not sensorless**).
+PRESSURE_LOG_SIGNALS = ("tau_e_hat_pressure",)
+N_LOG_PRESSURE = N_LOG_HYDRAULIC + len(PRESSURE_LOG_SIGNALS)
+L_TAU_E_HAT_PRESSURE = N_LOG_HYDRAULIC
 
 #: Extra signals logged when the scenario has a ``[channel]`` section, after all the
 #: others (the last ``N_LOG_CHANNEL`` rows), at the period's end [J]: the energy in the

@@ -10,7 +10,7 @@ import numpy as np
 from smcspo.paper import CYLINDER_JOINTS, JOINTS
 from smcspo.sim.params import (
     CHANNEL_LOG_SIGNALS, HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG, N_LOG_CHANNEL,
-    N_LOG_HYDRAULIC,
+    N_LOG_HYDRAULIC, N_LOG_PRESSURE, PRESSURE_LOG_SIGNALS,
 )
 from smcspo.units import DEG
 
@@ -42,6 +42,13 @@ HYDRAULIC_COLUMNS = (
     ("p2", "p2_bar", 1.0e-5),
     ("spool", "spool", 1.0),
     ("valve_V", "valve_V", 1.0),
+)
+
+#: Extra column of a hydraulic run with pressure transducers (``[hydraulic.transducers]``),
+#: for the two cylinder joints only: the pressure-derived reaction torque [N m], a
+#: reference beside ``tau_e_hat_Nm`` (**uses pressure transducers: not sensorless**).
+PRESSURE_COLUMNS = (
+    ("tau_e_hat_pressure", "tau_e_hat_pressure_Nm", 1.0),
 )
 
 #: Extra columns of a run with a ``[channel]`` section, every joint: the energy in the
@@ -110,6 +117,10 @@ class Result:
             if not self.hydraulic:
                 raise KeyError(f"{name!r} is logged on the hydraulic slave only")
             return self.log[:, N_LOG + HYDRAULIC_LOG_SIGNALS.index(name), j]
+        if name in PRESSURE_LOG_SIGNALS:
+            if not self.pressure:
+                raise KeyError(f"{name!r} is logged with [hydraulic.transducers] only")
+            return self.log[:, N_LOG_HYDRAULIC + PRESSURE_LOG_SIGNALS.index(name), j]
         if name in CHANNEL_LOG_SIGNALS:
             if not self.channel:
                 raise KeyError(f"{name!r} is logged with a [channel] section only")
@@ -119,12 +130,20 @@ class Result:
     @property
     def hydraulic(self) -> bool:
         """Whether the run logged the hydraulic slave's signals."""
-        return self.log.shape[1] in (N_LOG_HYDRAULIC, N_LOG_HYDRAULIC + N_LOG_CHANNEL)
+        return self.log.shape[1] in (N_LOG_HYDRAULIC, N_LOG_HYDRAULIC + N_LOG_CHANNEL,
+                                     N_LOG_PRESSURE, N_LOG_PRESSURE + N_LOG_CHANNEL)
+
+    @property
+    def pressure(self) -> bool:
+        """Whether the run logged the pressure-derived reaction torque (a hydraulic slave
+        with ``[hydraulic.transducers]``)."""
+        return self.log.shape[1] in (N_LOG_PRESSURE, N_LOG_PRESSURE + N_LOG_CHANNEL)
 
     @property
     def channel(self) -> bool:
         """Whether the run logged a non-ideal channel's energies (``[channel]``)."""
-        return self.log.shape[1] in (N_LOG + N_LOG_CHANNEL, N_LOG_HYDRAULIC + N_LOG_CHANNEL)
+        return self.log.shape[1] in (N_LOG + N_LOG_CHANNEL, N_LOG_HYDRAULIC + N_LOG_CHANNEL,
+                                     N_LOG_PRESSURE + N_LOG_CHANNEL)
 
     def columns(self, units: str = "deg") -> dict[str, np.ndarray]:
         """The log as named columns: ``t`` [s] and ``<stem>.<joint>``.
@@ -134,7 +153,9 @@ class Result:
         ``tau_e_Nm``, ``tau_e_hat_Nm``, ``perturbation_m_Nm``, ``perturbation_s_Nm``, and
         ``u_m``, ``u_s``: the master's motor torque and the slave controller's output,
         both N m); hydraulic runs add ``p1_bar``, ``p2_bar`` [bar abs], ``spool`` [-] and
-        ``valve_V`` [V] for ``link2`` and ``end_effector``; runs with a ``[channel]`` add
+        ``valve_V`` [V] for ``link2`` and ``end_effector`` (with
+        ``[hydraulic.transducers]`` also ``tau_e_hat_pressure_Nm``, the pressure-derived
+        reaction torque: not sensorless); runs with a ``[channel]`` add
         ``energy_J`` and ``dissipated_J`` [J] for every joint. ``units="si"``: the same in
         radians and pascals, the stems named so (``theta_m_rad``, ``error_rad``,
         ``p1_Pa``).
@@ -145,6 +166,7 @@ class Result:
         out = {"t": self.time}
         for table, joints in ((COLUMNS, JOINTS),
                               (HYDRAULIC_COLUMNS if self.hydraulic else (), CYLINDER_JOINTS),
+                              (PRESSURE_COLUMNS if self.pressure else (), CYLINDER_JOINTS),
                               (CHANNEL_COLUMNS if self.channel else (), JOINTS)):
             for name, stem, scale in table:
                 stem, scale = (_si(stem), 1.0) if si else (stem, scale)

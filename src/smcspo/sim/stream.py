@@ -76,10 +76,12 @@ class StreamedRun(NamedTuple):
 def _columns(sc) -> int:
     hydraulic = sc.slave.model == "hydraulic"
     from smcspo.paper import CYLINDER_JOINTS
-    from smcspo.sim.result import COLUMNS, HYDRAULIC_COLUMNS
+    from smcspo.sim.compile import has_transducers
+    from smcspo.sim.result import COLUMNS, HYDRAULIC_COLUMNS, PRESSURE_COLUMNS
 
-    return 1 + len(COLUMNS) * N_JOINTS + (len(HYDRAULIC_COLUMNS) * len(CYLINDER_JOINTS)
-                                          if hydraulic else 0)
+    return (1 + len(COLUMNS) * N_JOINTS
+            + (len(HYDRAULIC_COLUMNS) * len(CYLINDER_JOINTS) if hydraulic else 0)
+            + (len(PRESSURE_COLUMNS) * len(CYLINDER_JOINTS) if has_transducers(sc) else 0))
 
 
 def check_disk(sc, folder: Path, *, csv: bool = False) -> None:

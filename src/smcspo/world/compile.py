@@ -71,6 +71,10 @@ def world_params(sc) -> np.ndarray:
     P["noise_std"] = np.multiply(sc.sensors.noise_std_deg, DEG)
     P["resolution"] = np.multiply(sc.sensors.resolution_deg, DEG)
     P["torque_noise_std"] = sc.sensors.torque_noise_std_Nm
+    tc = sc.hydraulic.transducers if sc.hydraulic is not None else None
+    if tc is not None:  # the cylinder joints' pressure transducers [bar -> Pa]
+        P["p_noise_std"][1:] = np.multiply(tc.noise_std_bar, hp.BAR)
+        P["p_resolution"][1:] = np.multiply(tc.resolution_bar, hp.BAR)
     P["th_lo"] = np.multiply(sc.slave.min_deg, DEG) - ANGLE_MARGIN
     P["th_hi"] = np.multiply(sc.slave.max_deg, DEG) + ANGLE_MARGIN
     P["om_max"] = OMEGA_MAX
@@ -198,7 +202,12 @@ def sensor_draws(seed: int, n_steps: int, cols: int = 2 * N_JOINTS) -> np.ndarra
 def noise_columns(sc) -> int:
     """Standard normal draws per period: 0 for noise-free sensors, 6 for noisy angle
     sensors ``[master x3, slave x3]``, 12 when the torque sensors are noisy too
-    (:func:`smcspo.world.sensors.sense_torques` reads columns 6-11)."""
+    (:func:`smcspo.world.sensors.sense_torques` reads columns 6-11), 16 when the
+    hydraulic slave's pressure transducers are noisy (``[hydraulic.transducers]``,
+    :func:`smcspo.world.sensors.sense_pressures` reads columns 12-15)."""
+    tc = sc.hydraulic.transducers if sc.hydraulic is not None else None
+    if tc is not None and any(v > 0.0 for v in tc.noise_std_bar):
+        return 4 * N_JOINTS + 4
     if any(v > 0.0 for v in sc.sensors.torque_noise_std_Nm):
         return 4 * N_JOINTS
     return 2 * N_JOINTS if any(v > 0.0 for v in sc.sensors.noise_std_deg) else 0

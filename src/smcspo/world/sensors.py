@@ -1,5 +1,7 @@
 """Sensors: position measurement with noise and quantisation; joint torque sensors with
-noise (read by the stations' ``"sensor"`` estimator, :mod:`smcspo.control.torque_sensor`)."""
+noise (read by the stations' ``"sensor"`` estimator, :mod:`smcspo.control.torque_sensor`);
+the hydraulic slave's chamber pressure transducers with noise and quantisation
+(``[hydraulic.transducers]``)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,12 @@ from numba import njit
 
 from smcspo.world.environment import contact_torque
 from smcspo.world.operator import hand_torque
-from smcspo.world.params import N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S
+from smcspo.world.hydraulics import Z_CYL, Z_P1
+from smcspo.world.params import N_JOINTS, X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z
+
+#: First column of the pressure transducers' draws in a row of noise draws (after the
+#: angle sensors' and the torque sensors', :func:`smcspo.world.compile.noise_columns`).
+PRESSURE_DRAWS = 4 * N_JOINTS
 
 
 @njit(cache=True, inline="always")
@@ -48,6 +55,22 @@ def sense_torques(P, obstacles, stage, x, draws, d_m, d_s):
         if p.torque_noise_std > 0.0:
             d_m[j] += p.torque_noise_std * draws[2 * N_JOINTS + j]
             d_s[j] += p.torque_noise_std * draws[3 * N_JOINTS + j]
+
+
+@njit(cache=True, inline="always")
+def sense_pressures(P, x, draws, p_s):
+    """The chamber pressures the hydraulic slave's transducers report at the period's
+    start [Pa abs]: ``p_s[j] = [p1, p2]`` of each cylinder joint ``j`` (rows 1, 2; the
+    base's row is left alone), the world's ``p1``, ``p2`` plus ``p_noise_std`` times the
+    draws ``[PRESSURE_DRAWS + 2 k + i]`` when noisy (``draws`` then has 16 entries),
+    rounded to ``p_resolution`` (0: none) as :func:`measure` does the angles."""
+    for k in range(2):
+        j = k + 1
+        p = P[j]
+        o = X_Z + Z_CYL * k + Z_P1
+        for i in range(2):
+            d = draws[PRESSURE_DRAWS + 2 * k + i] if p.p_noise_std > 0.0 else 0.0
+            p_s[j, i] = measure(x[o + i], p.p_noise_std, p.p_resolution, d)
 
 
 @njit(cache=True)

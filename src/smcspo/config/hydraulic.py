@@ -280,11 +280,18 @@ class InterfaceConfig(Section):
     ``"pressure"``, the bridge plus an inner load-pressure loop on the measured chamber
     pressures (needs ``[hydraulic.transducers]``; **uses pressure transducers: not
     sensorless**, a reference for machines that have them)."""
-    pressure_loop_bandwidth_rad_s: Annotated[Num, Field(gt=0, le=2000)] = 200.0
-    """``command = "pressure"``: the load-pressure loop's pole, rad/s; its gain follows
-    from the believed valve and chambers at mid-stroke
-    (:func:`smcspo.control.compile.pressure_loop_gain`). 200 rad/s leaves some 58 deg of
-    phase margin against the spool (100 Hz) and the 1 kHz sampling."""
+    pressure_loop_bandwidth_rad_s: Annotated[Num, Field(ge=0, le=2000)] = 0.0
+    """``command = "pressure"``: the proportional correction's pole with the piston
+    held, rad/s (its gain in V per N of force error follows from the believed valve and
+    chambers at mid-stroke, :func:`smcspo.control.compile.pressure_loop_gain`); 0 (the
+    default): none. On the valve's pressure gain a proportional loop stiffens the
+    actuator and takes the valve's natural damping (eq. 48's D_s) away: in the paper's
+    contact runs it went unstable from some 20-50 rad/s (docs/hydraulic-model.md)."""
+    pressure_integral_rate_per_s: Annotated[Num, Field(ge=0, le=1000)] = 5.0
+    """``command = "pressure"``: the integral action's rate, 1/s: each period the force
+    error (``A1`` times the load-pressure error) times this rate and the period is added
+    to the bridge's force target; 0: none. 5/s: measured best of 1-50/s on the paper's
+    contact runs with leakage x2 and a 1 % null (docs/hydraulic-model.md)."""
     pressure_gain_V_per_bar: Optional[PosCyl2] = None
     """``command = "pressure"``: the loop's gain, V per bar of load-pressure error
     ``p_L = p1 - (A2/A1) p2`` (default: from ``pressure_loop_bandwidth_rad_s``)."""

@@ -261,6 +261,7 @@ def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
             rec["p_gain"] = (itf_cfg.pressure_gain_V_per_bar[k] / (hp.BAR * cy.A1)
                              if itf_cfg.pressure_gain_V_per_bar is not None else
                              pressure_loop_gain(m, name, itf_cfg.pressure_loop_bandwidth_rad_s))
+            rec["p_int"] = itf_cfg.pressure_integral_rate_per_s * sc.dt_s
     if sc.hydraulic.transducers is not None:
         _pressure_transducers(sc, P, m)
 
@@ -275,10 +276,13 @@ def pressure_loop_gain(m: hp.HydraulicSlaveParams, name: str, bandwidth: float) 
     ``F' = beta (A1/V1 + A2/V2) k_q dxv`` (A7, each land's flow gain ``k_q`` at the
     centred operating point, :func:`smcspo.hydraulic_params.centred_flow_gain`; the
     chambers' volumes ``V1``, ``V2`` at mid-stroke), so the loop ``xv = K (F_ref - F)``
-    has its pole at ``K beta (A1/V1 + A2/V2) k_q``. The leakage only adds to it (a
-    little damping). The default 200 rad/s (32 Hz) leaves the spool (100 Hz, 0.7) 26 deg
-    and the period's zero-order hold (0.5 ms) 6 deg of phase at the crossover: some 58
-    deg of margin at 1 kHz, a well-damped inner loop."""
+    has its pole at ``K beta (A1/V1 + A2/V2) k_q``; with the link free to move the
+    loop and the hydraulic spring make ``s^2 + K rate s + w_h^2`` (``w_h`` the oil
+    column's frequency), damped by the loop. This is the held piston's design only: in
+    the closed teleoperation loop a proportional gain on the valve's pressure gain takes
+    away the valve's natural damping that eq. 48's ``D_s`` stands for, and the paper's
+    contact runs went unstable from some 20-50 rad/s (docs/hydraulic-model.md), which is
+    why the default is 0 and the interface's integral action does the work."""
     jp = getattr(m, name)
     cy, v = jp.cylinder, jp.valve
     V1 = cy.V0 + cy.A1 * 0.5 * cy.stroke

@@ -18,17 +18,18 @@ Three kinds (``kind``):
   slave SPO's rate is eq. 48's ``u_s - D_s th'`` (:func:`bridge_command_volts`), less
   the valve's null as the interface believes it (``xv_null``, 0 unless commissioned).
 - ``ITF_PRESSURE`` (**uses pressure transducers: not sensorless**): the bridge's volts
-  as feedforward plus an inner load-pressure (force) loop on the measured chamber
-  pressures, ``p_gain (F_ref - (A1 p1 - A2 p2))`` [V] (:func:`load_force_error`), with
-  ``F_ref`` the piston force the bridge aims at for ``u_s - D_s th'``. The classical
-  force/pressure control of a valve-controlled cylinder (Merritt, *Hydraulic Control
-  Systems*, 1967, ch. 9, the pressure-control servo; Jelali & Kroll, *Hydraulic Servo-
-  systems*, 2003, ch. 7, force control with the load pressure ``p_L = p1 - (A2/A1)
-  p2``): the loop removes what the believed valve gets wrong (leakage, null, flow gain)
-  from the force, down to ``1 / (1 + loop gain)`` of it in steady state. The gain is
-  chosen from the believed valve and chambers so that the loop's pole lies at
-  ``[hydraulic.interface] pressure_loop_bandwidth_rad_s`` (:func:`smcspo.control.
-  compile.pressure_loop_gain`), well below the spool's and the 1 kHz sampling's.
+  as feedforward with an inner load-pressure (force) loop on the measured chamber
+  pressures, on the force error ``e = F_ref - (A1 p1 - A2 p2)`` (:func:`load_force_error`,
+  ``F_ref`` the piston force the bridge aims at for ``u_s - D_s th'``): an integral
+  action through the bridge's inverse, the force target ``F_ref + bias`` with ``bias``
+  advanced by ``p_int e`` each period (:func:`pressure_bias_update`), plus an optional
+  proportional correction ``p_gain e`` [V]. The force/pressure control of a
+  valve-controlled cylinder (Merritt, *Hydraulic Control Systems*, 1967, ch. 9, the
+  pressure-control servo; Jelali & Kroll, *Hydraulic Servo-systems*, 2003, ch. 7, force
+  control with the load pressure ``p_L = p1 - (A2/A1) p2``): the loop removes what the
+  believed valve gets wrong (leakage, null, flow gain) from the delivered force. The
+  proportional gain is derived from a pole with the piston held
+  (:func:`smcspo.control.compile.pressure_loop_gain`) and is 0 by default: see there.
 
 The pressure-derived joint torque :func:`pressure_joint_torque` is also the reference
 estimate of the reaction torque the slave station logs beside the SPO's when a scenario
@@ -49,23 +50,28 @@ from smcspo.models.smooth import smooth_sign
 
 
 @njit(cache=True, inline="always")
-def actuator_command(itf, u_s, y_s, om_s=np.nan, previous=np.nan, p1=np.nan, p2=np.nan):
+def actuator_command(itf, u_s, y_s, om_s=np.nan, previous=np.nan, p1=np.nan, p2=np.nan,
+                     bias=0.0):
     """The actuator command of one joint for ``u_s`` [N m of eq. 48] at the measured
     angle ``y_s`` [rad] and the slave SPO's rate estimate ``om_s`` [rad/s] (module
     docstring). The bridge needs a rate: without one (NaN) it takes the linear map.
     ``previous`` (the last command) starts the bridge inversion's Newton iteration.
     ``p1``, ``p2``: the measured chamber pressures [Pa abs] the pressure kind's loop
-    closes on (without them, NaN, it commands the bridge's volts alone)."""
+    closes on (without them, NaN, it commands the bridge's volts alone); ``bias`` [N]:
+    its integral action, the piston force added to the bridge's target
+    (:func:`pressure_bias_update`)."""
     if itf.kind == ITF_TORQUE:
         return u_s
     if (itf.kind == ITF_BRIDGE or itf.kind == ITF_PRESSURE) and om_s == om_s:
         # the inversion is in spool; the valve's believed null shifts it to volts
         v0 = itf.u_max * itf.xv_null
         T = u_s - itf.D_s * om_s
-        v = bridge_command_volts(itf, T, y_s, om_s, itf.ps, itf.pt, previous + v0) - v0
-        if itf.kind == ITF_PRESSURE:
-            v += itf.p_gain * load_force_error(itf, T, y_s, om_s, p1, p2)
-        return v
+        if itf.kind == ITF_BRIDGE:
+            return bridge_command_volts(itf, T, y_s, om_s, itf.ps, itf.pt, previous + v0) - v0
+        r = moment_arm(itf.a, itf.b, itf.phi0, y_s)
+        v = bridge_command_volts(itf, T + r * bias, y_s, om_s, itf.ps, itf.pt,
+                                 previous + v0) - v0
+        return v + itf.p_gain * load_force_error(itf, T, y_s, om_s, p1, p2)
     g = itf.cmd_gain
     if itf.arm_ref > 0.0:
         g *= itf.arm_ref / moment_arm(itf.a, itf.b, itf.phi0, y_s)
@@ -281,3 +287,19 @@ def pressure_joint_torque(cy, th, om, p1, p2):
     r = moment_arm(cy.a, cy.b, cy.phi0, th)
     xd = r * om
     return r * (cy.A1 * p1 - cy.A2 * p2 - cy.B_p * xd - cy.F_c * smooth_sign(xd / cy.v_c))
+
+
+@njit(cache=True, inline="always")
+def pressure_bias_update(itf, bias, T, th, om, p1, p2):
+    """The pressure interface's integral action over one period: ``bias`` [N] plus
+    ``p_int`` times the force error for the joint torque ``T`` [N m]
+    (:func:`load_force_error`), kept within the believed stall force ``+-A1 ps``. It
+    acts through the bridge's inverse (the force target), where the steady map is the
+    identity: it removes the believed valve's steady error (null, leakage, flow gain)
+    without the stiffening of a high proportional gain, which on a valve's pressure gain
+    would take the joint's natural damping away."""
+    if itf.kind != ITF_PRESSURE:
+        return bias
+    b = bias + itf.p_int * load_force_error(itf, T, th, om, p1, p2)
+    lim = itf.A1 * itf.ps
+    return min(lim, max(-lim, b))

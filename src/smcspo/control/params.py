@@ -59,13 +59,14 @@ ITF_PRESSURE = 3.0  # the bridge plus a load-pressure loop on the measured chamb
 #: ``pt`` [Pa abs], the valve's null it believes ``xv_null`` [-, normalised spool;
 #: the bridge commands ``xv - xv_null``], and the load-pressure loop's gain ``p_gain``
 #: [V per N of piston force error, ``ITF_PRESSURE`` only; a load-pressure gain in V/Pa is
-#: ``p_gain A1``].
+#: ``p_gain A1``] and its integral action's gain per period ``p_int`` [-, ``w_I dt``: the
+#: force error added to the bridge's force target each period].
 INTERFACE_PARAMS = np.dtype([
     ("kind", "f8"), ("cmd_gain", "f8"), ("cmd_offset", "f8"), ("arm_ref", "f8"),
     ("D_s", "f8"),
     ("k_orifice", "f8"), ("c_leak", "f8"), ("u_max", "f8"), ("A1", "f8"), ("A2", "f8"),
     ("B_p", "f8"), ("F_c", "f8"), ("v_c", "f8"), ("a", "f8"), ("b", "f8"), ("phi0", "f8"),
-    ("ps", "f8"), ("pt", "f8"), ("xv_null", "f8"), ("p_gain", "f8"),
+    ("ps", "f8"), ("pt", "f8"), ("xv_null", "f8"), ("p_gain", "f8"), ("p_int", "f8"),
 ])
 
 #: Torque estimators a station can report (``MASTER_PARAMS.estimator``,
@@ -151,9 +152,11 @@ MASTER_STATE = np.dtype([
 #: The slave station's memory of its pressure transducers: the filtered chamber pressures
 #: ``p`` [Pa abs] per joint ``[p1, p2]`` (NaN until the first sample) and the
 #: pressure-derived estimate's filter state ``est`` [N m] (:mod:`smcspo.control.dob`'s
-#: ``z``). A nested record, so that the linear analysis (:mod:`smcspo.analysis.linear`),
+#: ``z``) and the pressure interface's integral ``bias`` [N]: the piston force added to
+#: the bridge's target. A nested record, so that the linear analysis (:mod:`smcspo.analysis.linear`),
 #: which takes the per-joint float fields as states, leaves it out.
-PRESSURE_STATE = np.dtype([("p", "f8", (N_JOINTS, 2)), ("est", "f8", (N_JOINTS,))])
+PRESSURE_STATE = np.dtype([("p", "f8", (N_JOINTS, 2)), ("est", "f8", (N_JOINTS,)),
+                           ("bias", "f8", (N_JOINTS,))])
 
 #: The slave station's state: its SPO per joint, the desired angle ``x_d`` [rad]
 #: (:mod:`smcspo.control.reference`), the PID's ``[integral, filtered error]``, the last

@@ -27,7 +27,7 @@ from smcspo.control.estimate import (
     pressure_reaction_hat, pressure_update, reaction_torque_hat, slave_external_torque_hat,
     update_estimator,
 )
-from smcspo.control.interface import actuator_command, actuator_range
+from smcspo.control.interface import actuator_command, actuator_range, pressure_bias_update
 from smcspo.control.limits import saturate
 from smcspo.control.params import (
     CTRL_PID, MASTER_MESSAGE, SLAVE_COMMANDS, SLAVE_MESSAGE, SLAVE_STATE, SLAVE_TELEMETRY,
@@ -96,7 +96,11 @@ def slave_step(P, S, y_s, d_s, p_s, msg_in, t, dt, cmd, msg_out, tel):
         u_applied = min(max(saturate(u, p.u_max), lo), hi)
         cmd.u_s[j] = u_applied
         # the actuator interface, on the SPO's rate at the period's start
-        a = actuator_command(p.interface, u_applied, y, obs[1], S.command[j], p1, p2)
+        itf = p.interface
+        bias = S.transducers.bias[j]
+        a = actuator_command(itf, u_applied, y, obs[1], S.command[j], p1, p2, bias)
+        S.transducers.bias[j] = pressure_bias_update(
+            itf, bias, u_applied - itf.D_s * obs[1], y, obs[1], p1, p2)
         cmd.actuator[j] = a
         S.command[j] = a
         update_estimator(p, S, j, obs[0], obs[1], u_applied, y, d_s[j])

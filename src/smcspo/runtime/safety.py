@@ -201,6 +201,14 @@ class SlaveGuard(_Guard):
     side = "slave"
 
     def __init__(self, station, limits: SafetyLimits, events: EventLog):
+        if getattr(station, "has_transducers", False):
+            from smcspo.errors import ScenarioError
+
+            raise ScenarioError(
+                station.scenario.source_file, "hydraulic.transducers",
+                "the real-time runtime's devices report joint angles only, no chamber "
+                "pressures: remove [hydraulic.transducers] (and a \"pressure\" interface "
+                "or estimator) to run it here; smcspo simulate runs it")
         super().__init__(station, limits, events)
         itf = station.params["interface"]
         #: the commands that hold the slave still: the valve's calibrated null for a

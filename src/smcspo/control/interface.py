@@ -290,16 +290,21 @@ def pressure_joint_torque(cy, th, om, p1, p2):
 
 
 @njit(cache=True, inline="always")
-def pressure_bias_update(itf, bias, T, th, om, p1, p2):
+def pressure_bias_update(itf, bias, T, th, om, p1, p2, command):
     """The pressure interface's integral action over one period: ``bias`` [N] plus
     ``p_int`` times the force error for the joint torque ``T`` [N m]
-    (:func:`load_force_error`), kept within the believed stall force ``+-A1 ps``. It
+    (:func:`load_force_error`), kept within the believed stall force ``+-A1 ps``, and
+    held while the valve ``command`` [V] is at its limit and the error would drive it
+    further (conditional integration, the usual anti-windup). It
     acts through the bridge's inverse (the force target), where the steady map is the
     identity: it removes the believed valve's steady error (null, leakage, flow gain)
     without the stiffening of a high proportional gain, which on a valve's pressure gain
     would take the joint's natural damping away."""
     if itf.kind != ITF_PRESSURE:
         return bias
-    b = bias + itf.p_int * load_force_error(itf, T, th, om, p1, p2)
+    e = load_force_error(itf, T, th, om, p1, p2)
+    if (command >= itf.u_max and e > 0.0) or (command <= -itf.u_max and e < 0.0):
+        return bias
+    b = bias + itf.p_int * e
     lim = itf.A1 * itf.ps
     return min(lim, max(-lim, b))

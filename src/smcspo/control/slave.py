@@ -100,7 +100,7 @@ def slave_step(P, S, y_s, d_s, p_s, msg_in, t, dt, cmd, msg_out, tel):
         bias = S.transducers.bias[j]
         a = actuator_command(itf, u_applied, y, obs[1], S.command[j], p1, p2, bias)
         S.transducers.bias[j] = pressure_bias_update(
-            itf, bias, u_applied - itf.D_s * obs[1], y, obs[1], p1, p2)
+            itf, bias, u_applied - itf.D_s * obs[1], y, obs[1], p1, p2, a)
         cmd.actuator[j] = a
         S.command[j] = a
         update_estimator(p, S, j, obs[0], obs[1], u_applied, y, d_s[j])

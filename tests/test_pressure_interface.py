@@ -178,7 +178,7 @@ def changed_plant():
 def test_inner_loop_delivers_u_s_where_the_bridge_does_not(changed_plant):
     """Leakage x2 and a 1 % null, unknown to the interface: in contact the bridge's
     delivered torque misses ``u_s - D_s th'`` by 18.3 % RMS of the peak ``|u_s|``, the
-    pressure interface's by 5.2 % (measured; the bridge on the plant it believes: 5.9 %,
+    pressure interface's by 5.4 % (measured; the bridge on the plant it believes: 5.9 %,
     the rest being the SPO's rate against the true one)."""
     bridge = delivered_torque_rms_pct(changed_plant["bridge"], "end_effector")
     pressure = delivered_torque_rms_pct(changed_plant["pressure"], "end_effector")
@@ -189,7 +189,7 @@ def test_inner_loop_delivers_u_s_where_the_bridge_does_not(changed_plant):
 
 def test_inner_loop_brings_the_sensorless_contact_estimate_back(changed_plant):
     """The SPO's contact estimate, on the same plant: 25.1 % RMS of the peak with the
-    bridge, 3.6 % with the pressure interface (measured, end effector)."""
+    bridge, 3.5 % with the pressure interface (measured, end effector)."""
     s = {k: r.summary()["end_effector"]["rms_tau_e_error_contact_pct"]
          for k, r in changed_plant.items()}
     assert s["bridge"] > TARGET_PCT

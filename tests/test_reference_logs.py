@@ -28,6 +28,11 @@ REL_TOL = 1e-7
 ABS_TOL = 1e-10
 
 
+#: Built-in scenarios added after the store was written, named one by one: no log of the
+#: code before to compare with until their fingerprints are added to the store.
+NOT_IN_STORE = ("examples/hydraulic-pressure-feedback",)
+
+
 @pytest.fixture(scope="module")
 def store():
     with np.load(STORE) as f:
@@ -38,6 +43,8 @@ def store():
 def test_log_is_the_reference(store, label):
     name, overrides = lf.cases()[label]
     ref = {k.split("|", 1)[1]: v for k, v in store.items() if k.startswith(label + "|")}
+    if not ref and label in NOT_IN_STORE:
+        pytest.skip(f"{label!r} is newer than the store: no fingerprint yet")
     assert ref, f"no stored fingerprint for {label!r}"
     fp = lf.fingerprint(lf.run_case(name, overrides))
     assert tuple(fp["shape"]) == tuple(ref["shape"])

@@ -107,7 +107,7 @@ def control_period(Pw, cyl, sup, knot_t, knot_q, knot_n, knot_kind, obstacles,
     if not measured:
         sense_angles(Pw, x, draws, io.y_m, io.y_s)
         sense_torques(Pw, obstacles, stage, x, draws, io.d_m, io.d_s)
-    if cyl is not None:  # the pressure transducers (read if declared), always simulated
+    if cyl is not None:  # the pressure transducers where declared, always simulated
         sense_pressures(Pw, x, draws, io.p_s)
     # master station, on its measurement and the slave's last message
     master_step(Pm, sm, io.y_m, io.d_m, ch.master_received, t, dt, io.u_m, ch.master_sent,

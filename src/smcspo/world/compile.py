@@ -73,6 +73,7 @@ def world_params(sc) -> np.ndarray:
     P["torque_noise_std"] = sc.sensors.torque_noise_std_Nm
     tc = sc.hydraulic.transducers if sc.hydraulic is not None else None
     if tc is not None:  # the cylinder joints' pressure transducers [bar -> Pa]
+        P["p_declared"][1:] = 1.0
         P["p_noise_std"][1:] = np.multiply(tc.noise_std_bar, hp.BAR)
         P["p_resolution"][1:] = np.multiply(tc.resolution_bar, hp.BAR)
     P["th_lo"] = np.multiply(sc.slave.min_deg, DEG) - ANGLE_MARGIN

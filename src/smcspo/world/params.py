@@ -25,8 +25,9 @@ WORLD_JOINT = np.dtype([
     # the joint torque sensors of both devices: noise std [N m]
     ("torque_noise_std", "f8"),
     # the hydraulic slave's chamber pressure transducers (a cylinder joint with
-    # [hydraulic.transducers]; 0 elsewhere): noise std [Pa], resolution [Pa]
-    ("p_noise_std", "f8"), ("p_resolution", "f8"),
+    # [hydraulic.transducers]; 0 elsewhere): declared [1 or 0], noise std [Pa],
+    # resolution [Pa]
+    ("p_declared", "f8"), ("p_noise_std", "f8"), ("p_resolution", "f8"),
     # physical bounds for divergence detection: angle [rad], rate [rad/s]
     ("th_lo", "f8"), ("th_hi", "f8"), ("om_max", "f8"),
     # the master's end stops: range [rad], stiffness [N m/rad], damping [N m s/rad]

@@ -60,13 +60,16 @@ def sense_torques(P, obstacles, stage, x, draws, d_m, d_s):
 @njit(cache=True, inline="always")
 def sense_pressures(P, x, draws, p_s):
     """The chamber pressures the hydraulic slave's transducers report at the period's
-    start [Pa abs]: ``p_s[j] = [p1, p2]`` of each cylinder joint ``j`` (rows 1, 2; the
-    base's row is left alone), the world's ``p1``, ``p2`` plus ``p_noise_std`` times the
+    start [Pa abs]: ``p_s[j] = [p1, p2]`` of each cylinder joint ``j`` that has them
+    (``p_declared``; rows 1, 2, the others left alone), the world's ``p1``, ``p2`` plus
+    ``p_noise_std`` times the
     draws ``[PRESSURE_DRAWS + 2 k + i]`` when noisy (``draws`` then has 16 entries),
     rounded to ``p_resolution`` (0: none) as :func:`measure` does the angles."""
     for k in range(2):
         j = k + 1
         p = P[j]
+        if not p.p_declared > 0.0:
+            continue
         o = X_Z + Z_CYL * k + Z_P1
         for i in range(2):
             d = draws[PRESSURE_DRAWS + 2 * k + i] if p.p_noise_std > 0.0 else 0.0

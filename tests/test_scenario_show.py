@@ -52,7 +52,8 @@ def test_show_runs_to_the_same_log(name):
     assert tomllib.loads(text)["duration_s"] == 1.5
     a, b = simulate(sc), simulate(loads_scenario(text, file="<shown>"))
     assert a.divergence is None and b.divergence is None
-    assert np.array_equal(a.time, b.time) and np.array_equal(a.log, b.log)  # bit-identical
+    # bit-identical (a hydraulic log holds NaN for the base's cylinder rows)
+    assert np.array_equal(a.time, b.time) and np.array_equal(a.log, b.log, equal_nan=True)
 
 
 def test_show_of_the_hydraulic_slave_runs_to_the_same_log():

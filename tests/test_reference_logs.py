@@ -30,7 +30,7 @@ ABS_TOL = 1e-10
 
 #: Built-in scenarios added after the store was written, named one by one: no log of the
 #: code before to compare with until their fingerprints are added to the store.
-NOT_IN_STORE = ("examples/hydraulic-pressure-feedback",)
+NOT_IN_STORE: tuple[str, ...] = ()
 
 
 @pytest.fixture(scope="module")

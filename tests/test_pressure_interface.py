@@ -260,3 +260,13 @@ def test_station_needs_its_pressures_and_the_runtime_refuses_them():
             y, msg, 0.0, pressures=np.zeros((2, 2)))
     with pytest.raises(ScenarioError, match="hydraulic.transducers"):
         System(sc)
+
+
+def test_the_linear_analysis_refuses_a_scenario_with_transducers():
+    """Its slave piece has no pressure input: a pressure interface would be analysed as
+    the bridge alone. Refused, naming the section, with no traceback."""
+    r = subprocess.run([sys.executable, "-m", "smcspo", "stability",
+                        "examples/hydraulic-pressure-feedback"], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode != 0
+    assert "hydraulic.transducers" in r.stderr and "Traceback" not in r.stderr

@@ -458,6 +458,15 @@ class LinearLoop:
 
         c = compiled
         w = c.world
+        if (c.slave["pressure"]["declared"] > 0.0).any():
+            # the slave piece is control.slave.slave_period, which has no pressure input:
+            # a pressure interface would be linearised as the bridge alone, a "pressure"
+            # estimator as NaN; refused rather than analysed as another loop
+            raise SmcspoError(
+                "hydraulic.transducers: the linear analysis models the slave station on "
+                "its joint angles only; a scenario with pressure transducers (a "
+                "\"pressure\" interface or estimator) is not analysed: remove "
+                "[hydraulic.transducers] for it, or judge the loop with smcspo simulate")
         self.compiled, self.L = c, layout
         self.Pm = c.master if Pm is None else Pm
         self.obstacles = w.obstacles if obstacles is None else obstacles

@@ -311,7 +311,8 @@ def test_position_position_slave_follows_the_master_in_free_motion(scenario_text
     ('[impedance]\ninertia = 2.0\ndamping = 1.0\nstiffness = 0.0\nforce_scale = 0.1\n'
      'coupling_bandwidth = 5.0\n', 'belongs to architecture = "position-position"'),
     ('[impedance]\ninertia = 2.0\ndamping = 1.0\nstiffness = 0.0\nforce_scale = 0.1\n'
-     'architecture = "4-channel"\n', "allowed: 'position-force', 'position-position'"),
+     'architecture = "position"\n',
+     "allowed: 'position-force', 'position-position', '4-channel'"),
 ])
 def test_alternative_fields_are_validated(scenario_text, section, message):
     with pytest.raises(ScenarioError, match=message):

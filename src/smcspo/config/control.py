@@ -7,11 +7,13 @@ written in degrees; they are converted when the scenario is compiled.
 
 from __future__ import annotations
 
-from typing import Any, Callable, ClassVar, Literal, NamedTuple, Optional
+from typing import Annotated, Any, Callable, ClassVar, Literal, NamedTuple, Optional
 
-from pydantic import model_validator
+from pydantic import BeforeValidator, Field, model_validator
 
-from smcspo.config.fields import Joint3, NonNegJoint3, PosJoint3, Section
+from smcspo.config.fields import (
+    Joint3, NonNegJoint3, Num, PosJoint3, Section, broadcast_per_joint,
+)
 from smcspo.errors import ScenarioError
 from smcspo.paper import JOINTS
 
@@ -28,7 +30,58 @@ OBSERVER_DESIGN_KEYS: tuple[str, ...] = tuple(k for ks in OBSERVER_FORMS.values(
 
 #: Bilateral architectures (:func:`smcspo.control.impedance.reflected_torque`): what the
 #: master's impedance reflects.
-Architecture = Literal["position-force", "position-position"]
+Architecture = Literal["position-force", "position-position", "4-channel"]
+
+#: The ranges of the 4-channel's unit-free gains (:class:`FourChannelConfig`).
+FOUR_CHANNEL_RANGES = {"c2": (0.0, 10.0), "c3": (0.0, 10.0), "c4": (0.0, 1.0),
+                       "c5": (-1.0, 0.0), "c6": (-0.9, 10.0)}
+
+
+def _gain3(lo: float, hi: float):
+    return Annotated[tuple[Annotated[Num, Field(ge=lo, le=hi)],
+                           Annotated[Num, Field(ge=lo, le=hi)],
+                           Annotated[Num, Field(ge=lo, le=hi)]],
+                     BeforeValidator(broadcast_per_joint)]
+
+
+class FourChannelConfig(Section):
+    """Lawrence's 4-channel gains (``[impedance.four_channel]``; Lawrence 1993,
+    Hashtrudi-Zaad and Salcudean 2001/2002; :mod:`smcspo.control.impedance` for the law),
+    unit-free weights per joint. ``C1 = Z_s + C_s`` is the slave's SMCSPO itself and
+    has no key.
+
+    Default rule, matched to the existing controllers: ``C1`` is the slave's SMCSPO;
+    ``C4 = -C_c``, the master's local position controller, the coupling
+    (``coupling_bandwidth``, by default the master SPO's matched bandwidth as for
+    position-position), so ``c4 = 0``: the target impedance ``Z_d`` of eq. 40 stays on
+    the master's absolute motion; ``C2 = k_f`` (``c2 = 1 + c6``) and ``C6 = 0`` (eq. 40's
+    operator term as the paper has it); ``C5 = -1`` (SMCSPO cancels its whole reaction
+    estimate, eq. 26: its own local force feedback, the transparency-optimal value with
+    ``C3 = (1 + C5)/k_f = 0``). Lawrence's transparency-optimal ``C4 = -(Z_m + C_m)`` is
+    ``c4 = 1``; it is not the default because it leaves the master no damping of its
+    own motion, and the reaction estimate carries the slave's model error as negative
+    damping (the paper scenarios' ``[impedance]`` comment): on the tests' link-2 contact
+    (mismatched plant, ``k_f = 0.1``) ``c4 = 1`` and ``c4 = 0.9`` ran into the end stops
+    while ``c4 <= 0.8`` held the contact. A key left out takes its rule's value from the
+    keys given (``c2`` from ``c6``, ``c3`` from ``c5``)."""
+
+    c2: Optional[_gain3(*FOUR_CHANNEL_RANGES["c2"])] = None
+    """Weight on ``k_f tau_e_hat`` at the master, [0, 10] (default ``1 + c6``)."""
+    c3: Optional[_gain3(*FOUR_CHANNEL_RANGES["c3"])] = None
+    """Weight on ``tau_h_hat / k_f`` at the slave, [0, 10] (default ``1 + c5``)."""
+    c4: _gain3(*FOUR_CHANNEL_RANGES["c4"]) = (0.0, 0.0, 0.0)
+    """Share of the master's target impedance ``Z_d`` in ``C4``, [0, 1] (1: Lawrence's
+    ``C4 = -(Z_m + C_m)``)."""
+    c5: _gain3(*FOUR_CHANNEL_RANGES["c5"]) = (-1.0, -1.0, -1.0)
+    """Slave's local force feedback, [-1, 0] (-1: SMCSPO's full cancellation)."""
+    c6: _gain3(*FOUR_CHANNEL_RANGES["c6"]) = (0.0, 0.0, 0.0)
+    """Master's local force feedback, [-0.9, 10]."""
+
+    def gains(self) -> dict[str, tuple[float, float, float]]:
+        """``c2`` ... ``c6`` per joint, the rule's values in place of the keys left out."""
+        c2 = self.c2 if self.c2 is not None else tuple(1.0 + v for v in self.c6)
+        c3 = self.c3 if self.c3 is not None else tuple(1.0 + v for v in self.c5)
+        return {"c2": c2, "c3": c3, "c4": self.c4, "c5": self.c5, "c6": self.c6}
 
 
 class ImpedanceConfig(Section):
@@ -51,17 +104,42 @@ class ImpedanceConfig(Section):
     reference_deg: Joint3 = (0.0, 0.0, 0.0)
     """The angle K_d pulls the master towards, deg."""
     architecture: Architecture = "position-force"
-    """``"position-force"`` (the paper's, eq. 40-41) or ``"position-position"``."""
-    coupling_bandwidth: Optional[PosJoint3] = None
-    """Position-position coupling's bandwidth, 1/s (``architecture = "position-position"``)."""
+    """``"position-force"`` (the paper's, eq. 40-41), ``"position-position"`` or
+    ``"4-channel"`` (Lawrence 1993)."""
+    coupling_bandwidth: Optional[NonNegJoint3] = None
+    """Position-position coupling's bandwidth, 1/s (``architecture = "position-position"``,
+    > 0; for ``"4-channel"`` 0 is no coupling, and the default the master SPO's matched
+    bandwidth, :func:`spo_matched_bandwidth`)."""
+    four_channel: Optional[FourChannelConfig] = None
+    """The 4-channel's gains (``architecture = "4-channel"``; default: the
+    transparency-optimal ones, :class:`FourChannelConfig`)."""
 
     @model_validator(mode="after")
     def _coupling_for_position_position(self) -> "ImpedanceConfig":
         if self.architecture == "position-position" and self.coupling_bandwidth is None:
             raise ValueError('architecture = "position-position" needs coupling_bandwidth [1/s]')
+        if (self.architecture == "position-position"
+                and not all(v > 0 for v in self.coupling_bandwidth)):
+            raise ValueError('architecture = "position-position" needs coupling_bandwidth > 0 '
+                             f"[1/s], got {list(self.coupling_bandwidth)}")
         if self.architecture == "position-force" and self.coupling_bandwidth is not None:
-            raise ValueError('coupling_bandwidth belongs to architecture = "position-position"')
+            raise ValueError('coupling_bandwidth belongs to architecture = "position-position" '
+                             'or "4-channel"')
+        if self.four_channel is not None and self.architecture != "4-channel":
+            raise ValueError('[impedance.four_channel] belongs to architecture = "4-channel" '
+                             f"(architecture is {self.architecture!r})")
+        if self.architecture == "4-channel" and self.four_channel is None:
+            self.__dict__["four_channel"] = FourChannelConfig()
         return self
+
+
+def spo_matched_bandwidth(gains: "ObserverGains") -> tuple[float, float, float]:
+    """The pole location of an SPO per joint [1/s]: ``(alpha3^2 k2/eps0)^(1/3)``, the cube
+    root of the constant term of its error polynomial inside the boundary layer
+    (``lambda_d`` of eq. 31-32 for a designed SPO, the poles' geometric mean otherwise;
+    ``k2/eps0`` is free of the degrees)."""
+    return tuple(float((a3 ** 2 * k2 / e0) ** (1.0 / 3.0))
+                 for a3, k2, e0 in zip(gains.alpha3, gains.k2, gains.eps0_deg))
 
 
 class ObserverGains(NamedTuple):

@@ -25,6 +25,7 @@ from pydantic import Field, ValidationInfo, model_validator
 from smcspo.config.channel import DIRECTIONS, ChannelConfig
 from smcspo.config.control import (
     ControllerConfig, EstimatorsConfig, ImpedanceConfig, ObserversConfig, resolve_observer,
+    spo_matched_bandwidth,
 )
 from smcspo.config.fields import Int, Num, Section, Str
 from smcspo.config.hydraulic import HydraulicConfig
@@ -236,6 +237,7 @@ class Scenario(Section):
                 fail(f"{key}.end_s", f"must be > start_s ({d.start_s:g}), got {d.end_s:g}")
         self._check_hydraulic(fail)
         self._check_channel(fail)
+        self._check_four_channel(fail)
         self._check_runtime(fail)
         return self
 
@@ -287,6 +289,31 @@ class Scenario(Section):
         if ch.wave_impedance is not None and ch.passivity != "wave":
             fail("channel.wave_impedance", 'only used with channel.passivity = "wave" '
                                            f"(passivity is {ch.passivity!r})")
+
+    def _check_four_channel(self, fail: Any) -> None:
+        """Lawrence's 4-channel: on SMCSPO (its ``C5 = -1`` is SMCSPO's own cancellation
+        of its reaction estimate), with ``k_f > 0`` where ``C3 = c3 / k_f`` is used, and
+        not through wave variables."""
+        imp = self.impedance
+        if imp.architecture != "4-channel":
+            return
+        if imp.coupling_bandwidth is None:  # the default rule: the master SPO's bandwidth
+            imp.__dict__["coupling_bandwidth"] = spo_matched_bandwidth(
+                self.observer.master.gains())
+        if self.controller.kind != "smcspo":
+            fail("impedance.architecture", '"4-channel" needs controller.kind = "smcspo" '
+                                           "(its C1 = Z_s + C_s and C5 are SMCSPO's model "
+                                           f"inversion and compensation); got {self.controller.kind!r}")
+        c3 = imp.four_channel.gains()["c3"]
+        for j, name in enumerate(JOINTS):
+            if c3[j] != 0.0 and imp.force_scale[j] == 0.0:
+                fail(f"impedance.four_channel.c3[{j}]",
+                     f"joint {name}: c3 = {c3[j]:g} sends tau_h_hat / k_f to the slave, and "
+                     "impedance.force_scale is 0 there; give c3 = 0 or k_f > 0")
+        if self.channel is not None and self.channel.passivity == "wave":
+            fail("channel.passivity", 'wave variables pair one rate with one force per '
+                                      'direction, and architecture = "4-channel" sends both '
+                                      'each way; use passivity = "tdpa" or "none"')
 
     def _check_hydraulic(self, fail: Any) -> None:
         """The ``[hydraulic]`` sections belong to ``slave.model = "hydraulic"``: default

@@ -18,7 +18,7 @@ import numpy as np
 from smcspo import hydraulic_params as hp
 from smcspo.config import Scenario, load_scenario, validate_raw
 from smcspo.control.params import (
-    ARCH_POSITION_FORCE, ARCH_POSITION_POSITION, CTRL_PID, CTRL_SMCSPO, EST_DOB, EST_ESO,
+    ARCH_FOUR_CHANNEL, ARCH_POSITION_FORCE, ARCH_POSITION_POSITION, CTRL_PID, CTRL_SMCSPO, EST_DOB, EST_ESO,
     EST_SENSOR, EST_SPO, ITF_BRIDGE, ITF_LINEAR, ITF_TORQUE,
     MASTER_PARAMS, MASTER_STATE, REF_DIRECT, REF_FILTERED, SLAVE_PARAMS, SLAVE_STATE,
     readonly,
@@ -114,6 +114,24 @@ def _estimator(P: np.ndarray, cfg, J, B, dt: float) -> None:
         P["sensor"]["decay"] = np.exp(-np.asarray(cfg.bandwidth) * dt)
 
 
+#: ``impedance.architecture`` -> ``ARCH_*``.
+ARCHITECTURES = {"position-force": ARCH_POSITION_FORCE,
+                 "position-position": ARCH_POSITION_POSITION,
+                 "4-channel": ARCH_FOUR_CHANNEL}
+
+
+def _four_channel(P: np.ndarray, sc: Scenario) -> None:
+    """The 4-channel's gains (``[impedance.four_channel]`` with its default rule) into a
+    station's ``four`` records; zeros for the other architectures."""
+    fc = sc.impedance.four_channel
+    if fc is None:
+        return
+    for name, v in fc.gains().items():
+        P["four"][name] = v
+    k_f = np.asarray(sc.impedance.force_scale, float)
+    P["four"]["inv_k_f"] = np.divide(1.0, k_f, out=np.zeros(N_JOINTS), where=k_f > 0)
+
+
 def master_params(sc: Scenario) -> np.ndarray:
     """The master station's ``MASTER_PARAMS`` per joint (read-only): its SPO on the
     master's model (eq. 38, Table 2), the impedance (eq. 40), the motor's limit."""
@@ -126,13 +144,12 @@ def master_params(sc: Scenario) -> np.ndarray:
     imp["k_f"] = sc.impedance.force_scale
     imp["th_ref"] = np.multiply(sc.impedance.reference_deg, DEG)
     P["u_max"] = sc.master.torque_limit_Nm
-    if sc.impedance.architecture == "position-position":
-        P["architecture"] = ARCH_POSITION_POSITION
+    P["architecture"] = ARCHITECTURES[sc.impedance.architecture]
+    if sc.impedance.coupling_bandwidth is not None:
         lam = np.asarray(sc.impedance.coupling_bandwidth)
         P["coupling"]["K_c"] = imp["J_d"] * lam ** 2
         P["coupling"]["B_c"] = 2.0 * imp["J_d"] * lam
-    else:
-        P["architecture"] = ARCH_POSITION_FORCE
+    _four_channel(P, sc)
     _estimator(P, sc.estimator.master, sc.master.inertia, sc.master.damping, sc.dt_s)
     return readonly(P)
 
@@ -165,6 +182,8 @@ def slave_params(sc: Scenario) -> np.ndarray:
     smc["e"] = np.multiply(ctl.boundary, DEG)
     P["u_max"] = sc.slave.torque_limit_Nm
     P["interface"]["D_s"] = sc.slave.damping
+    P["architecture"] = ARCHITECTURES[sc.impedance.architecture]
+    _four_channel(P, sc)
     _estimator(P, sc.estimator.slave, sc.slave.inertia, sc.slave.damping, sc.dt_s)
     if sc.slave.model == "hydraulic":
         _hydraulic_interface(sc, P)

@@ -5,7 +5,8 @@ the slave (:data:`~smcspo.control.params.SLAVE_MESSAGE`, holding ``tau_e_hat``):
 
     master SPO estimates (eq. 12)       tau_h_hat = J_m psihat_m
     impedance control (eq. 40-41)       u_m, saturated at the motor's limit
-    message to the slave                xhat1_m, xhat2_m and their rates (eq. 9-10)
+    message to the slave                xhat1_m, xhat2_m and their rates (eq. 9-10),
+                                        tau_h_hat (the 4-channel's C3 channel)
     master SPO update (eq. 9-11)        on y_m and the applied u_m, forward Euler
 
 The rates sent and the update are eq. 9-11 with the same arguments, the applied
@@ -71,7 +72,7 @@ def master_step(P, S, y_m, d_m, msg_in, t, dt, u_m, msg_out, tel):
         psi = psi_hat(sp.alpha3, om_hat, obs[2])
         tau_h_hat = operator_torque_hat(external_torque_hat(p, S, j, psi, om_hat))
         u = impedance_control(p.impedance, sp.J, sp.B, th_hat, om_hat, tau_h_hat,
-                              reflected_torque(p, msg_in, j, th_hat, om_hat))
+                              reflected_torque(p, msg_in, j, th_hat, om_hat, tau_h_hat))
         u_applied = saturate(u, p.u_max)
         u_m[j] = u_applied
         # the estimates and their rates go to the slave (its reference, eq. 42-46): the
@@ -82,6 +83,7 @@ def master_step(P, S, y_m, d_m, msg_in, t, dt, u_m, msg_out, tel):
         msg_out.xhat2_m[j] = om_hat
         msg_out.xhat1_m_dot[j] = xh1_dot
         msg_out.xhat2_m_dot[j] = xh2_dot
+        msg_out.tau_h_hat[j] = tau_h_hat
         tel.tau_h_hat[j] = tau_h_hat
         tel.perturbation[j] = sp.J * psi
         # the observers see the period's sample and the applied command

@@ -89,6 +89,18 @@ SENSOR_PARAMS = np.dtype([("g", "f8"), ("decay", "f8")])
 #: (``MASTER_PARAMS.architecture``; :func:`smcspo.control.impedance.reflected_torque`).
 ARCH_POSITION_FORCE = 0.0  # k_f tau_e_hat, the slave's reaction estimate (the paper's)
 ARCH_POSITION_POSITION = 1.0  # a spring-damper coupling to the slave's returned position
+ARCH_FOUR_CHANNEL = 2.0  # Lawrence's 4-channel: both positions and both forces cross
+
+#: Lawrence's 4-channel gains (Lawrence 1993; Hashtrudi-Zaad and Salcudean 2001/2002 for
+#: the local force feedback ``C5``, ``C6``; :mod:`smcspo.control.impedance`), unit-free
+#: weights: ``c2`` on ``k_f tau_e_hat`` at the master, ``c3`` on ``tau_h_hat / k_f`` at
+#: the slave, ``c4`` on the master's target impedance acting on the slave's returned
+#: motion, ``c5`` the slave's local force feedback (-1: SMCSPO's own compensation of its
+#: reaction estimate), ``c6`` the master's local force feedback; ``inv_k_f = 1/k_f``
+#: [-] (0 where ``k_f = 0``).
+FOUR_CHANNEL_PARAMS = np.dtype([
+    ("c2", "f8"), ("c3", "f8"), ("c4", "f8"), ("c5", "f8"), ("c6", "f8"), ("inv_k_f", "f8"),
+])
 
 #: Position-position coupling (:func:`smcspo.control.impedance.reflected_torque`):
 #: stiffness ``K_c`` [N m/rad] and damping ``B_c`` [N m s/rad] on ``xhat_m - xhat_s``.
@@ -105,21 +117,24 @@ REF_DIRECT = 1.0  # x_d = xhat1_m with its exact rate, x_d'' = xhat2_m'
 
 #: One joint of the master station: its SPO, the impedance, the motor's torque limit
 #: ``u_max`` [N m], the estimator of the operator's torque (``EST_*``) and its records,
-#: the architecture (``ARCH_*``) and the position-position coupling.
+#: the architecture (``ARCH_*``), the position-position coupling (also the 4-channel's
+#: optional one) and the 4-channel gains.
 MASTER_PARAMS = np.dtype([
     ("spo", SPO_PARAMS), ("impedance", IMPEDANCE_PARAMS), ("u_max", "f8"),
     ("estimator", "f8"), ("dob", DOB_PARAMS), ("eso", ESO_PARAMS), ("sensor", SENSOR_PARAMS),
-    ("architecture", "f8"), ("coupling", COUPLING_PARAMS),
+    ("architecture", "f8"), ("coupling", COUPLING_PARAMS), ("four", FOUR_CHANNEL_PARAMS),
 ])
 
 #: One joint of the slave station: its SPO, the controller (``CTRL_SMCSPO`` or
 #: ``CTRL_PID``) and its gains, the input limit ``u_max`` [N m], the actuator
 #: interface, the estimator of the reaction torque (``EST_*``) and its records, the
-#: desired trajectory's kind (``REF_*``).
+#: desired trajectory's kind (``REF_*``), the architecture (``ARCH_*``) and the
+#: 4-channel gains.
 SLAVE_PARAMS = np.dtype([
     ("spo", SPO_PARAMS), ("controller", "f8"), ("smc", SMC_PARAMS), ("pid", PID_PARAMS),
     ("u_max", "f8"), ("interface", INTERFACE_PARAMS), ("estimator", "f8"),
     ("dob", DOB_PARAMS), ("eso", ESO_PARAMS), ("sensor", SENSOR_PARAMS), ("reference", "f8"),
+    ("architecture", "f8"), ("four", FOUR_CHANNEL_PARAMS),
 ])
 
 #: The master station's state: its SPO per joint ``[xhat1, xhat2, xhat3]``, its torque
@@ -143,20 +158,27 @@ SLAVE_STATE = np.dtype([
 
 #: Master -> slave, once a period: the master SPO's position and rate estimates
 #: ``xhat1_m`` [rad], ``xhat2_m`` [rad/s] and their rates (eq. 9-10) [rad/s, rad/s^2],
-#: from which the slave builds its desired trajectory.
+#: from which the slave builds its desired trajectory, and the operator-torque estimate
+#: ``tau_h_hat`` [N m] (the 4-channel's ``C3`` channel; the master's estimator: its SPO,
+#: or its torque sensor with ``[estimator.master] kind = "sensor"``).
 MASTER_MESSAGE = np.dtype([
     ("t_sent", "f8"), ("seq", "i8"),
     ("xhat1_m", "f8", (N_JOINTS,)), ("xhat2_m", "f8", (N_JOINTS,)),
     ("xhat1_m_dot", "f8", (N_JOINTS,)), ("xhat2_m_dot", "f8", (N_JOINTS,)),
+    ("tau_h_hat", "f8", (N_JOINTS,)),
 ])
 
 #: Slave -> master, once a period: the reaction-torque estimate ``tau_e_hat`` [N m]
 #: (eq. 36-37), the slave SPO's state estimate ``xhat1_s`` [rad], ``xhat2_s`` [rad/s],
-#: and a status word (``STATUS_*`` bits).
+#: the rate of ``xhat2_s`` over the period just run [rad/s^2] (eq. 10; sent by the
+#: 4-channel only, else 0), a status word (``STATUS_*`` bits), and ``tau_pc`` [N m], the
+#: correction the channel's master-side passivity controller adds to the 4-channel's
+#: reflected torque (:mod:`smcspo.sim.channel`; the slave sends 0).
 SLAVE_MESSAGE = np.dtype([
     ("t_sent", "f8"), ("seq", "i8"), ("status", "i8"),
     ("tau_e_hat", "f8", (N_JOINTS,)), ("xhat1_s", "f8", (N_JOINTS,)),
-    ("xhat2_s", "f8", (N_JOINTS,)),
+    ("xhat2_s", "f8", (N_JOINTS,)), ("xhat2_s_dot", "f8", (N_JOINTS,)),
+    ("tau_pc", "f8", (N_JOINTS,)),
 ])
 
 #: Status bits of a slave message.

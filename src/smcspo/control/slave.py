@@ -4,10 +4,12 @@ Once a period, on the slave device's measured angles ``y_s`` and the master's me
 of this period (:data:`~smcspo.control.params.MASTER_MESSAGE`):
 
     desired trajectory (eq. 42-46)     x_d and its rates (:mod:`.reference`)
-    slave controller                   SMCSPO (eq. 26, 47) or the PID baseline
+    slave controller                   SMCSPO (eq. 26, 47) or the PID baseline; the
+                                       4-channel's force terms C3, C5 (control.impedance)
     actuator interface                 u_s (N m of eq. 48) -> motor torque, valve volts
     slave SPO update (eq. 9-11)        on y_s and the applied u_s, forward Euler
     message to the master              tau_e_hat = -J_s psihat_s (eq. 36-37), xhat_s
+                                       (and xhat2_s' for the 4-channel)
 
 The message is made from the updated observer, so the master's next period reflects
 the estimate of this period's sample. :func:`slave_step` is the kernel (parameters,
@@ -27,7 +29,7 @@ from smcspo.control.estimate import (
 from smcspo.control.interface import actuator_command, actuator_range
 from smcspo.control.limits import saturate
 from smcspo.control.params import (
-    CTRL_PID, MASTER_MESSAGE, SLAVE_COMMANDS, SLAVE_MESSAGE, SLAVE_STATE, SLAVE_TELEMETRY,
+    ARCH_FOUR_CHANNEL, CTRL_PID, MASTER_MESSAGE, SLAVE_COMMANDS, SLAVE_MESSAGE, SLAVE_STATE, SLAVE_TELEMETRY,
     STATUS_COMMAND_NOT_FINITE, STATUS_OBSERVER_NOT_FINITE, STATUS_OK,
 )
 from smcspo.control.pid import pid_control
@@ -68,7 +70,8 @@ def slave_step(P, S, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
         p = P[j]
         sp = p.spo
         obs = S.obs[j]
-        tel.perturbation[j] = sp.J * psi_hat(sp.alpha3, obs[1], obs[2])
+        psi = psi_hat(sp.alpha3, obs[1], obs[2])
+        tel.perturbation[j] = sp.J * psi
         # the desired trajectory (filtered: x_d is a controller state; see control.reference)
         x_d, xd_dot, xd_ddot = desired_trajectory(
             p.reference, p.smc.c, msg_in.xhat1_m[j], msg_in.xhat2_m[j],
@@ -78,6 +81,13 @@ def slave_step(P, S, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
             u = pid_control(p.pid, p.u_max, S.pid[j], x_d - y, dt)
         else:
             u = smcspo_control(sp, p.smc, obs[0], obs[1], obs[2], y, x_d, xd_dot, xd_ddot)
+        four = p.architecture == ARCH_FOUR_CHANNEL
+        if four:
+            # Lawrence's C3 (the operator's torque, scaled by 1/k_f) and C5 (c5 = -1 is
+            # SMCSPO's own cancellation of tau_e_hat; c5 > -1 gives part of it back)
+            g = p.four
+            tau_e = reaction_torque_hat(external_torque_hat(p, S, j, psi, obs[1]))
+            u += g.c3 * g.inv_k_f * msg_in.tau_h_hat[j] - (1.0 + g.c5) * tau_e
         S.x_d[j] = x_d + dt * xd_dot
         # the input limit, then what the actuator can deliver (control.interface)
         lo, hi = actuator_range(p.interface, y, xd_dot)
@@ -88,7 +98,10 @@ def slave_step(P, S, y_s, d_s, msg_in, t, dt, cmd, msg_out, tel):
         cmd.actuator[j] = a
         S.command[j] = a
         update_estimator(p, S, j, obs[0], obs[1], u_applied, y, d_s[j])
+        om0 = obs[1]
         spo_update(sp, obs, y, u_applied, dt)
+        if four:  # the rate of xhat2_s over the period (eq. 10): the 4-channel's C4
+            msg_out.xhat2_s_dot[j] = (obs[1] - om0) / dt
     flush_tiny_rows(S.obs)
     flush_tiny(S.x_d)
     flush_tiny_rows(S.pid)

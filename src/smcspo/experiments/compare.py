@@ -39,9 +39,12 @@ every controller by the same bandwidth:
 - the position-position coupling's double pole at ``-lambda`` of the master SPO on the
   target inertia (``K_c = J_d lambda^2``, ``B_c = 2 J_d lambda``).
 
-Not here yet
-------------
-Lawrence's 4-channel architecture is not built.
+- the 4-channel's gains by their default rule
+  (:class:`smcspo.config.control.FourChannelConfig`), its coupling (``C4 = -C_c``) at
+  the same pole as position-position's; ``smcspo-4ch`` with both stations' SPO
+  estimates, ``sensor-4ch`` with both devices' torque sensors (sensed forces). Wave
+  variables do not apply to the 4-channel (refused), so its delay searches are without
+  passivity and with TDPA only.
 """
 
 from __future__ import annotations
@@ -119,6 +122,14 @@ METHODS: tuple[Method, ...] = (
     Method("smcspo-pp", "spo", "position-position", "smcspo",
            "Lawrence 1993, \"Stability and transparency in bilateral teleoperation\" "
            "(position-position, 2-channel)"),
+    Method("smcspo-4ch", "spo", "4-channel", "smcspo",
+           "Lawrence 1993, \"Stability and transparency in bilateral teleoperation\" (4-channel); "
+           "Hashtrudi-Zaad & Salcudean 2001, \"Analysis of control architectures for "
+           "teleoperation systems with impedance/admittance master and slave manipulators\" "
+           "(local force feedback); forces estimated by both stations' SPOs"),
+    Method("sensor-4ch", "sensor", "4-channel", "smcspo",
+           "Lawrence 1993 (4-channel) with sensed forces: joint torque sensors on both "
+           f"devices, noise {SENSOR_NOISE_NM:g} N m rms, first-order filter"),
 )
 
 
@@ -126,9 +137,9 @@ def matched_bandwidth(sc: Scenario, side: str) -> tuple[float, float, float]:
     """The pole location of the SPO of ``side`` (``"master"``, ``"slave"``) per joint
     [1/s]: ``(alpha3^2 k2/eps0)^(1/3)``, the cube root of the constant term of its error
     polynomial (module docstring); ``k2/eps0`` is unit-free of the degrees."""
-    g = getattr(sc.observer, side).gains()
-    return tuple(float((a3 ** 2 * k2 / e0) ** (1.0 / 3.0))
-                 for a3, k2, e0 in zip(g.alpha3, g.k2, g.eps0_deg))
+    from smcspo.config.control import spo_matched_bandwidth
+
+    return spo_matched_bandwidth(getattr(sc.observer, side).gains())
 
 
 def method_overrides(method: Method, sc: Scenario) -> dict[str, Any]:
@@ -140,8 +151,8 @@ def method_overrides(method: Method, sc: Scenario) -> dict[str, Any]:
                            "slave": {"kind": method.observer, "bandwidth": lam_s}}
     if method.observer == "sensor":
         ov["sensors.torque_noise_std_Nm"] = SENSOR_NOISE_NM
-    if method.architecture == "position-position":
-        ov["impedance.architecture"] = "position-position"
+    if method.architecture in ("position-position", "4-channel"):
+        ov["impedance.architecture"] = method.architecture
         ov["impedance.coupling_bandwidth"] = lam_m
     if method.controller == "pid":
         ov["controller.kind"] = "pid"
@@ -215,10 +226,11 @@ class DelaySearch:
 
 
 def delay_searches(methods: Sequence[Method]) -> list[DelaySearch]:
-    """Every method on every contact joint with every :data:`PASSIVITY`, and SMCSPO
-    with TDPA at :data:`TARGET_LOSS` (when SMCSPO is among ``methods``)."""
+    """Every method on every contact joint with every :data:`PASSIVITY` (wave variables
+    not for the 4-channel, which refuses them), and SMCSPO with TDPA at
+    :data:`TARGET_LOSS` (when SMCSPO is among ``methods``)."""
     out = [DelaySearch(m.key, joint, p) for m in methods for joint in CONTACT
-           for p in PASSIVITY]
+           for p in PASSIVITY if not (p == "wave" and m.architecture == "4-channel")]
     if any(m.key == "smcspo" for m in methods):
         out += [DelaySearch("smcspo", joint, "tdpa", TARGET_LOSS) for joint in CONTACT]
     return out
@@ -357,8 +369,8 @@ def stability_crosscheck(methods: Sequence[Method], bases: Mapping[str, Scenario
 
     out = []
     for m in methods:
-        if m.observer == "sensor":
-            continue
+        if m.observer == "sensor" or m.architecture == "4-channel":
+            continue  # the linear model's delay is on tau_e_hat alone (its _delay_margin)
         for joint, key in CONTACT.items():
             a, b = margins.get(DelaySearch(m.key, joint, "none"), (None, None))
             sc = bases[key]
@@ -572,17 +584,76 @@ def transmitted_impedance(method: Method, sc: Scenario, joint: int, w: np.ndarra
     - position-position: ``Z_t = Z_d + B_c + K_c/s`` (the object stiffer than the
       coupling: the slave is held, the coupling stretched).
 
+    - 4-channel: :func:`lawrence_impedance` of :func:`four_channel_gains` (the
+      slave's SMCSPO loop finite, not ideal), ``H`` on the reaction estimate.
+
     The ideal is ``Z_t = k_f Z_e``: the object, scaled."""
     s = 1j * np.asarray(w, float)
     imp = sc.impedance
     Zd = imp.inertia[joint] * s + imp.damping[joint] + imp.stiffness[joint] / s
     ob = [o for o in sc.environment.obstacles if o.joint == JOINTS[joint]][0]
     Ze = ob.damping + ob.stiffness / s
+    if method.architecture == "4-channel":
+        from smcspo.control.compile import as_scenario
+
+        sc4 = (sc if sc.impedance.architecture == "4-channel"
+               else as_scenario(sc, method_overrides(method, sc)))
+        return lawrence_impedance(*four_channel_gains(sc4, joint, s), Ze,
+                                  H_e=observer_transfer(method, sc, joint, s)), Ze
     if method.architecture == "position-position":
         lam = matched_bandwidth(sc, "master")[joint]
         J_d = imp.inertia[joint]
         return Zd + 2.0 * J_d * lam + J_d * lam ** 2 / s, Ze
     return Zd + imp.force_scale[joint] * observer_transfer(method, sc, joint, s) * Ze, Ze
+
+
+def lawrence_impedance(Zm_Cm, Zs_Cs, C1, C2, C3, C4, C5, C6, Ze, H_e=1.0, H_h=1.0):
+    """The transmitted impedance ``Z_t = f_h / v_m`` of the general 4-channel
+    teleoperator (Lawrence 1993, Fig. 3; with the local force feedback of
+    Hashtrudi-Zaad and Salcudean 2001), all arguments complex values at one or many
+    frequencies:
+
+        master:  (Z_m + C_m) v_m + C4 v_s = (1 + C6) f_h - C2 fhat_e
+        slave:   (Z_s + C_s) v_s - C1 v_m = C3 fhat_h - f_e - C5 fhat_e
+        object:  f_e = Z_e v_s
+
+    with the estimates ``fhat_e = H_e f_e``, ``fhat_h = H_h f_h`` (1: ideal); SMCSPO's
+    cancellation of its own reaction estimate is ``C5 = -1``. Perfect transparency,
+    ``Z_t = k_f Z_e`` for every ``Z_e``, needs ``C1 = Z_s + C_s``, ``C4 = -(Z_m + C_m)``,
+    ``C2 = k_f (1 + C6)``, ``C3 = (1 + C5)/k_f`` with ideal estimates (Lawrence's
+    transparency conditions with force scaling; HZ&S for ``C5``, ``C6``). Solved for
+    ``v_m = 1`` as two linear equations in ``(v_s, f_h)`` (Cramer's rule)."""
+    Ze, H_e, H_h = np.asarray(Ze), np.asarray(H_e), np.asarray(H_h)
+    # slave:  a11 v_s + a12 f_h = C1 ;  master: a21 v_s + a22 f_h = -(Z_m + C_m)
+    a11 = Zs_Cs + Ze * (1.0 + C5 * H_e)
+    a12 = -C3 * H_h
+    a21 = C4 + C2 * H_e * Ze
+    a22 = -(1.0 + C6) * np.ones_like(Ze)
+    det = a11 * a22 - a12 * a21
+    return (a11 * (-Zm_Cm) - a21 * C1) / det
+
+
+def four_channel_gains(sc: Scenario, joint: int, s):
+    """The 4-channel's ``(Z_m + C_m, Z_s + C_s, C1, C2, C3, C4, C5, C6)`` of the
+    scenario's joint at the complex frequencies ``s`` [1/s] (:mod:`smcspo.control.impedance`):
+    eq. 41 puts the target impedance ``Z_d`` and the coupling ``C_c`` in place of ``Z_m
+    + C_m``; SMCSPO inside its boundary layers with ideal estimates closes
+    ``(Z_s + C_s)(v_s - v_m) = w`` with ``Z_s + C_s = J_s (s + K/e)(s + c)/s`` (eq. 26:
+    ``s' = -(K/e) s + w/J_s`` on the sliding variable ``s = e' + c e``), ``C1`` the
+    same."""
+    imp = sc.impedance
+    g = imp.four_channel.gains()
+    J_d = imp.inertia[joint]
+    Zd = J_d * s + imp.damping[joint] + imp.stiffness[joint] / s
+    lam = (imp.coupling_bandwidth or (0.0, 0.0, 0.0))[joint]
+    Cc = 2.0 * J_d * lam + J_d * lam ** 2 / s
+    ctl = sc.controller
+    c, K_over_e = ctl.c[joint], ctl.K[joint] / ctl.boundary[joint]
+    Zs_Cs = sc.slave.inertia[joint] * (s + K_over_e) * (s + c) / s
+    k_f = imp.force_scale[joint]
+    C3 = g["c3"][joint] / k_f if g["c3"][joint] else 0.0
+    return (Zd + Cc, Zs_Cs, Zs_Cs, g["c2"][joint] * k_f, C3,
+            -(g["c4"][joint] * Zd + Cc), g["c5"][joint], g["c6"][joint])
 
 
 def transparency_figure(methods: Sequence[Method], bases: Mapping[str, Scenario]):

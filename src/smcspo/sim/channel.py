@@ -119,6 +119,7 @@ def copy_master_message(src, dst):
         dst.xhat2_m[j] = src.xhat2_m[j]
         dst.xhat1_m_dot[j] = src.xhat1_m_dot[j]
         dst.xhat2_m_dot[j] = src.xhat2_m_dot[j]
+        dst.tau_h_hat[j] = src.tau_h_hat[j]
 
 
 @njit(cache=True, inline="always")
@@ -131,6 +132,8 @@ def copy_slave_message(src, dst):
         dst.tau_e_hat[j] = src.tau_e_hat[j]
         dst.xhat1_s[j] = src.xhat1_s[j]
         dst.xhat2_s[j] = src.xhat2_s[j]
+        dst.xhat2_s_dot[j] = src.xhat2_s_dot[j]
+        dst.tau_pc[j] = src.tau_pc[j]
 
 
 @njit(cache=True, inline="always")
@@ -235,7 +238,8 @@ def slave_port(p, s, ch, dt, fresh):
     src = s.held_ms.msg
     dst = ch.slave_received
     for j in range(N_JOINTS):
-        f = ch.slave_sent.tau_e_hat[j]
+        f = (four_channel_effort(p, ch.slave_sent, j) if p.four
+             else ch.slave_sent.tau_e_hat[j])
         if p.passivity == PASSIVITY_WAVE:
             v, w = wave_slave(p.b[j], s.held_ms.x[j] if fresh else 0.0, f)
             s.out_s[j] = w
@@ -281,7 +285,8 @@ def master_port(p, s, ch, obs_m, dt, fresh):
             f, u = wave_master(p.b[j], v, s.held_sm.x[j] if fresh else 0.0)
             s.out_m[j] = u
         else:
-            f = dst.tau_e_hat[j]
+            f = four_channel_effort(p, dst, j) if p.four else dst.tau_e_hat[j]
+            f0 = f
             if p.passivity == PASSIVITY_TDPA:
                 out = -f * v * dt  # energy the channel would give the master
                 avail = s.held_sm.x[j] - s.e_out_m[j]  # W_m before this period
@@ -289,10 +294,25 @@ def master_port(p, s, ch, obs_m, dt, fresh):
                     f_new = -max(avail, 0.0) / (v * dt)
                     s.dissipated[j] += out + f_new * v * dt
                     f = f_new
-        dst.tau_e_hat[j] = f
+            if p.four:
+                dst.tau_pc[j] = f - f0
+                f = f0 + dst.tau_pc[j]
+        if not p.four:
+            dst.tau_e_hat[j] = f
         port_energy(s.e_in_m, s.e_out_m, j, f * v, dt)
         if p.passivity == PASSIVITY_TDPA:
             s.out_m[j] = s.e_in_m[j]
+
+
+@njit(cache=True, inline="always")
+def four_channel_effort(p, msg, j):
+    """The effort the 4-channel's slave message ``msg`` (a ``SLAVE_MESSAGE``) puts on the
+    master's port for joint ``j`` [N m]: the part of the reflected torque ``tau_r``
+    (:mod:`smcspo.control.impedance`) made of what the slave sent, ``g_f tau_e_hat -
+    g_a xhat2_s' - g_v xhat2_s - g_x xhat1_s + x0`` (``p``: ``LINK_PARAMS``). The rest
+    of ``tau_r`` (``K_c xhat1_m + B_c xhat2_m - c6 tau_h_hat``) is the master's own."""
+    return (p.g_f[j] * msg.tau_e_hat[j] - p.g_a[j] * msg.xhat2_s_dot[j]
+            - p.g_v[j] * msg.xhat2_s[j] - p.g_x[j] * msg.xhat1_s[j] + p.x0[j])
 
 
 @njit(cache=True, inline="always")
@@ -371,6 +391,7 @@ def compile_link(sc, start: np.ndarray, n_steps: int) -> Link | None:
     params = np.zeros(1, LINK_PARAMS)
     params["passivity"] = PASSIVITY[ch.passivity]
     params["b"] = ch.wave_impedance if ch.wave_impedance is not None else sc.impedance.damping
+    _four_channel_link(params, sc)
     params.flags.writeable = False
     scheds = []
     for i, direction in enumerate(("to_slave", "to_master")):
@@ -384,6 +405,23 @@ def compile_link(sc, start: np.ndarray, n_steps: int) -> Link | None:
     state["held_ms"]["msg"]["xhat1_m"] = start
     state["x_sd"] = start
     return Link(params, state, rings[0], rings[1], scheds[0], scheds[1])
+
+
+def _four_channel_link(params: np.ndarray, sc) -> None:
+    """The 4-channel's effort coefficients (``LINK_PARAMS``) from the master's records
+    (:func:`smcspo.control.compile.master_params`: the same numbers the master uses)."""
+    if sc.impedance.architecture != "4-channel":
+        return
+    from smcspo.control.compile import master_params
+
+    P = master_params(sc)
+    imp, c, g = P["impedance"], P["coupling"], P["four"]
+    params["four"] = 1
+    params["g_f"] = g["c2"] * imp["k_f"]
+    params["g_a"] = g["c4"] * imp["J_d"]
+    params["g_v"] = g["c4"] * imp["B_d"] + c["B_c"]
+    params["g_x"] = g["c4"] * imp["K_d"] + c["K_c"]
+    params["x0"] = g["c4"] * imp["K_d"] * imp["th_ref"]
 
 
 def link_bytes(sc) -> int:

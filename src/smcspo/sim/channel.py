@@ -44,6 +44,16 @@ never goes negative (logged as ``energy`` [J] per joint). With no delay ``f_m v_
 ``f_s v_s`` cancel up to the one-period offset; with delay the channel can generate
 energy, which is what makes a delayed force-reflecting loop unstable in hard contact.
 
+**4-channel** (``impedance.architecture = "4-channel"``, :mod:`smcspo.control.impedance`):
+the effort at both ports is not ``tau_e_hat`` but the part of the master's reflected
+torque made of what the slave sends (:func:`four_channel_effort`: ``c2 k_f tau_e_hat``
+and the ``C4`` terms on the slave's motion), the flows as above. The master-side
+passivity controller does not rewrite ``tau_e_hat`` then; it sends its correction as
+``tau_pc``, which the master adds to its reflected torque. The operator torque the master
+sends (``C3``, 0 by default) carries no flow of this two-port and is outside the
+energy account. Wave variables pair one rate with one force and are refused for it
+(:class:`smcspo.config.Scenario`).
+
 **TDPA** (``passivity = "tdpa"``): a passivity observer and controller on each port, the
 two-port network of Artigas et al. (2010) after Ryu and Hannaford (2002). Each side
 sends its ``E_in`` with its messages; each side's observer compares what left at its

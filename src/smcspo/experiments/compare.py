@@ -958,7 +958,8 @@ def add_cli(sub) -> None:
 
     p = sub.add_parser("compare", help="compare SMCSPO with other observers and architectures",
                        description="Run the paper's six experiments with each method (SPO, "
-                                   "DOB, ESO, torque sensor; PID; position-position) under "
+                                   "DOB, ESO, torque sensor; PID; position-position; Lawrence's "
+                                   "4-channel with estimated and sensed forces) under "
                                    "one fairness rule; write compare.csv, figures and "
                                    "report.md/.html.",
                        **examples("smcspo compare --out compare/",

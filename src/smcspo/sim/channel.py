@@ -261,6 +261,9 @@ def slave_port(p, s, ch, dt, fresh):
         else:
             v = src.xhat2_m[j]
             dv = 0.0
+            if p.zero_hold and not fresh:  # a held sample carries no flow (tdpa_hold)
+                dv = -v
+                v = 0.0
             if p.passivity == PASSIVITY_TDPA:
                 out = f * v * dt  # energy the channel would give the slave
                 avail = s.held_ms.x[j] - s.e_out_s[j]  # W_s before this period
@@ -297,6 +300,8 @@ def master_port(p, s, ch, obs_m, dt, fresh):
         else:
             f = four_channel_effort(p, dst, j) if p.four else dst.tau_e_hat[j]
             f0 = f
+            if p.zero_hold and not fresh:  # a held sample carries no effort (tdpa_hold)
+                f = 0.0
             if p.passivity == PASSIVITY_TDPA:
                 out = -f * v * dt  # energy the channel would give the master
                 avail = s.held_sm.x[j] - s.e_out_m[j]  # W_m before this period
@@ -401,6 +406,7 @@ def compile_link(sc, start: np.ndarray, n_steps: int) -> Link | None:
     params = np.zeros(1, LINK_PARAMS)
     params["passivity"] = PASSIVITY[ch.passivity]
     params["b"] = ch.wave_impedance if ch.wave_impedance is not None else sc.impedance.damping
+    params["zero_hold"] = ch.passivity == "tdpa" and ch.tdpa_hold == "zero"
     _four_channel_link(params, sc)
     params.flags.writeable = False
     scheds = []

@@ -94,11 +94,10 @@ class ChannelConfig(Section):
     """``none``; ``tdpa``: time-domain passivity observer and controller on each port
     (Ryu and Hannaford 2002; Artigas et al. 2010); ``wave``: wave variables (Niemeyer and
     Slotine 1991)."""
-    tdpa_hold: Literal["last", "zero"] = "last"
-    """What a TDPA port gives its station in a period without a fresh message: ``last``,
-    the held (last good) message's effort or rate, its power counted at the port;
-    ``zero``, no effort at the master's port and no rate at the slave's (the held
-    sample treated as carrying no power, as wave variables take a zero wave)."""
+    tdpa_reserve_J: NonNeg = 0.0
+    """TDPA's energy reserve, J: below it a port's passivity controller scales its
+    output by the observed energy over the reserve (0: the plain controller, which
+    cuts the output to what the observed energy allows)."""
     wave_impedance: Optional[PosJoint3] = None
     """The wave impedance b of ``passivity = "wave"``, N m s/rad (default: the master's
     target damping, ``impedance.damping``)."""

@@ -72,6 +72,22 @@ The slave's reference position is offset by the integral of the rate taken away
 values are at most the current ones and (P) follows from ``W_m, W_s >= 0``, through any
 delay, jitter or loss. ``dissipated`` [J] logs the energy the controllers took.
 
+With an energy reserve ``E_r = channel.tdpa_reserve_J > 0`` a controller does not wait
+for ``W`` to run out: while ``W < E_r`` it lets out only ``W / E_r`` of the period's
+output (:func:`reserve_allowance`), never more than ``W``, so (P) holds as before. Why:
+on the hydraulic slave's end-effector press (150 ms, 10 % loss both ways) the plain
+controller sits at ``W = 0``, and a period whose message was lost brings no new energy,
+so the master's controller cuts the reflected torque to zero in it; those
+zero-torque periods keep a 0.5-4 deg limit cycle going (it appears with loss toward the
+master only, not toward the slave, and with the master's controller alone; the slave's
+alone settles). With ``E_r`` = 1 and 10 J that press's ``delay_max_s`` (``smcspo
+delay-margin``) went from 0.043 s to 0.240 and 0.412 s, the object still pressed at
+150 ms; on the hydraulic 2nd link it went from 0.028 s to 0.006 (1 J), 0.043 (3 J) and
+0.225 s (10 J), but there the slave reference's drift (above) takes the slave off the
+object within the run from 25 ms of delay on, with or without a reserve, so a "stable"
+verdict there is not a held contact. The reserve is a setting, not tuned per scenario;
+0 (the default) is the plain controller.
+
 **Wave variables** (``passivity = "wave"``; Niemeyer and Slotine 1991), with the wave
 impedance ``b`` [N m s/rad] per joint: the master sends ``u = sqrt(2b) v_m - w`` and is
 given ``f_m = b v_m - sqrt(2b) w`` from the wave ``w`` it received; the slave, from the
@@ -241,6 +257,18 @@ def wave_slave(b, u, f_s):
 
 
 @njit(cache=True, inline="always")
+def reserve_allowance(out, avail, reserve):
+    """The energy a TDPA port may give out this period [J] with an energy reserve
+    ``reserve`` [J] (``channel.tdpa_reserve_J``): the output ``out`` scaled by
+    ``W / reserve`` while the observed energy ``W = avail`` is below the reserve, never
+    more than ``W``. The controller then acts gradually as ``W`` falls instead of
+    cutting the output to zero the period ``W`` runs out (a lost message brings no new
+    energy that period): ``W`` stays >= 0 as before."""
+    w = max(avail, 0.0)
+    return min(out * min(1.0, w / reserve), w)
+
+
+@njit(cache=True, inline="always")
 def slave_port(p, s, ch, dt, fresh):
     """The slave station's input from the held master message, by the passivity scheme
     (module docstring): the rate and position it is given, the port's energy. ``fresh``:
@@ -261,12 +289,11 @@ def slave_port(p, s, ch, dt, fresh):
         else:
             v = src.xhat2_m[j]
             dv = 0.0
-            if p.zero_hold and not fresh:  # a held sample carries no flow (tdpa_hold)
-                dv = -v
-                v = 0.0
             if p.passivity == PASSIVITY_TDPA:
                 out = f * v * dt  # energy the channel would give the slave
                 avail = s.held_ms.x[j] - s.e_out_s[j]  # W_s before this period
+                if p.reserve > 0.0:
+                    avail = reserve_allowance(out, avail, p.reserve)
                 if out > 0.0 and out > avail:
                     v_new = max(avail, 0.0) / (f * dt)
                     dv = v_new - v
@@ -300,11 +327,11 @@ def master_port(p, s, ch, obs_m, dt, fresh):
         else:
             f = four_channel_effort(p, dst, j) if p.four else dst.tau_e_hat[j]
             f0 = f
-            if p.zero_hold and not fresh:  # a held sample carries no effort (tdpa_hold)
-                f = 0.0
             if p.passivity == PASSIVITY_TDPA:
                 out = -f * v * dt  # energy the channel would give the master
                 avail = s.held_sm.x[j] - s.e_out_m[j]  # W_m before this period
+                if p.reserve > 0.0:
+                    avail = reserve_allowance(out, avail, p.reserve)
                 if out > 0.0 and out > avail:
                     f_new = -max(avail, 0.0) / (v * dt)
                     s.dissipated[j] += out + f_new * v * dt
@@ -406,7 +433,7 @@ def compile_link(sc, start: np.ndarray, n_steps: int) -> Link | None:
     params = np.zeros(1, LINK_PARAMS)
     params["passivity"] = PASSIVITY[ch.passivity]
     params["b"] = ch.wave_impedance if ch.wave_impedance is not None else sc.impedance.damping
-    params["zero_hold"] = ch.passivity == "tdpa" and ch.tdpa_hold == "zero"
+    params["reserve"] = ch.tdpa_reserve_J if ch.passivity == "tdpa" else 0.0
     _four_channel_link(params, sc)
     params.flags.writeable = False
     scheds = []

@@ -44,6 +44,16 @@ never goes negative (logged as ``energy`` [J] per joint). With no delay ``f_m v_
 ``f_s v_s`` cancel up to the one-period offset; with delay the channel can generate
 energy, which is what makes a delayed force-reflecting loop unstable in hard contact.
 
+**4-channel** (``impedance.architecture = "4-channel"``, :mod:`smcspo.control.impedance`):
+the effort at both ports is not ``tau_e_hat`` but the part of the master's reflected
+torque made of what the slave sends (:func:`four_channel_effort`: ``c2 k_f tau_e_hat``
+and the ``C4`` terms on the slave's motion), the flows as above. The master-side
+passivity controller does not rewrite ``tau_e_hat`` then; it sends its correction as
+``tau_pc``, which the master adds to its reflected torque. The operator torque the master
+sends (``C3``, 0 by default) carries no flow of this two-port and is outside the
+energy account. Wave variables pair one rate with one force and are refused for it
+(:class:`smcspo.config.Scenario`).
+
 **TDPA** (``passivity = "tdpa"``): a passivity observer and controller on each port, the
 two-port network of Artigas et al. (2010) after Ryu and Hannaford (2002). Each side
 sends its ``E_in`` with its messages; each side's observer compares what left at its
@@ -61,6 +71,22 @@ The slave's reference position is offset by the integral of the rate taken away
 (``drift``): the position drift known of TDPA. Since ``E_in`` only grows, the received
 values are at most the current ones and (P) follows from ``W_m, W_s >= 0``, through any
 delay, jitter or loss. ``dissipated`` [J] logs the energy the controllers took.
+
+With an energy reserve ``E_r = channel.tdpa_reserve_J > 0`` a controller does not wait
+for ``W`` to run out: while ``W < E_r`` it lets out only ``W / E_r`` of the period's
+output (:func:`reserve_allowance`), never more than ``W``, so (P) holds as before. Why:
+on the hydraulic slave's end-effector press (150 ms, 10 % loss both ways) the plain
+controller sits at ``W = 0``, and a period whose message was lost brings no new energy,
+so the master's controller cuts the reflected torque to zero in it; those
+zero-torque periods keep a 0.5-4 deg limit cycle going (it appears with loss toward the
+master only, not toward the slave, and with the master's controller alone; the slave's
+alone settles). With ``E_r`` = 1 and 10 J that press's ``delay_max_s`` (``smcspo
+delay-margin``) went from 0.043 s to 0.240 and 0.412 s, the object still pressed at
+150 ms; on the hydraulic 2nd link it went from 0.028 s to 0.006 (1 J), 0.043 (3 J) and
+0.225 s (10 J), but there the slave reference's drift (above) takes the slave off the
+object within the run from 25 ms of delay on, with or without a reserve, so a "stable"
+verdict there is not a held contact. The reserve is a setting, not tuned per scenario;
+0 (the default) is the plain controller.
 
 **Wave variables** (``passivity = "wave"``; Niemeyer and Slotine 1991), with the wave
 impedance ``b`` [N m s/rad] per joint: the master sends ``u = sqrt(2b) v_m - w`` and is
@@ -119,6 +145,7 @@ def copy_master_message(src, dst):
         dst.xhat2_m[j] = src.xhat2_m[j]
         dst.xhat1_m_dot[j] = src.xhat1_m_dot[j]
         dst.xhat2_m_dot[j] = src.xhat2_m_dot[j]
+        dst.tau_h_hat[j] = src.tau_h_hat[j]
 
 
 @njit(cache=True, inline="always")
@@ -131,6 +158,8 @@ def copy_slave_message(src, dst):
         dst.tau_e_hat[j] = src.tau_e_hat[j]
         dst.xhat1_s[j] = src.xhat1_s[j]
         dst.xhat2_s[j] = src.xhat2_s[j]
+        dst.xhat2_s_dot[j] = src.xhat2_s_dot[j]
+        dst.tau_pc[j] = src.tau_pc[j]
 
 
 @njit(cache=True, inline="always")
@@ -228,6 +257,18 @@ def wave_slave(b, u, f_s):
 
 
 @njit(cache=True, inline="always")
+def reserve_allowance(out, avail, reserve):
+    """The energy a TDPA port may give out this period [J] with an energy reserve
+    ``reserve`` [J] (``channel.tdpa_reserve_J``): the output ``out`` scaled by
+    ``W / reserve`` while the observed energy ``W = avail`` is below the reserve, never
+    more than ``W``. The controller then acts gradually as ``W`` falls instead of
+    cutting the output to zero the period ``W`` runs out (a lost message brings no new
+    energy that period): ``W`` stays >= 0 as before."""
+    w = max(avail, 0.0)
+    return min(out * min(1.0, w / reserve), w)
+
+
+@njit(cache=True, inline="always")
 def slave_port(p, s, ch, dt, fresh):
     """The slave station's input from the held master message, by the passivity scheme
     (module docstring): the rate and position it is given, the port's energy. ``fresh``:
@@ -235,7 +276,8 @@ def slave_port(p, s, ch, dt, fresh):
     src = s.held_ms.msg
     dst = ch.slave_received
     for j in range(N_JOINTS):
-        f = ch.slave_sent.tau_e_hat[j]
+        f = (four_channel_effort(p, ch.slave_sent, j) if p.four
+             else ch.slave_sent.tau_e_hat[j])
         if p.passivity == PASSIVITY_WAVE:
             v, w = wave_slave(p.b[j], s.held_ms.x[j] if fresh else 0.0, f)
             s.out_s[j] = w
@@ -250,6 +292,8 @@ def slave_port(p, s, ch, dt, fresh):
             if p.passivity == PASSIVITY_TDPA:
                 out = f * v * dt  # energy the channel would give the slave
                 avail = s.held_ms.x[j] - s.e_out_s[j]  # W_s before this period
+                if p.reserve > 0.0:
+                    avail = reserve_allowance(out, avail, p.reserve)
                 if out > 0.0 and out > avail:
                     v_new = max(avail, 0.0) / (f * dt)
                     dv = v_new - v
@@ -281,18 +325,36 @@ def master_port(p, s, ch, obs_m, dt, fresh):
             f, u = wave_master(p.b[j], v, s.held_sm.x[j] if fresh else 0.0)
             s.out_m[j] = u
         else:
-            f = dst.tau_e_hat[j]
+            f = four_channel_effort(p, dst, j) if p.four else dst.tau_e_hat[j]
+            f0 = f
             if p.passivity == PASSIVITY_TDPA:
                 out = -f * v * dt  # energy the channel would give the master
                 avail = s.held_sm.x[j] - s.e_out_m[j]  # W_m before this period
+                if p.reserve > 0.0:
+                    avail = reserve_allowance(out, avail, p.reserve)
                 if out > 0.0 and out > avail:
                     f_new = -max(avail, 0.0) / (v * dt)
                     s.dissipated[j] += out + f_new * v * dt
                     f = f_new
-        dst.tau_e_hat[j] = f
+            if p.four:
+                dst.tau_pc[j] = f - f0
+                f = f0 + dst.tau_pc[j]
+        if not p.four:
+            dst.tau_e_hat[j] = f
         port_energy(s.e_in_m, s.e_out_m, j, f * v, dt)
         if p.passivity == PASSIVITY_TDPA:
             s.out_m[j] = s.e_in_m[j]
+
+
+@njit(cache=True, inline="always")
+def four_channel_effort(p, msg, j):
+    """The effort the 4-channel's slave message ``msg`` (a ``SLAVE_MESSAGE``) puts on the
+    master's port for joint ``j`` [N m]: the part of the reflected torque ``tau_r``
+    (:mod:`smcspo.control.impedance`) made of what the slave sent, ``g_f tau_e_hat -
+    g_a xhat2_s' - g_v xhat2_s - g_x xhat1_s + x0`` (``p``: ``LINK_PARAMS``). The rest
+    of ``tau_r`` (``K_c xhat1_m + B_c xhat2_m - c6 tau_h_hat``) is the master's own."""
+    return (p.g_f[j] * msg.tau_e_hat[j] - p.g_a[j] * msg.xhat2_s_dot[j]
+            - p.g_v[j] * msg.xhat2_s[j] - p.g_x[j] * msg.xhat1_s[j] + p.x0[j])
 
 
 @njit(cache=True, inline="always")
@@ -371,6 +433,8 @@ def compile_link(sc, start: np.ndarray, n_steps: int) -> Link | None:
     params = np.zeros(1, LINK_PARAMS)
     params["passivity"] = PASSIVITY[ch.passivity]
     params["b"] = ch.wave_impedance if ch.wave_impedance is not None else sc.impedance.damping
+    params["reserve"] = ch.tdpa_reserve_J if ch.passivity == "tdpa" else 0.0
+    _four_channel_link(params, sc)
     params.flags.writeable = False
     scheds = []
     for i, direction in enumerate(("to_slave", "to_master")):
@@ -384,6 +448,23 @@ def compile_link(sc, start: np.ndarray, n_steps: int) -> Link | None:
     state["held_ms"]["msg"]["xhat1_m"] = start
     state["x_sd"] = start
     return Link(params, state, rings[0], rings[1], scheds[0], scheds[1])
+
+
+def _four_channel_link(params: np.ndarray, sc) -> None:
+    """The 4-channel's effort coefficients (``LINK_PARAMS``) from the master's records
+    (:func:`smcspo.control.compile.master_params`: the same numbers the master uses)."""
+    if sc.impedance.architecture != "4-channel":
+        return
+    from smcspo.control.compile import master_params
+
+    P = master_params(sc)
+    imp, c, g = P["impedance"], P["coupling"], P["four"]
+    params["four"] = 1
+    params["g_f"] = g["c2"] * imp["k_f"]
+    params["g_a"] = g["c4"] * imp["J_d"]
+    params["g_v"] = g["c4"] * imp["B_d"] + c["B_c"]
+    params["g_x"] = g["c4"] * imp["K_d"] + c["K_c"]
+    params["x0"] = g["c4"] * imp["K_d"] * imp["th_ref"]
 
 
 def link_bytes(sc) -> int:

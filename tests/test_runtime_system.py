@@ -334,3 +334,14 @@ def test_a_slave_faster_than_the_speed_trip_is_stopped(scenario):
     assert s.sguard.stop_reason == "over-speed"
     stop = [e for e in s.events.events if e["event"] == "state" and e.get("reason") == "over-speed"]
     assert stop and stop[0]["joint"] in (1, 2) and stop[0]["t"] < 0.3
+
+
+def test_the_runtime_refuses_an_architecture_its_safety_layer_cannot_pass():
+    """The master's guard hands its station the slave's status and reaction estimate
+    only: position-position (and the 4-channel) would read a slave at zero."""
+    from smcspo.errors import ScenarioError
+
+    sc = smcspo.load_scenario("examples/free-motion", overrides={
+        "impedance.architecture": "position-position", "impedance.coupling_bandwidth": 20.0})
+    with pytest.raises(ScenarioError, match="impedance.architecture"):
+        System(sc)

@@ -383,6 +383,20 @@ class MasterGuard(_Guard):
     side = "master"
 
     def __init__(self, station, limits: SafetyLimits, events: EventLog):
+        from smcspo.control.params import ARCH_POSITION_FORCE
+
+        if (station.params["architecture"] != ARCH_POSITION_FORCE).any():
+            from smcspo.errors import ScenarioError
+
+            # the guard passes the master station a message of its own: the status and
+            # the reaction estimate, clipped and ramped in a stop; the other
+            # architectures read the slave's position, rate and more besides
+            raise ScenarioError(
+                station.scenario.source_file, "impedance.architecture",
+                "the real-time runtime's safety layer reflects the slave's reaction "
+                "estimate only (position-force, the paper's): it does not pass the "
+                "position-position coupling's or the 4-channel's fields, nor ramp them "
+                "in a stop; smcspo simulate runs them")
         super().__init__(station, limits, events)
         self.out = np.zeros(N_JOINTS)
         self._fb = np.zeros(1, SLAVE_MESSAGE)

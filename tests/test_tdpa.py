@@ -80,3 +80,86 @@ def test_reserve_refusals(overrides, words):
     with pytest.raises(ScenarioError) as e:
         load_scenario("paper/link2-contact", overrides=overrides)
     assert "channel.tdpa_reserve_J" in str(e.value) and words in str(e.value), str(e.value)
+
+
+# ------------------------------------------------ a held contact, and TDPA's drift
+
+
+def test_last_contact_s_is_the_last_period_in_contact():
+    """``last_contact_s`` is the start of the last period whose obstacle torque is not
+    zero (the same reduction as ``contact_s``), None without contact."""
+    r = smcspo.simulate(load_scenario("paper/link2-contact", overrides={"duration_s": 55.0}))
+    touching = np.flatnonzero(r.signal("tau_contact", "link2") != 0.0)
+    s = r.summary()
+    assert touching.size and s["link2"]["last_contact_s"] == pytest.approx(r.time[touching[-1]])
+    assert s["base"]["last_contact_s"] is None and s["base"]["contact_s"] == 0.0
+
+
+def test_a_press_that_lets_go_of_its_object_is_not_stable():
+    """The hydraulic 2nd link through 50 ms with 10 % loss, TDPA with a 10 J reserve and no
+    drift compensation: the run settles, but off the object (TDPA's drift moved the
+    slave's reference away), which the summary's verdict alone called stable. With the
+    joint pressed named, the verdict is "contact lost"."""
+    from smcspo.analysis.delay import HELD_WITHIN_S, summary_verdict
+    from smcspo.experiments.hydraulic import hydraulic_overrides
+
+    base = {**hydraulic_overrides(), **LOSSY, "channel.delay_s": 0.05,
+            "channel.tdpa_reserve_J": 10.0}
+    off = _press("paper/link2-contact", "link2", base)
+    s = off.summary()
+    assert summary_verdict(s) == (True, "settled")  # the old, hollow verdict
+    ok, why = contact_verdict(off, "link2")
+    assert not ok and "contact lost" in why, why
+    assert s["link2"]["last_contact_s"] < off.time[-1] - 1.0 - HELD_WITHIN_S
+
+
+def test_drift_compensation_brings_the_hydraulic_slave_to_its_object():
+    """``examples/delayed-link2-contact`` on the hydraulic slave, the paper's whole motion
+    (55 s, 150 ms, 10 % loss): without drift compensation TDPA's drift keeps the slave
+    off the object for the whole run (measured: no contact, RMS error 4.7 deg); with it
+    (1/s) the slave presses the object for over 5 s and follows within 2 deg RMS, the
+    channel still passive (the compensation is paid for out of the observed energy)."""
+    from smcspo.experiments.hydraulic import hydraulic_overrides
+
+    runs = {rate: smcspo.simulate(load_scenario(
+        "examples/delayed-link2-contact",
+        overrides={**hydraulic_overrides(), "channel.tdpa_drift_rate_per_s": rate}))
+        for rate in (0.0, 1.0)}
+    without, comp = (runs[k].summary()["link2"] for k in (0.0, 1.0))
+    assert without["contact_s"] == 0.0 and without["rms_error_deg"] > 4.0
+    assert comp["contact_s"] > 5.0 and comp["rms_error_deg"] < 2.0
+    e = runs[1.0].signal("energy", "link2")
+    assert e.min() >= -1e-9 * max(1.0, float(np.abs(e).max()))
+
+
+@pytest.mark.parametrize("model", ["identified", "hydraulic"])
+@pytest.mark.parametrize("joint, scenario", [
+    ("link2", "examples/delayed-link2-contact"), ("end_effector", "paper/end-effector-contact")])
+def test_issue_13_target_150_ms_with_10_percent_loss(model, joint, scenario):
+    """Issue 13's target: the hard press (1e5 N m/rad) through 150 ms one-way delay with
+    10 % loss, TDPA with the example's settings (10 J reserve, drift compensation at 1/s,
+    the 2nd link's master damping x8), settles with the object held to the end on both
+    slave models, the channel passive (seed 0; docs/stability.md gives other seeds)."""
+    from smcspo.experiments.hydraulic import hydraulic_overrides
+
+    example = load_scenario("examples/delayed-link2-contact")
+    ov = {"channel.delay_s": 0.15, "channel.loss": 0.1, "channel.passivity": "tdpa",
+          "channel.tdpa_reserve_J": 10.0, "channel.tdpa_drift_rate_per_s": 1.0,
+          "impedance.damping": list(example.impedance.damping)}
+    if model == "hydraulic":
+        ov.update(hydraulic_overrides())
+    r = _press(scenario, joint, ov)
+    assert contact_verdict(r, joint) == (True, "settled")
+    e = r.signal("energy", joint)
+    assert e.min() >= -1e-9 * max(1.0, float(np.abs(e).max()))
+    assert r.signal("dissipated", joint)[-1] > 0  # the controllers did act
+
+
+@pytest.mark.parametrize("overrides, words", [
+    ({"channel.tdpa_drift_rate_per_s": -1.0}, ">= 0"),
+    ({"channel.tdpa_drift_rate_per_s": 1.0, "channel.passivity": "none"}, "only used with"),
+])
+def test_drift_compensation_refusals(overrides, words):
+    with pytest.raises(ScenarioError) as e:
+        load_scenario("paper/link2-contact", overrides=overrides)
+    assert "channel.tdpa_drift_rate_per_s" in str(e.value) and words in str(e.value), str(e.value)

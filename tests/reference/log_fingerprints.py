@@ -9,8 +9,9 @@ stations redesign (issue 10), except five cases rewritten after issue 11 changed
 purpose: ``examples/free-motion``, ``examples/contact-link2`` and its hydraulic case (the
 preset's force scale, the base's eps0 and the direct reference for user scenarios),
 ``paper/end-effector pid`` and ``paper/link2-contact pid hydraulic`` (the PID gains
-placed at the stated bandwidth); ``examples/hydraulic-pressure-feedback`` was added to it
-as that example was written (issue 18), its own case only. ``tests/test_reference_logs.py`` checks the current code
+placed at the stated bandwidth); ``examples/hydraulic-pressure-feedback`` (issue 18) and
+``examples/delayed-link2-contact`` (issue 13) were added to it as those examples were
+written, each its own case only. ``tests/test_reference_logs.py`` checks the current code
 against it. Only public API is used (``load_scenario``, ``simulate``, ``Result.signal``), so
 the script runs against either version of the package.
 """

@@ -8,7 +8,8 @@ held, ideal sensors, the hydraulic slave on fixed RK4 steps; the scenario's
 symmetric ``channel.delay_s`` set to the delay tried (per-direction delays are refused:
 they would override it). The run is **stable** (:func:`contact_verdict`) when its summary
 (:mod:`smcspo.analysis.summary`) shows no divergence, neither device pressed into an end
-stop, and no limit cycle in the final window with the operator still.
+stop, no limit cycle in the final window with the operator still, and the joint still
+in contact with its object at the end (a press that let go is not a contact survived).
 
 Delays are realised in whole control periods, so the search runs on periods. Stability
 need not be monotone in the delay (on the hydraulic slave without passivity, the press
@@ -114,19 +115,28 @@ def bisect_batch(keys, stable_many: Callable[[list[tuple[Any, int]]],
     return out
 
 
-def contact_verdict(result) -> tuple[bool, str]:
+def contact_verdict(result, joint: str | None = None) -> tuple[bool, str]:
     """``(stable, why)`` of a run from its summary: diverged, an end stop, a limit
-    cycle, else stable (:func:`summary_verdict`)."""
+    cycle, ``joint``'s contact lost, else stable (:func:`summary_verdict`)."""
     s = result.summary()
     if s["diverged"]:
         return False, str(result.divergence)
-    return summary_verdict(s)
+    return summary_verdict(s, joint)
 
 
-def summary_verdict(s: Mapping[str, Any]) -> tuple[bool, str]:
+#: A press holds its contact when the pressed joint was in contact within this long of
+#: the run's end [s] (its last period in contact; ``last_contact_s``).
+HELD_WITHIN_S = 0.01
+
+
+def summary_verdict(s: Mapping[str, Any], pressed: str | None = None) -> tuple[bool, str]:
     """``(stable, why)`` from a run's summary (``Result.summary()`` or
     :func:`smcspo.sim.engine.simulate_summary`'s, the same dict): diverged, an end stop,
-    a limit cycle, else stable."""
+    a limit cycle, else stable. With ``pressed`` (the joint pressed), a run whose slave
+    let go of its object before the end (``last_contact_s`` more than
+    :data:`HELD_WITHIN_S` before it, or no contact at all) is not stable either: a
+    delay survived off the object is not a delay survived in contact (TDPA's position
+    drift can take the slave off it, :mod:`smcspo.sim.channel`)."""
     if s["diverged"]:
         from smcspo.sim.engine import Divergence
 
@@ -139,6 +149,13 @@ def summary_verdict(s: Mapping[str, Any]) -> tuple[bool, str]:
         if s[joint]["limit_cycle"]:
             return False, (f"{joint}: limit cycle of {s[joint]['final_pp_deg']:.3g} deg at "
                            f"{s[joint]['final_hz']:.3g} Hz")
+    if pressed is not None:
+        last = s[pressed]["last_contact_s"]
+        end = s["simulated_s"] - 1.0 / s["control_rate_hz"]  # the last period's start
+        if last is None:
+            return False, f"{pressed}: never touched its object"
+        if end - last > HELD_WITHIN_S:
+            return False, f"{pressed}: contact lost at {last:.3g} s, not held to the end"
     return True, "settled"
 
 
@@ -158,7 +175,7 @@ def press_run(raw: Mapping[str, Any], source: str, base_dir: str | None,
 
     s = simulate_summary(validate_raw(raw, file=source, base_dir=base_dir,
                                       overrides=overrides))
-    ok, why = summary_verdict(s)
+    ok, why = summary_verdict(s, joint)
     row: dict[str, Any] = {"stable": ok, "why": why}
     for k in PRESS_METRICS:
         v = s[joint].get(k)
@@ -240,7 +257,7 @@ def delay_margin(scenario, joint: str, *, overrides: Mapping[str, Any] | None = 
         from smcspo.config import validate_raw
 
         res = simulate(validate_raw(raw, file=sc.source_file))
-        ok, why = contact_verdict(res)
+        ok, why = contact_verdict(res, joint)
         runs.append(DelayRun(delay, ok, why))
         if progress is not None:
             progress(f"  {1e3 * delay:7.1f} ms: {'stable' if ok else 'unstable'} ({why})")
@@ -260,7 +277,8 @@ def add_cli(subparsers) -> None:
         "delay-margin", help="largest one-way delay that a scenario survives in contact",
         description="Bisect the one-way channel delay (channel.delay_s, both directions) "
                     "for the largest at which the joint's press on its object stays stable "
-                    "(no divergence, no end stop, no limit cycle; smcspo.analysis.delay). "
+                    "(no divergence, no end stop, no limit cycle, the contact held to the end; "
+                    "smcspo.analysis.delay). "
                     "The scenario's [channel] (loss, jitter, passivity) is kept.")
     p.add_argument("scenario", help="scenario file or built-in name")
     p.add_argument("--joint", required=True, choices=JOINTS, help="the joint pressed")

@@ -8,10 +8,11 @@ import numpy as np
 
 from smcspo.paper import JOINTS
 from smcspo.sim.metrics import (
-    N_H, N_R, R_ARG_ERR, R_FIRST_STOP, R_MAX_ERR, R_MAX_EST_CONTACT, R_MAX_EST_FREE,
-    R_MAX_PERT_M, R_MAX_PERT_S, R_MAX_TAU_CONTACT, R_MAX_TAU_E, R_MAX_TH_M, R_N_CONTACT,
-    R_N_DIST, R_N_FREE, R_N_STOP_M, R_N_STOP_S, R_SQ_ERR, R_SQ_EST, R_SQ_EST_CONTACT,
-    R_SQ_EST_FREE, R_SQ_TRANSP_CONTACT, R_N_SAT, R_FIRST_SAT, reduce_log,
+    N_H, N_R, R_ARG_ERR, R_FIRST_SAT, R_FIRST_STOP, R_LAST_CONTACT, R_MAX_ERR,
+    R_MAX_EST_CONTACT, R_MAX_EST_FREE, R_MAX_PERT_M, R_MAX_PERT_S, R_MAX_TAU_CONTACT,
+    R_MAX_TAU_E, R_MAX_TH_M, R_N_CONTACT, R_N_DIST, R_N_FREE, R_N_SAT, R_N_STOP_M,
+    R_N_STOP_S, R_SQ_ERR, R_SQ_EST, R_SQ_EST_CONTACT, R_SQ_EST_FREE, R_SQ_TRANSP_CONTACT,
+    reduce_log,
 )
 from smcspo.units import DEG
 from smcspo.world.compile import end_stop_angles
@@ -122,6 +123,8 @@ class Metrics:
                 "max_abs_perturbation_m_Nm": float(r[R_MAX_PERT_M, j]),
                 "max_abs_perturbation_s_Nm": float(r[R_MAX_PERT_S, j]),
                 "contact_s": float(n_c * dt),
+                "last_contact_s": (float((r[R_LAST_CONTACT, j] - 1.0) * dt)
+                                   if r[R_LAST_CONTACT, j] else None),
                 "disturbance_s": float(r[R_N_DIST, j] * dt),
                 "max_abs_tau_e_contact_Nm": peak_c if n_c else None,
                 "rms_tau_e_error_contact_Nm": rms_c,
@@ -161,6 +164,8 @@ def joint_metrics(result) -> dict[str, dict[str, Any]]:
     - ``transparency_rms_error_pct``: the RMS over contact of ``tau_h - k_f tau_e``, the
       hand's torque on the master against the scaled reaction it should feel (eq. 40
       at rest), in percent of ``k_f`` times the peak contact torque.
+    - ``last_contact_s``: the start of the last period in contact (None: never), which
+      tells a contact held to the end of the run from one lost on the way.
     - ``free_tau_e_hat_max_Nm``, ``free_tau_e_hat_rms_Nm``: the reaction estimate the
       master reflects while the slave is free (no contact, no injected torque): felt by
       the operator as ``k_f tau_e_hat`` though nothing touches the slave.

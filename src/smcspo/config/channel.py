@@ -98,6 +98,11 @@ class ChannelConfig(Section):
     """TDPA's energy reserve, J: below it a port's passivity controller scales its
     output by the observed energy over the reserve (0: the plain controller, which
     cuts the output to what the observed energy allows)."""
+    tdpa_drift_rate_per_s: NonNeg = 0.0
+    """TDPA's position-drift compensation, 1/s: the slave port adds ``-rate * drift`` to
+    the rate it gives the slave, within what the observed energy allows (Artigas et al.
+    2010), so that the drift of the slave's reference decays where the energy permits
+    (free motion costs none); 0: no compensation."""
     wave_impedance: Optional[PosJoint3] = None
     """The wave impedance b of ``passivity = "wave"``, N m s/rad (default: the master's
     target damping, ``impedance.damping``)."""

@@ -286,9 +286,10 @@ class Scenario(Section):
                                               f"{link.loss:g}: bursts that short cannot "
                                               f"make that share; give at least "
                                               f"{link.loss / (1.0 - link.loss) * dt:.3g} s")
-        if ch.tdpa_reserve_J > 0 and ch.passivity != "tdpa":
-            fail("channel.tdpa_reserve_J", 'only used with channel.passivity = "tdpa" '
-                                           f"(passivity is {ch.passivity!r})")
+        for k in ("tdpa_reserve_J", "tdpa_drift_rate_per_s"):
+            if getattr(ch, k) > 0 and ch.passivity != "tdpa":
+                fail(f"channel.{k}", 'only used with channel.passivity = "tdpa" '
+                                     f"(passivity is {ch.passivity!r})")
         if ch.wave_impedance is not None and ch.passivity != "wave":
             fail("channel.wave_impedance", 'only used with channel.passivity = "wave" '
                                            f"(passivity is {ch.passivity!r})")

@@ -68,7 +68,13 @@ at the slave (an admittance port: effort in, flow out) a variable damping on the
 ``v_s = v - beta f_s`` with ``beta >= 0``, likewise; both only move the output towards
 zero, never past it.
 The slave's reference position is offset by the integral of the rate taken away
-(``drift``): the position drift known of TDPA. Since ``E_in`` only grows, the received
+(``drift``): the position drift known of TDPA. With ``channel.tdpa_drift_rate_per_s =
+k_c > 0`` the slave port asks for ``v - k_c drift`` instead of ``v`` (position drift
+compensation, Artigas, Ryu and Preusche 2010), and its controller treats that like any
+output: the compensation goes through where the observed energy allows it (in free
+motion, where ``f`` is near zero, it costs next to nothing) and is cut like the rest
+where it does not, so (P) holds as before and the drift decays at ``k_c`` where energy
+permits. Since ``E_in`` only grows, the received
 values are at most the current ones and (P) follows from ``W_m, W_s >= 0``, through any
 delay, jitter or loss. ``dissipated`` [J] logs the energy the controllers took.
 
@@ -82,11 +88,11 @@ zero-torque periods keep a 0.5-4 deg limit cycle going (it appears with loss tow
 master only, not toward the slave, and with the master's controller alone; the slave's
 alone settles). With ``E_r`` = 1 and 10 J that press's ``delay_max_s`` (``smcspo
 delay-margin``) went from 0.043 s to 0.240 and 0.412 s, the object still pressed at
-150 ms; on the hydraulic 2nd link it went from 0.028 s to 0.006 (1 J), 0.043 (3 J) and
-0.225 s (10 J), but there the slave reference's drift (above) takes the slave off the
-object within the run from 25 ms of delay on, with or without a reserve, so a "stable"
-verdict there is not a held contact. The reserve is a setting, not tuned per scenario;
-0 (the default) is the plain controller.
+150 ms. On the 2nd link the reserve alone does not do it: there the drift (above) takes
+the slave off the object, which the drift compensation prevents, and the press cycles
+unless the master's damping is raised (docs/stability.md, "TDPA at 150 ms"). The reserve
+and the compensation are settings, not tuned per scenario; 0 (the defaults) is the plain
+controller.
 
 **Wave variables** (``passivity = "wave"``; Niemeyer and Slotine 1991), with the wave
 impedance ``b`` [N m s/rad] per joint: the master sends ``u = sqrt(2b) v_m - w`` and is
@@ -108,7 +114,9 @@ Ryu, J.-H., Kwon, D.-S., Hannaford, B. (2004), Stable teleoperation with time-do
 passivity control, IEEE Trans. Robot. Autom. 20(2). Ryu and Hannaford (2002), Time domain
 passivity control of haptic interfaces, IEEE Trans. Robot. Autom. 18(1).
 Artigas, J., Ryu, J.-H., Preusche, C. (2010), Time domain passivity control for
-position-position teleoperation architectures, Presence 19(5).
+position-position teleoperation architectures, Presence 19(5). Artigas, J., Ryu, J.-H.,
+Preusche, C. (2010), Position drift compensation in time domain passivity based
+teleoperation, IEEE/RSJ IROS.
 Niemeyer, G., Slotine, J.-J. E. (1991), Stable adaptive teleoperation, IEEE J. Oceanic
 Eng. 16(1).
 """
@@ -287,16 +295,20 @@ def slave_port(p, s, ch, dt, fresh):
             dst.xhat1_m_dot[j] = v
             s.x_sd[j] += dt * v
         else:
-            v = src.xhat2_m[j]
+            v0 = src.xhat2_m[j]
+            v = v0
             dv = 0.0
             if p.passivity == PASSIVITY_TDPA:
+                if p.drift_rate > 0.0:  # drift compensation, paid for like any output
+                    v = v0 - p.drift_rate * s.drift[j]
+                    dv = v - v0
                 out = f * v * dt  # energy the channel would give the slave
                 avail = s.held_ms.x[j] - s.e_out_s[j]  # W_s before this period
                 if p.reserve > 0.0:
                     avail = reserve_allowance(out, avail, p.reserve)
                 if out > 0.0 and out > avail:
                     v_new = max(avail, 0.0) / (f * dt)
-                    dv = v_new - v
+                    dv = v_new - v0
                     s.dissipated[j] += out - f * v_new * dt
                     v = v_new
             dst.xhat1_m[j] = src.xhat1_m[j] + s.drift[j]
@@ -434,6 +446,7 @@ def compile_link(sc, start: np.ndarray, n_steps: int) -> Link | None:
     params["passivity"] = PASSIVITY[ch.passivity]
     params["b"] = ch.wave_impedance if ch.wave_impedance is not None else sc.impedance.damping
     params["reserve"] = ch.tdpa_reserve_J if ch.passivity == "tdpa" else 0.0
+    params["drift_rate"] = ch.tdpa_drift_rate_per_s if ch.passivity == "tdpa" else 0.0
     _four_channel_link(params, sc)
     params.flags.writeable = False
     scheds = []

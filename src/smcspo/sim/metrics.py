@@ -33,8 +33,8 @@ from smcspo.sim.params import (
 (R_MAX_ERR, R_ARG_ERR, R_SQ_ERR, R_MAX_TH_M, R_MAX_TAU_E, R_SQ_EST, R_MAX_PERT_M,
  R_MAX_PERT_S, R_N_CONTACT, R_SQ_EST_CONTACT, R_MAX_EST_CONTACT, R_MAX_TAU_CONTACT,
  R_SQ_TRANSP_CONTACT, R_N_FREE, R_SQ_EST_FREE, R_MAX_EST_FREE, R_N_STOP_S,
- R_N_STOP_M, R_N_DIST, R_FIRST_STOP, R_N_SAT, R_FIRST_SAT) = range(22)
-N_R = 22
+ R_N_STOP_M, R_N_DIST, R_FIRST_STOP, R_N_SAT, R_FIRST_SAT, R_LAST_CONTACT) = range(23)
+N_R = 23
 #: Rows of ``h``.
 H_MAX_P1, H_MAX_P2, H_MIN_P1, H_MIN_P2, H_MAX_VALVE = range(5)
 N_H = 5
@@ -50,8 +50,9 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
     count as saturated (rows ``R_N_SAT``, ``R_FIRST_SAT``: periods at the limit, and
     the first such period + 1).
 
-    Contact: the obstacles' torque (end stops included) is non-zero; free motion: the
-    whole external torque (contact and injected) is zero."""
+    Contact: the obstacles' torque (end stops included) is non-zero (row
+    ``R_LAST_CONTACT``: the last such period + 1); free motion: the whole external
+    torque (contact and injected) is zero."""
     for j in range(r.shape[1]):
         th_s = row[L_THETA_S, j]
         th_m = row[L_THETA_M, j]
@@ -71,6 +72,7 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
         r[R_MAX_PERT_S, j] = max(r[R_MAX_PERT_S, j], abs(row[L_PERT_S, j]))
         if row[L_TAU_CONTACT, j] != 0.0:
             r[R_N_CONTACT, j] += 1.0
+            r[R_LAST_CONTACT, j] = k + 1.0  # 0: never
             r[R_SQ_EST_CONTACT, j] += d * d
             r[R_MAX_EST_CONTACT, j] = max(r[R_MAX_EST_CONTACT, j], abs(d))
             r[R_MAX_TAU_CONTACT, j] = max(r[R_MAX_TAU_CONTACT, j], abs(te))

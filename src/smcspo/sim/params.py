@@ -52,13 +52,16 @@ PASSIVITY_WAVE = 2
 
 #: The non-ideal channel's constants: the passivity scheme and the wave impedance ``b``
 #: [N m s/rad] per joint; TDPA's energy reserve ``reserve`` [J]
-#: (:func:`smcspo.sim.channel.reserve_allowance`, ``channel.tdpa_reserve_J``); ``four`` (1: the architecture is Lawrence's 4-channel) and per
+#: (:func:`smcspo.sim.channel.reserve_allowance`, ``channel.tdpa_reserve_J``) and its
+#: drift compensation's rate ``drift_rate`` [1/s] (``channel.tdpa_drift_rate_per_s``);
+#: ``four`` (1: the architecture is Lawrence's 4-channel) and per
 #: joint the coefficients of the 4-channel's effort at the ports
 #: (:func:`smcspo.sim.channel.four_channel_effort`): ``g_f = c2 k_f`` [-], ``g_a = c4 J_d``
 #: [kg m^2], ``g_v = c4 B_d + B_c`` [N m s/rad], ``g_x = c4 K_d + K_c`` [N m/rad],
 #: ``x0 = c4 K_d th_ref`` [N m].
 LINK_PARAMS = np.dtype([
-    ("passivity", "i8"), ("b", "f8", (N_JOINTS,)), ("reserve", "f8"), ("four", "i8"),
+    ("passivity", "i8"), ("b", "f8", (N_JOINTS,)), ("reserve", "f8"),
+    ("drift_rate", "f8"), ("four", "i8"),
     ("g_f", "f8", (N_JOINTS,)), ("g_a", "f8", (N_JOINTS,)), ("g_v", "f8", (N_JOINTS,)),
     ("g_x", "f8", (N_JOINTS,)), ("x0", "f8", (N_JOINTS,)),
 ])

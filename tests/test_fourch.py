@@ -106,6 +106,34 @@ def test_zeroed_channels_reduce_to_position_position():
     np.testing.assert_allclose(fc.log, pp.log, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("channel", [
+    {"channel.delay_s": 0.05, "channel.passivity": "tdpa"},
+    {"channel.delay_s": 0.05, "channel.loss": 0.1, "channel.passivity": "tdpa",
+     "channel.tdpa_reserve_J": 1.0}])
+def test_position_position_through_tdpa_is_the_4_channel_without_force(channel):
+    """Through TDPA, position-position's passivity controllers act on the coupling torque
+    its master reflects, as the 4-channel's act on its port effort: the two give the same
+    logs, energy and dissipation rows included, the controllers having acted."""
+    pp = _run(HELD, **channel, **{"impedance.architecture": "position-position",
+                                  "impedance.coupling_bandwidth": 10.0})
+    fc = _run(HELD, **FOUR, **channel, **{"impedance.coupling_bandwidth": 10.0,
+                                          "impedance.four_channel.c2": 0.0})
+    assert pp.divergence is None
+    np.testing.assert_allclose(fc.log, pp.log, rtol=0, atol=1e-12)
+    assert pp.signal("dissipated", "link2")[-1] > 0
+
+
+def test_position_position_channel_energy_is_the_couplings():
+    """Position-position through 50 ms: without passivity the coupling's two-port makes
+    energy (the observed energy goes negative), with TDPA it never does."""
+    pp = {"impedance.architecture": "position-position", "impedance.coupling_bandwidth": 10.0,
+          "channel.delay_s": 0.05}
+    e = {p: _run(HELD, **pp, **{"channel.passivity": p}).signal("energy", "link2")
+         for p in ("none", "tdpa")}
+    assert e["none"].min() < -1e-3
+    assert e["tdpa"].min() >= -1e-9 * max(1.0, float(np.abs(e["tdpa"]).max()))
+
+
 def test_force_channels_reach_the_slave_command():
     """At the slave: ``u_s`` moves by ``c3 tau_h_hat / k_f - (1 + c5) tau_e_hat`` (C3 on
     the master's operator estimate, C5 the local force feedback), nothing else."""
@@ -173,6 +201,9 @@ def test_tdpa_keeps_the_4_channel_channel_passive():
     ({"impedance.four_channel.c4": 0.5}, "impedance", 'belongs to architecture = "4-channel"'),
     ({"impedance.architecture": "position-position", "impedance.coupling_bandwidth": 0.0},
      "impedance", "coupling_bandwidth > 0"),
+    ({"impedance.architecture": "position-position", "impedance.coupling_bandwidth": 10.0,
+      "channel.passivity": "wave"},
+     "channel.passivity", "returns the slave's motion"),
 ])
 def test_4_channel_refusals_name_the_key(overrides, key, words):
     with pytest.raises(ScenarioError) as e:
@@ -187,3 +218,5 @@ def test_compare_lists_the_4_channel_with_its_paper():
     assert {m.key for m in fc} == {"smcspo-4ch", "sensor-4ch"}
     assert all("Lawrence 1993" in m.source for m in fc)
     assert not [s for s in delay_searches(fc) if s.passivity == "wave"]
+    pp = [m for m in METHODS if m.architecture == "position-position"]
+    assert pp and not [s for s in delay_searches(pp) if s.passivity == "wave"]

@@ -297,8 +297,14 @@ class Scenario(Section):
     def _check_four_channel(self, fail: Any) -> None:
         """Lawrence's 4-channel: on SMCSPO (its ``C5 = -1`` is SMCSPO's own cancellation
         of its reaction estimate), with ``k_f > 0`` where ``C3 = c3 / k_f`` is used, and
-        not through wave variables."""
+        not through wave variables (nor position-position)."""
         imp = self.impedance
+        if (imp.architecture == "position-position" and self.channel is not None
+                and self.channel.passivity == "wave"):
+            fail("channel.passivity", 'wave variables pair one rate with one force per '
+                                      'direction, and architecture = "position-position" '
+                                      "returns the slave's motion, not a force; use "
+                                      'passivity = "tdpa" or "none"')
         if imp.architecture != "4-channel":
             return
         if imp.coupling_bandwidth is None:  # the default rule: the master SPO's bandwidth

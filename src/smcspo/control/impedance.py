@@ -19,7 +19,9 @@ spring-damper stretched between the master's estimates and the slave's returned 
     tau_r = K_c (xhat1_m - xhat1_s) + B_c (xhat2_m - xhat2_s),
 
 so that ``J_d th'' + B_d th' + K_d (th - th_ref) = tau_h_hat - tau_r``: the master is
-pulled toward the slave, which keeps following the master (eq. 42-46).
+pulled toward the slave, which keeps following the master (eq. 42-46). Through a channel
+with TDPA, ``tau_pc`` (below) is added to it: the channel's two-port then carries the
+coupling's torque, not ``tau_e_hat`` (:mod:`smcspo.sim.channel`).
 
 **Lawrence's 4-channel** (Lawrence 1993, Fig. 3 and eq. 11-14; the local force
 feedback terms ``C5``, ``C6`` of Hashtrudi-Zaad and Salcudean 2001, 2002) sends both
@@ -71,7 +73,8 @@ def reflected_torque(p, msg_in, j, th_hat, om_hat, tau_h_hat):
     master SPO's estimates; ``tau_h_hat``: the master's operator-torque estimate [N m]."""
     if p.architecture == ARCH_POSITION_POSITION:
         c = p.coupling
-        return c.K_c * (th_hat - msg_in.xhat1_s[j]) + c.B_c * (om_hat - msg_in.xhat2_s[j])
+        return (c.K_c * (th_hat - msg_in.xhat1_s[j]) + c.B_c * (om_hat - msg_in.xhat2_s[j])
+                + msg_in.tau_pc[j])
     if p.architecture == ARCH_FOUR_CHANNEL:
         c = p.coupling
         g = p.four

@@ -43,8 +43,9 @@ every controller by the same bandwidth:
   (:class:`smcspo.config.control.FourChannelConfig`), its coupling (``C4 = -C_c``) at
   the same pole as position-position's; ``smcspo-4ch`` with both stations' SPO
   estimates, ``sensor-4ch`` with both devices' torque sensors (sensed forces). Wave
-  variables do not apply to the 4-channel (refused), so its delay searches are without
-  passivity and with TDPA only.
+  variables do not apply to the 4-channel nor to position-position (refused: they pair
+  one rate with one force), so their delay searches are without passivity and with TDPA
+  only; TDPA acts on the torque their masters reflect.
 """
 
 from __future__ import annotations
@@ -227,10 +228,11 @@ class DelaySearch:
 
 def delay_searches(methods: Sequence[Method]) -> list[DelaySearch]:
     """Every method on every contact joint with every :data:`PASSIVITY` (wave variables
-    not for the 4-channel, which refuses them), and SMCSPO with TDPA at
+    not for the 4-channel nor position-position, which refuse them), and SMCSPO with TDPA at
     :data:`TARGET_LOSS` (when SMCSPO is among ``methods``)."""
     out = [DelaySearch(m.key, joint, p) for m in methods for joint in CONTACT
-           for p in PASSIVITY if not (p == "wave" and m.architecture == "4-channel")]
+           for p in PASSIVITY
+           if not (p == "wave" and m.architecture in ("4-channel", "position-position"))]
     if any(m.key == "smcspo" for m in methods):
         out += [DelaySearch("smcspo", joint, "tdpa", TARGET_LOSS) for joint in CONTACT]
     return out

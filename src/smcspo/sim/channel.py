@@ -44,7 +44,13 @@ never goes negative (logged as ``energy`` [J] per joint). With no delay ``f_m v_
 ``f_s v_s`` cancel up to the one-period offset; with delay the channel can generate
 energy, which is what makes a delayed force-reflecting loop unstable in hard contact.
 
-**4-channel** (``impedance.architecture = "4-channel"``, :mod:`smcspo.control.impedance`):
+**Position-position and 4-channel** (``impedance.architecture``,
+:mod:`smcspo.control.impedance`). Position-position's master reflects the coupling
+``K_c (xhat1_m - xhat1_s) + B_c (xhat2_m - xhat2_s)``, not ``tau_e_hat``: its port effort
+is the coupling's part made of what the slave sends, as the 4-channel's with ``c2 = c4 =
+0`` (below), and the master adds the passivity controller's ``tau_pc`` to it likewise.
+Wave variables are refused for it (the slave returns its motion, not a force). The
+4-channel (``impedance.architecture = "4-channel"``):
 the effort at both ports is not ``tau_e_hat`` but the part of the master's reflected
 torque made of what the slave sends (:func:`four_channel_effort`: ``c2 k_f tau_e_hat``
 and the ``C4`` terms on the slave's motion), the flows as above. The master-side
@@ -464,15 +470,24 @@ def compile_link(sc, start: np.ndarray, n_steps: int) -> Link | None:
 
 
 def _four_channel_link(params: np.ndarray, sc) -> None:
-    """The 4-channel's effort coefficients (``LINK_PARAMS``) from the master's records
-    (:func:`smcspo.control.compile.master_params`: the same numbers the master uses)."""
-    if sc.impedance.architecture != "4-channel":
+    """The effort coefficients (``LINK_PARAMS``) of the architectures whose master
+    reflects the slave's motion, from the master's records
+    (:func:`smcspo.control.compile.master_params`: the same numbers the master uses):
+    the 4-channel's, and position-position's, whose coupling is the 4-channel with
+    ``c2 = c4 = 0`` (``g_f = g_a = x0 = 0``, ``g_v = B_c``, ``g_x = K_c``), so that TDPA
+    acts on the coupling torque the master feels, not on a ``tau_e_hat`` it ignores."""
+    arch = sc.impedance.architecture
+    if arch not in ("4-channel", "position-position"):
         return
     from smcspo.control.compile import master_params
 
     P = master_params(sc)
     imp, c, g = P["impedance"], P["coupling"], P["four"]
     params["four"] = 1
+    if arch == "position-position":
+        params["g_v"] = c["B_c"]
+        params["g_x"] = c["K_c"]
+        return
     params["g_f"] = g["c2"] * imp["k_f"]
     params["g_a"] = g["c4"] * imp["J_d"]
     params["g_v"] = g["c4"] * imp["B_d"] + c["B_c"]

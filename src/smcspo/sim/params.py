@@ -54,7 +54,8 @@ PASSIVITY_WAVE = 2
 #: [N m s/rad] per joint; TDPA's energy reserve ``reserve`` [J]
 #: (:func:`smcspo.sim.channel.reserve_allowance`, ``channel.tdpa_reserve_J``) and its
 #: drift compensation's rate ``drift_rate`` [1/s] (``channel.tdpa_drift_rate_per_s``);
-#: ``four`` (1: the architecture is Lawrence's 4-channel) and per
+#: ``four`` (1: the port effort is the master's reflected torque from the slave's
+#: message, Lawrence's 4-channel or position-position) and per
 #: joint the coefficients of the 4-channel's effort at the ports
 #: (:func:`smcspo.sim.channel.four_channel_effort`): ``g_f = c2 k_f`` [-], ``g_a = c4 J_d``
 #: [kg m^2], ``g_v = c4 B_d + B_c`` [N m s/rad], ``g_x = c4 K_d + K_c`` [N m/rad],

@@ -13,8 +13,8 @@ import pytest
 
 import smcspo
 from smcspo.experiments.compare import (
-    COLUMNS, METHODS, PASSIVITY, DelaySpec, compare, matched_bandwidth, method_overrides,
-    observer_transfer,
+    COLUMNS, METHODS, PASSIVITY, TARGET_SETTINGS_SCENARIO, DelaySpec, compare,
+    matched_bandwidth, method_overrides, observer_transfer,
 )
 from smcspo.gains.analysis import observer_error_polynomial
 from smcspo.paper import JOINTS
@@ -90,7 +90,9 @@ def test_compare_writes_the_contract_on_a_small_configuration(tmp_path):
         if not math.isnan(r["unstable_s"]):
             assert r["unstable_s"] - want <= SMALL_DELAY.resolution_s + 1e-12
     assert set(dl["passivity"]) == set(PASSIVITY)
-    assert ((dl["method"] == "smcspo") & (dl["loss"] == 0.1)).sum() == 2  # the target's
+    target = dl[(dl["method"] == "smcspo") & (dl["loss"] == 0.1)]  # the target's, as it
+    assert sorted(target["settings"].fillna("")) == ["", "", TARGET_SETTINGS_SCENARIO,
+                                                     TARGET_SETTINGS_SCENARIO]  # is, and set
     ee = df[(df["joint"] == "end_effector")]
     assert np.isfinite(ee["max_abs_error_deg"]).all()
     np.testing.assert_allclose(table["max_abs_error_deg"], df["max_abs_error_deg"], rtol=1e-12)

@@ -11,8 +11,8 @@ import pytest
 from smcspo.analysis.delay import bisect_batch, bisect_periods, delay_margin, press_run
 from smcspo.errors import ScenarioError
 from smcspo.experiments.compare import (
-    METHODS, PASSIVITY, DelaySearch, DelaySpec, Runner, delay_columns, delay_max_by_row,
-    method_overrides, plan_jobs,
+    METHODS, PASSIVITY, TARGET_SETTINGS_SCENARIO, DelaySearch, DelaySpec, Runner,
+    delay_columns, delay_max_by_row, method_overrides, plan_jobs,
 )
 
 #: Known stable(n) functions: a threshold, one with an unstable band that a bare
@@ -54,6 +54,7 @@ def test_delay_max_by_row_takes_the_bare_search():
         DelaySearch("smcspo", "link2", "none"): (0.004, 0.005),
         DelaySearch("smcspo", "link2", "tdpa"): (0.2, 0.205),
         DelaySearch("smcspo", "link2", "tdpa", 0.1): (0.17, 0.175),
+        DelaySearch("smcspo", "link2", "none", 0.0, TARGET_SETTINGS_SCENARIO): (0.3, 0.31),
         DelaySearch("smcspo", "end_effector", "none"): (None, 0.0),
         DelaySearch("pid", "link2", "none"): (0.5, None),
         DelaySearch("pid", "end_effector", "wave"): (0.3, 0.31),
@@ -84,9 +85,14 @@ def test_compare_margin_is_the_delay_margin_of_the_same_press():
     with Runner(1, progress=lambda s: None) as runner:
         margins, rows = delay_columns(smcspo, bases, spec=spec,
                                       run=lambda js: runner.run(js, press_run))
-    assert {(k.joint, k.passivity, k.loss) for k in margins} == (
-        {(j, p, 0.0) for j in ("link2", "end_effector") for p in PASSIVITY}
-        | {(j, "tdpa", 0.1) for j in ("link2", "end_effector")})
+    target = TARGET_SETTINGS_SCENARIO
+    assert {(k.joint, k.passivity, k.loss, k.settings) for k in margins} == (
+        {(j, p, 0.0, "") for j in ("link2", "end_effector") for p in PASSIVITY}
+        | {(j, "tdpa", 0.1, s) for j in ("link2", "end_effector") for s in ("", target)})
+    # the target's settings are applied: the 2nd link's TDPA press with 10 % loss cycles
+    # within 10 ms as it is, and holds every delay tried with the example's settings
+    assert margins[DelaySearch("smcspo", "link2", "tdpa", 0.1)][1] is not None
+    assert margins[DelaySearch("smcspo", "link2", "tdpa", 0.1, target)] == (0.01, None)
     bare = delay_margin(bases["exp4"], "link2", max_delay_s=spec.max_delay_s,
                         overrides=method_overrides(smcspo[0], bases["exp4"]),
                         resolution_s=spec.resolution_s, scan_s=spec.scan_s)

@@ -170,6 +170,22 @@ TARGET_LOSS = 0.1
 #: The one-way delay the target asks SMCSPO with TDPA and :data:`TARGET_LOSS` to survive [s]
 #: (Hejrati et al. 2025 report 150 ms for force-sensorless heavy-duty teleoperation).
 TARGET_DELAY_S = 0.15
+#: The built-in scenario whose channel and master damping meet that target (issue 13):
+#: its TDPA energy reserve, drift compensation and ``impedance.damping`` are one more
+#: SMCSPO search with TDPA and :data:`TARGET_LOSS` (:func:`target_settings`).
+TARGET_SETTINGS_SCENARIO = "examples/delayed-link2-contact"
+
+
+def target_settings() -> dict[str, Any]:
+    """The overrides of the target's search, read from
+    :data:`TARGET_SETTINGS_SCENARIO`: ``channel.tdpa_reserve_J``,
+    ``channel.tdpa_drift_rate_per_s`` and ``impedance.damping``."""
+    from smcspo.config import load_scenario
+
+    sc = load_scenario(TARGET_SETTINGS_SCENARIO)
+    return {"channel.tdpa_reserve_J": sc.channel.tdpa_reserve_J,
+            "channel.tdpa_drift_rate_per_s": sc.channel.tdpa_drift_rate_per_s,
+            "impedance.damping": list(sc.impedance.damping)}
 
 
 @dataclass(frozen=True)
@@ -224,17 +240,22 @@ class DelaySearch:
     joint: str
     passivity: str
     loss: float = 0.0
+    #: "" (the method as it is) or the scenario whose :func:`target_settings` it adds
+    settings: str = ""
 
 
 def delay_searches(methods: Sequence[Method]) -> list[DelaySearch]:
     """Every method on every contact joint with every :data:`PASSIVITY` (wave variables
     not for the 4-channel nor position-position, which refuse them), and SMCSPO with TDPA at
-    :data:`TARGET_LOSS` (when SMCSPO is among ``methods``)."""
+    :data:`TARGET_LOSS`, as it is and with :func:`target_settings` (when SMCSPO is
+    among ``methods``)."""
     out = [DelaySearch(m.key, joint, p) for m in methods for joint in CONTACT
            for p in PASSIVITY
            if not (p == "wave" and m.architecture in ("4-channel", "position-position"))]
     if any(m.key == "smcspo" for m in methods):
         out += [DelaySearch("smcspo", joint, "tdpa", TARGET_LOSS) for joint in CONTACT]
+        out += [DelaySearch("smcspo", joint, "tdpa", TARGET_LOSS, TARGET_SETTINGS_SCENARIO)
+                for joint in CONTACT]
     return out
 
 
@@ -280,6 +301,7 @@ def delay_columns(methods: Sequence[Method], bases: Mapping[str, Scenario], *,
     scan = int(round(spec.scan_s / dt))
     grid = tuple(sorted({min(hi, int(round(g / dt))) for g in spec.grid()}))
     searches = delay_searches(methods)
+    extra = target_settings() if any(k.settings for k in searches) else {}
     rows: dict[tuple, dict] = {}
 
     def stable_many(asked):
@@ -288,6 +310,8 @@ def delay_columns(methods: Sequence[Method], bases: Mapping[str, Scenario], *,
             ov = {"channel.delay_s": round(n * dt, 12), "channel.passivity": srch.passivity}
             if srch.loss:
                 ov["channel.loss"] = srch.loss
+            if srch.settings:
+                ov.update(extra)
             jobs.append(Job((srch, n), press[(srch.method, srch.joint)], ov, (srch.joint,)))
         got = run(jobs)
         for (srch, n), r in got.items():
@@ -311,7 +335,7 @@ def delay_max_by_row(margins: Mapping[DelaySearch, tuple]) -> dict[tuple[str, st
     delay, the largest delay tried where every delay was stable (the report says so)."""
     out = {}
     for k, (a, b) in margins.items():
-        if k.passivity == "none" and not k.loss:
+        if k.passivity == "none" and not k.loss and not k.settings:
             out[(k.method, k.joint)] = 0.0 if a is None else float(a)
     return out
 
@@ -783,14 +807,21 @@ def report_markdown(table, methods: Sequence[Method], slave: str, wall: float,
                   "passivity schemes (TDPA: Ryu & Hannaford 2002, Artigas et al. 2010; wave "
                   "variables: Niemeyer & Slotine 1991), and SMCSPO with TDPA and "
                   f"{100 * TARGET_LOSS:g} % loss (the issue's target: stable at "
-                  f"{1e3 * TARGET_DELAY_S:g} ms one way). `delay_max_s` is the largest delay "
+                  f"{1e3 * TARGET_DELAY_S:g} ms one way), as it is and with the settings "
+                  f"of `{TARGET_SETTINGS_SCENARIO}` (TDPA's energy reserve and drift "
+                  "compensation, the master's damping: "
+                  + ", ".join(f"`{k_} = {v}`" for k_, v in target_settings().items())
+                  + "). A press is stable when it neither diverges, nor presses an end "
+                  "stop, nor ends in a limit cycle, and holds its object to the end. "
+                  "`delay_max_s` is the largest delay "
                   "found stable below which every delay tried was stable; an unstable band "
                   "narrower than the scan's step can be missed.", "",
-                  "| method | joint | passivity | loss | delay_max_s | unstable_s | "
-                  f"at {1e3 * TARGET_DELAY_S:g} ms |", "|---|---|---|---|---|---|---|"]
+                  "| method | joint | passivity | loss | settings | delay_max_s | unstable_s | "
+                  f"at {1e3 * TARGET_DELAY_S:g} ms |", "|---|---|---|---|---|---|---|---|"]
         for k, (a, b) in margins.items():
             at = _verdict_at(k, delay_rows or {}, TARGET_DELAY_S)
             lines.append(f"| {k.method} | {k.joint} | {k.passivity} | {k.loss:g} | "
+                         f"{k.settings or 'as it is'} | "
                          f"{'unstable at 0' if a is None else f'{a:.4g}'} | "
                          f"{'none up to the range' if b is None else f'{b:.4g}'} | {at} |")
         lines.append("")
@@ -930,7 +961,7 @@ def compare(out: str | Path = "compare", *, slave: str = "identified",
 
 
 def delay_table(margins: Mapping[DelaySearch, tuple], rows: Mapping) -> "Any":
-    """``delay.csv``: one row per delay search (method, joint, passivity, loss):
+    """``delay.csv``: one row per delay search (method, joint, passivity, loss, settings):
     ``delay_max_s`` and ``unstable_s`` (empty: unstable with no delay / stable to the
     largest delay tried), the runs made, and the verdict at :data:`TARGET_DELAY_S`."""
     import pandas as pd
@@ -938,7 +969,7 @@ def delay_table(margins: Mapping[DelaySearch, tuple], rows: Mapping) -> "Any":
     out = []
     for k, (a, b) in margins.items():
         out.append({"method": k.method, "joint": k.joint, "passivity": k.passivity,
-                    "loss": k.loss, "delay_max_s": a, "unstable_s": b,
+                    "loss": k.loss, "settings": k.settings, "delay_max_s": a, "unstable_s": b,
                     "runs": sum(1 for kk, _ in rows if kk == k),
                     f"at_{1e3 * TARGET_DELAY_S:g}ms": _verdict_at(k, rows, TARGET_DELAY_S)})
     return pd.DataFrame(out)

@@ -224,7 +224,8 @@ def test_contact_verdict_reads_the_summary():
 
 def test_stepper_threads_the_channel_as_simulate_does():
     """Period by period the channel's state (ring, held messages, energies) carries over
-    exactly as in one run: the Stepper's rows equal simulate's, energy rows included."""
+    exactly as in one run: the Stepper's rows equal simulate's, energy and drift rows
+    included."""
     import smcspo
 
     over = {"duration_s": 0.6, "channel.delay_s": 0.02, "channel.jitter_s": 0.01,
@@ -232,5 +233,5 @@ def test_stepper_threads_the_channel_as_simulate_does():
     r = smcspo.simulate(SCENARIO, overrides=over)
     st = smcspo.Stepper(SCENARIO, overrides=over)
     rows = np.array([st.step().copy() for _ in range(r.time.size)])
-    assert st.signal_names[-2:] == ("energy", "dissipated")
+    assert st.signal_names[-3:] == ("energy", "dissipated", "drift")
     np.testing.assert_array_equal(rows, r.log)

@@ -93,6 +93,7 @@ def test_last_contact_s_is_the_last_period_in_contact():
     s = r.summary()
     assert touching.size and s["link2"]["last_contact_s"] == pytest.approx(r.time[touching[-1]])
     assert s["base"]["last_contact_s"] is None and s["base"]["contact_s"] == 0.0
+    assert s["link2"]["max_abs_tdpa_drift_deg"] == 0.0  # no channel, no drift
 
 
 def test_a_press_that_lets_go_of_its_object_is_not_stable():
@@ -111,6 +112,11 @@ def test_a_press_that_lets_go_of_its_object_is_not_stable():
     ok, why = contact_verdict(off, "link2")
     assert not ok and "contact lost" in why, why
     assert s["link2"]["last_contact_s"] < off.time[-1] - 1.0 - HELD_WITHIN_S
+    # the drift that took it off: logged, summarised (the log's largest) and warned about
+    drift = np.abs(off.signal("drift", "link2"))
+    assert s["link2"]["max_abs_tdpa_drift_deg"] == pytest.approx(np.degrees(drift.max()))
+    assert s["link2"]["max_abs_tdpa_drift_deg"] > 1.0
+    assert any("link2: TDPA's position drift" in w for w in s["warnings"]), s["warnings"]
 
 
 def test_drift_compensation_brings_the_hydraulic_slave_to_its_object():

@@ -8,7 +8,7 @@ import numpy as np
 
 from smcspo.paper import JOINTS
 from smcspo.sim.metrics import (
-    N_H, N_R, R_ARG_ERR, R_FIRST_SAT, R_FIRST_STOP, R_LAST_CONTACT, R_MAX_ERR,
+    N_H, N_R, R_ARG_ERR, R_FIRST_SAT, R_FIRST_STOP, R_LAST_CONTACT, R_MAX_DRIFT, R_MAX_ERR,
     R_MAX_EST_CONTACT, R_MAX_EST_FREE, R_MAX_PERT_M, R_MAX_PERT_S, R_MAX_TAU_CONTACT,
     R_MAX_TAU_E, R_MAX_TH_M, R_N_CONTACT, R_N_DIST, R_N_FREE, R_N_SAT, R_N_STOP_M,
     R_N_STOP_S, R_SQ_ERR, R_SQ_EST, R_SQ_EST_CONTACT, R_SQ_EST_FREE, R_SQ_TRANSP_CONTACT,
@@ -143,6 +143,7 @@ class Metrics:
                 "saturated_fraction": float(r[R_N_SAT, j] / n) if n else 0.0,
                 "first_saturated_s": (float((r[R_FIRST_SAT, j] - 1.0) * dt)
                                       if r[R_FIRST_SAT, j] else None),
+                "max_abs_tdpa_drift_deg": float(r[R_MAX_DRIFT, j]) / DEG,
             }
             if self.hydraulic and joint != "base":
                 # physical slave: chamber pressures [bar abs] and valve command [V]
@@ -166,6 +167,8 @@ def joint_metrics(result) -> dict[str, dict[str, Any]]:
       at rest), in percent of ``k_f`` times the peak contact torque.
     - ``last_contact_s``: the start of the last period in contact (None: never), which
       tells a contact held to the end of the run from one lost on the way.
+    - ``max_abs_tdpa_drift_deg``: the largest offset TDPA's slave port put on the slave's
+      reference (its position drift; 0 without TDPA).
     - ``free_tau_e_hat_max_Nm``, ``free_tau_e_hat_rms_Nm``: the reaction estimate the
       master reflects while the slave is free (no contact, no injected torque): felt by
       the operator as ``k_f tau_e_hat`` though nothing touches the slave.
@@ -298,9 +301,14 @@ def saturated(joint_summary: dict[str, Any], simulated_s: float) -> bool:
     return bool(t > 0.0 and t >= SATURATED_SHARE * simulated_s)
 
 
+#: TDPA's drift of the slave's reference above which a run warns [deg] (about 100 times
+#: the paper's sensor noise: an offset the operator would see).
+TDPA_DRIFT_WARN_DEG = 1.0
+
+
 def warnings(summary: dict[str, Any]) -> list[str]:
-    """The lines a run's summary warns about: a saturated command, a limit cycle, end
-    stops."""
+    """The lines a run's summary warns about: a saturated command, a limit cycle, TDPA's
+    position drift, end stops."""
     out = []
     for joint in JOINTS:
         m = summary[joint]
@@ -316,6 +324,12 @@ def warnings(summary: dict[str, Any]) -> list[str]:
                        "with the operator still; the loop is not settled (try a smaller "
                        "impedance.force_scale, more impedance.damping or gentler slave "
                        "controller gains; smcspo stability)")
+        if m.get("max_abs_tdpa_drift_deg", 0.0) > TDPA_DRIFT_WARN_DEG:
+            out.append(f"{joint}: TDPA's position drift put the slave's reference up to "
+                       f"{m['max_abs_tdpa_drift_deg']:.3g} deg off the master's: the slave "
+                       "followed the master offset by that much and can miss or leave an "
+                       "object (channel.tdpa_drift_rate_per_s sets the drift's compensation; "
+                       "tdpa_drift_deg in the log)")
         for key, who in (("end_stop_s", "slave"), ("master_end_stop_s", "master")):
             if m.get(key):
                 out.append(f"{joint}: the {who} was pressed into an end stop for "

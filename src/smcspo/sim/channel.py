@@ -378,12 +378,13 @@ def four_channel_effort(p, msg, j):
 @njit(cache=True, inline="always")
 def log_channel(link, log_row):
     """The channel's log rows (the last ``N_LOG_CHANNEL``): its energy (P) and the energy
-    dissipated, per joint [J]."""
+    dissipated, per joint [J], and TDPA's drift of the slave's reference [rad]."""
     s = link[1][0]
     r = log_row.shape[0] - N_LOG_CHANNEL
     for j in range(N_JOINTS):
         log_row[r, j] = s.e_in_m[j] + s.e_in_s[j] - s.e_out_m[j] - s.e_out_s[j]
         log_row[r + 1, j] = s.dissipated[j]
+        log_row[r + 2, j] = s.drift[j]
 
 
 # ------------------------------------------------------------------ compile

@@ -26,15 +26,17 @@ from numba import njit
 from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.sim.params import (
     L_P1, L_P2, L_PERT_M, L_PERT_S, L_TAU_CONTACT, L_TAU_DIST, L_TAU_E, L_TAU_E_HAT,
-    L_TAU_H, L_THETA_M, L_THETA_S, L_U_S, L_VALVE_V, N_LOG,
+    L_TAU_H, L_THETA_M, L_THETA_S, L_U_S, L_VALVE_V, N_LOG, N_LOG_CHANNEL,
+    N_LOG_HYDRAULIC, N_LOG_PRESSURE,
 )
 
 #: Rows of ``r``.
 (R_MAX_ERR, R_ARG_ERR, R_SQ_ERR, R_MAX_TH_M, R_MAX_TAU_E, R_SQ_EST, R_MAX_PERT_M,
  R_MAX_PERT_S, R_N_CONTACT, R_SQ_EST_CONTACT, R_MAX_EST_CONTACT, R_MAX_TAU_CONTACT,
  R_SQ_TRANSP_CONTACT, R_N_FREE, R_SQ_EST_FREE, R_MAX_EST_FREE, R_N_STOP_S,
- R_N_STOP_M, R_N_DIST, R_FIRST_STOP, R_N_SAT, R_FIRST_SAT, R_LAST_CONTACT) = range(23)
-N_R = 23
+ R_N_STOP_M, R_N_DIST, R_FIRST_STOP, R_N_SAT, R_FIRST_SAT, R_LAST_CONTACT,
+ R_MAX_DRIFT) = range(24)
+N_R = 24
 #: Rows of ``h``.
 H_MAX_P1, H_MAX_P2, H_MIN_P1, H_MIN_P2, H_MAX_VALVE = range(5)
 N_H = 5
@@ -49,6 +51,9 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
     thresholds at which ``|u_s|`` [N m] and, on the hydraulic slave, ``|valve_V|`` [V]
     count as saturated (rows ``R_N_SAT``, ``R_FIRST_SAT``: periods at the limit, and
     the first such period + 1).
+
+    With a ``[channel]`` (the log's last rows, ``CHANNEL_LOG_SIGNALS``) row
+    ``R_MAX_DRIFT`` keeps the largest TDPA drift of the slave's reference.
 
     Contact: the obstacles' torque (end stops included) is non-zero (row
     ``R_LAST_CONTACT``: the last such period + 1); free motion: the whole external
@@ -102,6 +107,11 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
                 r[R_FIRST_SAT, j] = k + 1.0  # 0: never
         ring[slot, 0, j] = th_s
         ring[slot, 1, j] = th_m
+    n = row.shape[0]
+    if (n == N_LOG + N_LOG_CHANNEL or n == N_LOG_HYDRAULIC + N_LOG_CHANNEL
+            or n == N_LOG_PRESSURE + N_LOG_CHANNEL):  # a [channel]: its drift, the last row
+        for j in range(r.shape[1]):
+            r[R_MAX_DRIFT, j] = max(r[R_MAX_DRIFT, j], abs(row[n - 1, j]))
     if h.shape[0] and row.shape[0] > N_LOG:
         for c in range(h.shape[1]):
             j = c + 1  # the cylinder joints: link2, end effector

@@ -106,10 +106,12 @@ N_LOG_PRESSURE = N_LOG_HYDRAULIC + len(PRESSURE_LOG_SIGNALS)
 L_TAU_E_HAT_PRESSURE = N_LOG_HYDRAULIC
 
 #: Extra signals logged when the scenario has a ``[channel]`` section, after all the
-#: others (the last ``N_LOG_CHANNEL`` rows), at the period's end [J]: the energy in the
+#: others (the last ``N_LOG_CHANNEL`` rows), at the period's end: the energy in the
 #: channel (what entered at both ports less what left, :mod:`smcspo.sim.channel`) and
-#: the energy its passivity controllers dissipated, both since the start.
-CHANNEL_LOG_SIGNALS = ("energy", "dissipated")
+#: the energy its passivity controllers dissipated, both since the start [J], and the
+#: offset TDPA's slave port has put on the slave's reference, its position drift [rad]
+#: (0 without TDPA).
+CHANNEL_LOG_SIGNALS = ("energy", "dissipated", "drift")
 N_LOG_CHANNEL = len(CHANNEL_LOG_SIGNALS)
 
 #: Divergence status of a period: 0, or ``1 + 3 * slot + joint`` for the first state

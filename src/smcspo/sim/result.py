@@ -52,10 +52,12 @@ PRESSURE_COLUMNS = (
 )
 
 #: Extra columns of a run with a ``[channel]`` section, every joint: the energy in the
-#: channel and the energy its passivity controllers dissipated [J] (:mod:`smcspo.sim.channel`).
+#: channel and the energy its passivity controllers dissipated [J], and TDPA's position
+#: drift of the slave's reference [deg] (:mod:`smcspo.sim.channel`).
 CHANNEL_COLUMNS = (
     ("energy", "energy_J", 1.0),
     ("dissipated", "dissipated_J", 1.0),
+    ("drift", "tdpa_drift_deg", 1.0 / DEG),
 )
 
 
@@ -156,7 +158,7 @@ class Result:
         ``valve_V`` [V] for ``link2`` and ``end_effector`` (with
         ``[hydraulic.transducers]`` also ``tau_e_hat_pressure_Nm``, the pressure-derived
         reaction torque: not sensorless); runs with a ``[channel]`` add
-        ``energy_J`` and ``dissipated_J`` [J] for every joint. ``units="si"``: the same in
+        ``energy_J`` and ``dissipated_J`` [J] and ``tdpa_drift_deg`` for every joint. ``units="si"``: the same in
         radians and pascals, the stems named so (``theta_m_rad``, ``error_rad``,
         ``p1_Pa``).
         """

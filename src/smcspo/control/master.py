@@ -32,7 +32,7 @@ from smcspo.control.limits import saturate
 from smcspo.control.params import (
     MASTER_MESSAGE, MASTER_STATE, MASTER_TELEMETRY, SLAVE_MESSAGE,
 )
-from smcspo.control.spo import psi_hat, spo_rhs, spo_update
+from smcspo.control.spo import psi_hat, spo_advance, spo_rhs
 from smcspo.control.state import flush_tiny_rows
 from smcspo.control.station import Station
 from smcspo.paper import N_JOINTS
@@ -73,22 +73,32 @@ def master_step(P, S, y_m, d_m, msg_in, t, dt, u_m, msg_out, tel):
         tau_h_hat = operator_torque_hat(external_torque_hat(p, S, j, psi, om_hat))
         u = impedance_control(p.impedance, sp.J, sp.B, th_hat, om_hat, tau_h_hat,
                               reflected_torque(p, msg_in, j, th_hat, om_hat, tau_h_hat))
-        u_applied = saturate(u, p.u_max)
-        u_m[j] = u_applied
+        u_m[j] = saturate(u, p.u_max)
+        tel.tau_h_hat[j] = tau_h_hat
+        tel.perturbation[j] = sp.J * psi
+    # the observers in a loop of their own: each joint's arithmetic is one long chain of
+    # dependent divisions, and two short loops let the processor overlap the joints'
+    # chains (the same operations on each joint, in the same order: the same numbers)
+    for j in range(N_JOINTS):
+        p = P[j]
+        sp = p.spo
+        obs = S.obs[j]
+        th_hat = obs[0]
+        om_hat = obs[1]
+        u_applied = u_m[j]
         # the estimates and their rates go to the slave (its reference, eq. 42-46): the
         # rates on the applied command, the one the observer is advanced with below, so
-        # that they are the rates of the estimates the slave receives next
-        xh1_dot, xh2_dot, _ = spo_rhs(sp, th_hat, om_hat, obs[2], y_m[j], u_applied)
+        # that they are the rates of the estimates the slave receives next (computed
+        # once, for both)
+        xh1_dot, xh2_dot, xh3_dot = spo_rhs(sp, th_hat, om_hat, obs[2], y_m[j], u_applied)
         msg_out.xhat1_m[j] = th_hat
         msg_out.xhat2_m[j] = om_hat
         msg_out.xhat1_m_dot[j] = xh1_dot
         msg_out.xhat2_m_dot[j] = xh2_dot
-        msg_out.tau_h_hat[j] = tau_h_hat
-        tel.tau_h_hat[j] = tau_h_hat
-        tel.perturbation[j] = sp.J * psi
+        msg_out.tau_h_hat[j] = tel.tau_h_hat[j]
         # the observers see the period's sample and the applied command
         update_estimator(p, S, j, th_hat, om_hat, u_applied, y_m[j], d_m[j])
-        spo_update(sp, obs, y_m[j], u_applied, dt)
+        spo_advance(obs, xh1_dot, xh2_dot, xh3_dot, dt)
     flush_tiny_rows(S.obs)
     S.seq += 1
     msg_out.seq = S.seq

@@ -105,6 +105,19 @@ def slave_step(P, S, y_s, d_s, p_s, msg_in, t, dt, cmd, msg_out, tel):
         lo, hi = actuator_range(p.interface, y, xd_dot)
         u_applied = min(max(saturate(u, p.u_max), lo), hi)
         cmd.u_s[j] = u_applied
+    # the second half in a loop of its own: each joint's arithmetic is one long chain of
+    # dependent divisions, and two short loops let the processor overlap the joints'
+    # chains (the same operations on each joint, in the same order: the same numbers)
+    for j in range(N_JOINTS):
+        p = P[j]
+        sp = p.spo
+        obs = S.obs[j]
+        y = y_s[j]
+        u_applied = cmd.u_s[j]
+        p1 = p2 = np.nan
+        if p.pressure.declared > 0.0:  # the readings pressure_update filtered above
+            p1 = S.transducers.p[j, 0]
+            p2 = S.transducers.p[j, 1]
         # the actuator interface, on the SPO's rate at the period's start
         itf = p.interface
         bias = S.transducers.bias[j]
@@ -116,7 +129,8 @@ def slave_step(P, S, y_s, d_s, p_s, msg_in, t, dt, cmd, msg_out, tel):
         update_estimator(p, S, j, obs[0], obs[1], u_applied, y, d_s[j])
         om0 = obs[1]
         spo_update(sp, obs, y, u_applied, dt)
-        if four:  # the rate of xhat2_s over the period (eq. 10): the 4-channel's C4
+        if p.architecture == ARCH_FOUR_CHANNEL:  # the rate of xhat2_s over the period
+            # (eq. 10): the 4-channel's C4
             msg_out.xhat2_s_dot[j] = (obs[1] - om0) / dt
     flush_tiny_rows(S.obs)
     flush_tiny(S.x_d)

@@ -83,6 +83,14 @@ def spo_update(sp, xhat, y, u, dt):
     """Advance one observer ``xhat = [xhat1, xhat2, xhat3]`` (in place) over one control
     period ``dt``: forward Euler on the sample ``y`` taken at the period's start."""
     d1, d2, d3 = spo_rhs(sp, xhat[0], xhat[1], xhat[2], y, u)
+    spo_advance(xhat, d1, d2, d3, dt)
+
+
+@njit(cache=True, inline="always")
+def spo_advance(xhat, d1, d2, d3, dt):
+    """The forward Euler step of :func:`spo_update` on the rates ``d1, d2, d3`` of
+    :func:`spo_rhs` at the period's start, for a caller that has them already (the
+    master station sends them to the slave)."""
     xhat[0] += dt * d1
     xhat[1] += dt * d2
     xhat[2] += dt * d3

@@ -192,10 +192,24 @@ def exit_with_parent(parent_pid: int) -> None:
 
 def warm_up(parent_pid: int | None = None) -> None:
     """Load (or compile) the Numba kernels in this process: a 2-period run. With
-    ``parent_pid``, the worker also ends when that process dies (:func:`exit_with_parent`)."""
+    ``parent_pid``, the worker also ends when that process dies (:func:`exit_with_parent`).
+
+    A worker is one of as many processes as there are cores: it keeps the BLAS libraries
+    (NumPy's and SciPy's OpenBLAS) to one thread for its life, since their idle threads
+    spin after a call and take a core from the other workers, and it moves what the
+    imports and the warm-up allocated out of the garbage collector's generations
+    (``gc.freeze``), which its full collections would otherwise traverse again and
+    again. Neither changes a number of a run."""
     if parent_pid is not None:
         exit_with_parent(parent_pid)
+    import gc
+
+    from threadpoolctl import threadpool_limits
+
     from smcspo.config import load_scenario
     from smcspo.sim.engine import simulate_summary
 
+    threadpool_limits(limits=1, user_api="blas")
     simulate_summary(load_scenario("examples/free-motion", overrides={"duration_s": 0.002}))
+    gc.collect()
+    gc.freeze()

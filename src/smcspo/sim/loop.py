@@ -196,7 +196,7 @@ def log_hydraulic(cyl, x, io, log_row):
                 log_row[L_TAU_E_HAT_PRESSURE, j] = io.slave.tau_e_hat_pressure[j]
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always", **NO_REFCOUNT)
 def check_state(Pw, x, obs_m, obs_s):
     """0 if every state is finite and within bounds, else ``1 + 3 * slot + joint``
     (:data:`smcspo.sim.params.STATE_SIGNALS`).

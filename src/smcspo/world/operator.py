@@ -21,7 +21,7 @@ MIN_JERK = 0
 LINEAR = 1
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always", **NO_REFCOUNT)
 def segment(knot_t, n, t):
     """Index ``i`` of the knot interval ``[knot_t[i], knot_t[i+1])`` holding ``t``
     (clipped to ``0 .. n-2``; 0 when ``n == 1``)."""

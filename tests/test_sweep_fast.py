@@ -134,3 +134,24 @@ def test_revalidate_refuses_as_full_validation():
         with pytest.raises(ScenarioError) as fast:
             revalidate(base, bad)
         assert str(fast.value) == str(full.value)
+
+
+def _blas_threads() -> list[int]:
+    """The thread counts of this process's BLAS libraries (run in a pool's worker)."""
+    from threadpoolctl import threadpool_info
+
+    return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+
+def test_pool_workers_keep_blas_to_one_thread():
+    """A sweep worker keeps every BLAS library it has to one thread (idle OpenBLAS threads
+    spin and take a core from the other workers), whatever the parent process uses."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    from smcspo.sweep.worker import warm_up
+
+    with ProcessPoolExecutor(max_workers=1, initializer=warm_up,
+                             initargs=(os.getpid(),)) as pool:
+        counts = pool.submit(_blas_threads).result()
+    assert counts and all(n == 1 for n in counts)

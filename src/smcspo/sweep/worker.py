@@ -209,7 +209,9 @@ def warm_up(parent_pid: int | None = None) -> None:
     from smcspo.config import load_scenario
     from smcspo.sim.engine import simulate_summary
 
-    threadpool_limits(limits=1, user_api="blas")
     simulate_summary(load_scenario("examples/free-motion", overrides={"duration_s": 0.002}))
+    # after the run, which loads SciPy's BLAS (the exact steps' expm) if it was not yet:
+    # the limit applies to the libraries loaded when it is set
+    threadpool_limits(limits=1, user_api="blas")
     gc.collect()
     gc.freeze()

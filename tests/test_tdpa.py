@@ -40,13 +40,18 @@ def _press(scenario, joint, overrides, duration_s=8.0):
 LOSSY = {"channel.delay_s": 0.15, "channel.loss": 0.1, "channel.passivity": "tdpa"}
 
 
+def _passive(r, joint):
+    """The channel's observed energy of ``joint`` never below zero (to round-off)."""
+    e = r.signal("energy", joint)
+    return e.min() >= -1e-9 * max(1.0, float(np.abs(e).max()))
+
+
 def test_the_reserve_keeps_the_channel_passive():
     """The 2nd link's hard press through 150 ms with 10 % loss: with a reserve the
     channel's energy still never goes below zero, and the controllers still act."""
     r = _press("paper/link2-contact", "link2", {**LOSSY, "channel.tdpa_reserve_J": 1.0},
                duration_s=4.0)
-    e = r.signal("energy", "link2")
-    assert e.min() >= -1e-9 * max(1.0, float(np.abs(e).max()))
+    assert _passive(r, "link2")
     assert r.signal("dissipated", "link2")[-1] > 0
 
 
@@ -68,18 +73,21 @@ def test_the_reserve_ends_the_hydraulic_end_effector_limit_cycle():
     late = res.time > res.time[-1] - 1.0
     tau_e, ref = res.signal("tau_e", "end_effector")[late], still.signal("tau_e", "end_effector")[late]
     assert tau_e.mean() == pytest.approx(ref.mean(), rel=0.1)
-    assert res.signal("energy", "end_effector").min() >= -1e-9 * max(
-        1.0, float(np.abs(res.signal("energy", "end_effector")).max()))
+    assert _passive(res, "end_effector")
 
 
-@pytest.mark.parametrize("overrides, words", [
-    ({"channel.tdpa_reserve_J": -1.0}, ">= 0"),
-    ({"channel.tdpa_reserve_J": 1.0, "channel.passivity": "wave"}, 'only used with'),
+@pytest.mark.parametrize("key, overrides, words", [
+    ("channel.tdpa_reserve_J", {"channel.tdpa_reserve_J": -1.0}, ">= 0"),
+    ("channel.tdpa_reserve_J", {"channel.tdpa_reserve_J": 1.0, "channel.passivity": "wave"},
+     "only used with"),
+    ("channel.tdpa_drift_rate_per_s", {"channel.tdpa_drift_rate_per_s": -1.0}, ">= 0"),
+    ("channel.tdpa_drift_rate_per_s",
+     {"channel.tdpa_drift_rate_per_s": 1.0, "channel.passivity": "none"}, "only used with"),
 ])
-def test_reserve_refusals(overrides, words):
+def test_reserve_and_drift_refusals(key, overrides, words):
     with pytest.raises(ScenarioError) as e:
         load_scenario("paper/link2-contact", overrides=overrides)
-    assert "channel.tdpa_reserve_J" in str(e.value) and words in str(e.value), str(e.value)
+    assert key in str(e.value) and words in str(e.value), str(e.value)
 
 
 # ------------------------------------------------ a held contact, and TDPA's drift
@@ -134,8 +142,7 @@ def test_drift_compensation_brings_the_hydraulic_slave_to_its_object():
     without, comp = (runs[k].summary()["link2"] for k in (0.0, 1.0))
     assert without["contact_s"] == 0.0 and without["rms_error_deg"] > 4.0
     assert comp["contact_s"] > 5.0 and comp["rms_error_deg"] < 2.0
-    e = runs[1.0].signal("energy", "link2")
-    assert e.min() >= -1e-9 * max(1.0, float(np.abs(e).max()))
+    assert _passive(runs[1.0], "link2")
 
 
 @pytest.mark.parametrize("model", ["identified", "hydraulic"])
@@ -156,16 +163,6 @@ def test_issue_13_target_150_ms_with_10_percent_loss(model, joint, scenario):
         ov.update(hydraulic_overrides())
     r = _press(scenario, joint, ov)
     assert contact_verdict(r, joint) == (True, "settled")
-    e = r.signal("energy", joint)
-    assert e.min() >= -1e-9 * max(1.0, float(np.abs(e).max()))
+    assert _passive(r, joint)
     assert r.signal("dissipated", joint)[-1] > 0  # the controllers did act
 
-
-@pytest.mark.parametrize("overrides, words", [
-    ({"channel.tdpa_drift_rate_per_s": -1.0}, ">= 0"),
-    ({"channel.tdpa_drift_rate_per_s": 1.0, "channel.passivity": "none"}, "only used with"),
-])
-def test_drift_compensation_refusals(overrides, words):
-    with pytest.raises(ScenarioError) as e:
-        load_scenario("paper/link2-contact", overrides=overrides)
-    assert "channel.tdpa_drift_rate_per_s" in str(e.value) and words in str(e.value), str(e.value)

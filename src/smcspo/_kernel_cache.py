@@ -207,10 +207,17 @@ def cache_dir() -> str:
 #: its reference counting inside the loop.
 NO_REFCOUNT = {"_nrt": False}
 
-#: Floating-point licences of the identified slave's RK4 in contact: fused multiply-add,
-#: reassociation, reciprocal multiplication; no "nnan"/"ninf", so non-finite states still
-#: reach the divergence check.
-FAST = {"contract", "reassoc", "nsz", "arcp"}
+# No kernel takes ``fastmath`` licences (contraction to FMA, reassociation, ...), so that
+# a log is the same bits whatever the order of compiles and the cache (docs/performance.md,
+# "Deterministic logs"). A non-inlined kernel is compiled once on its own and again into
+# every caller's module (as a ``linkonce_odr`` copy that LLVM optimises once more with the
+# caller), and a process runs the first definition of its symbol it loaded: the
+# standalone one if it was compiled or loaded before the caller, else the caller's copy.
+# With strict IEEE arithmetic LLVM must give every copy the same results; with fast-math
+# licences each optimisation may round differently. (A licence set is also hashed into
+# the symbol's name in ``set`` order, which ``PYTHONHASHSEED`` changes per process, so
+# whether two copies shared a name varied from run to run.) Numba-level inlining
+# (``inline="always"``) is not affected: the inlined code takes its caller's flags.
 
 
 def entry_point(dispatcher, args: tuple):

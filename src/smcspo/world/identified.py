@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from smcspo._kernel_cache import FAST, NO_REFCOUNT
+from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.world.environment import contact_torque, disturbance_torque, next_breakpoint
 from smcspo.world.integrators.exact import exact_step, unit_step_response
 from smcspo.world.master import integrate_masters
@@ -28,7 +28,7 @@ from smcspo.world.params import N_JOINTS, X_OM_S, X_TH_S
 from smcspo.world.plants import identified_slave_accel
 
 
-@njit(cache=True, inline="always", fastmath=FAST)
+@njit(cache=True, inline="always")
 def slave_rhs(inv_J_s, B_s, obstacles, j, tau_d, th_s, om_s, u_s):
     """``(th_s', om_s')`` of one identified slave joint (eq. 39) in contact with its
     obstacles and loaded by the injected torque ``tau_d``."""
@@ -36,9 +36,14 @@ def slave_rhs(inv_J_s, B_s, obstacles, j, tau_d, th_s, om_s, u_s):
     return om_s, identified_slave_accel(inv_J_s, B_s, om_s, u_s, tau_e)
 
 
-@njit(cache=True, fastmath=FAST, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def integrate_slave_rk4(p, obstacles, stage, j, x, us, h, nsub):
-    """``nsub`` classical RK4 steps of one identified slave joint, in scalars."""
+    """``nsub`` classical RK4 steps of one identified slave joint, in scalars.
+
+    Strict IEEE arithmetic (no ``fastmath``, as every kernel): the body is compiled once
+    on its own and again inside each caller that links it, and a process runs whichever
+    copy it loaded first; only without fast-math licences do all copies give the same
+    bits (docs/performance.md, "Deterministic logs")."""
     inv_J_s = 1.0 / p.J_s
     B_s = p.B_s
     h2 = 0.5 * h

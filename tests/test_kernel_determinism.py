@@ -46,3 +46,29 @@ def test_the_compiling_process_and_a_cached_one_give_the_same_contact_log(tmp_pa
     assert compiled_now[0] == "True" and from_cache[0] == "False"  # what each one tests
     assert int(compiled_now[1]) > 100  # the RK4 in contact ran
     assert from_cache[1:] == compiled_now[1:]
+
+
+def test_no_kernel_takes_fast_math_licences():
+    """Every Numba kernel of the package compiles with strict IEEE arithmetic, the
+    condition for the copies of a kernel in one process to agree bit for bit (the test
+    above needs a compile to see it; this names the kernel at once)."""
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    from smcspo import _kernel_cache
+
+    names = [f"smcspo.{f[:-3]}" for f in _kernel_cache._KERNEL_FILES]
+    for folder in _kernel_cache._KERNEL_DIRS:
+        package = importlib.import_module(f"smcspo.{folder}")
+        names += [package.__name__] + [i.name for i in pkgutil.walk_packages(
+            package.__path__, f"{package.__name__}.")]
+    kernels = {}
+    for name in names:
+        module = importlib.import_module(name)
+        kernels.update({f"{name}.{k}": v for k, v in vars(module).items()
+                        if isinstance(v, CPUDispatcher) and v.__module__ == name})
+    assert len(kernels) > 50  # the walk found the kernels
+    licensed = sorted(k for k, d in kernels.items() if d.targetoptions.get("fastmath"))
+    assert not licensed, f"kernels with fastmath: {licensed}"

@@ -37,14 +37,10 @@ def _same_summary(a: dict, b: dict) -> None:
 
 
 @pytest.mark.parametrize("name, overrides, chunk", [
-    # noise, contact. Known, not understood: in two full runs of the suite (of five runs
-    # that held it, this case alone or after every test file before it: passed) the
-    # streamed tau_e_Nm.end_effector differed from the in-memory one in 2.21429 % of the
-    # rows while every column before it was equal; alone, with a cold kernel cache too,
-    # it passes. Kept running and reporting (not strict) until it is found.
-    pytest.param("paper/end-effector-contact", {**NOISY, "duration_s": 14.0}, 997,
-                 marks=pytest.mark.xfail(strict=False, reason="tau_e differs in some full "
-                                         "runs of the suite; see the comment")),
+    # noise, contact: once differed in tau_e in 2.2 % of the rows, when the contact RK4
+    # had fast-math licences and the two paths ran different copies of it
+    # (tests/test_kernel_determinism.py)
+    ("paper/end-effector-contact", {**NOISY, "duration_s": 14.0}, 997),
     ("paper/link2-contact", {**HYDRAULIC, "duration_s": 3.0}, 256),       # hydraulic slave
     ("examples/free-motion", {"duration_s": 5.0, "mismatch.slave_damping": 0.3, **NOISY},
      50),                                                                 # diverges mid-chunk

@@ -37,9 +37,8 @@ def _same_summary(a: dict, b: dict) -> None:
 
 
 @pytest.mark.parametrize("name, overrides, chunk", [
-    # noise, contact: once differed in tau_e in 2.2 % of the rows, when the contact RK4
-    # had fast-math licences and the two paths ran different copies of it
-    # (tests/test_kernel_determinism.py)
+    # noise, contact: the two paths run different copies of the contact RK4, which must
+    # round the same (docs/performance.md, "Deterministic logs")
     ("paper/end-effector-contact", {**NOISY, "duration_s": 14.0}, 997),
     ("paper/link2-contact", {**HYDRAULIC, "duration_s": 3.0}, 256),       # hydraulic slave
     ("examples/free-motion", {"duration_s": 5.0, "mismatch.slave_damping": 0.3, **NOISY},

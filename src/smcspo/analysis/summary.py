@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from smcspo.paper import JOINTS
 from smcspo.sim.metrics import (
@@ -204,13 +206,45 @@ LIMIT_CYCLE_KEEP = 0.5
 LIMIT_CYCLE_CROSSINGS = 4
 
 
-def _detrended(y: np.ndarray) -> np.ndarray:
-    """``y`` less its least-squares line (closed form: ``np.polyfit`` costs ten times
-    more, and every run of a sweep calls this twelve times)."""
-    x = np.arange(y.size, dtype=float)
-    x -= x.mean()
-    yc = y - y.mean()
-    return yc - (x @ yc / (x @ x)) * x if y.size > 1 else yc
+@njit(cache=True)
+def _halves(y):
+    """``(pp1, pp2, crossings)`` of the two halves of ``y`` (``h = y.size // 2`` samples
+    each), each less its least-squares line: the peak-to-peak of the first and of the
+    second half, and how often the second half changes sign (``np.signbit``, so that
+    ``-0.0`` counts as negative). One compiled pass per half, nothing allocated: every
+    run of a sweep calls this six times."""
+    h = y.size // 2
+    if h < 1:
+        return 0.0, 0.0, 0
+    pp = np.zeros(2)
+    crossings = 0
+    for k in range(2):
+        lo = k * h
+        ym = 0.0
+        for i in range(h):
+            ym += y[lo + i]
+        ym /= h
+        xm = 0.5 * (h - 1)
+        sxy = 0.0
+        sxx = 0.0
+        for i in range(h):
+            x = i - xm
+            sxy += x * (y[lo + i] - ym)
+            sxx += x * x
+        slope = sxy / sxx if h > 1 else 0.0
+        r_min = np.inf
+        r_max = -np.inf
+        neg_prev = False
+        for i in range(h):
+            r = (y[lo + i] - ym) - slope * (i - xm)
+            r_min = min(r_min, r)
+            r_max = max(r_max, r)
+            neg = math.copysign(1.0, r) < 0.0
+            if k == 1 and i > 0 and neg != neg_prev:
+                crossings += 1
+            neg_prev = neg
+        pp[k] = r_max - r_min
+    return pp[0], pp[1], crossings
 
 
 def oscillation(y: np.ndarray, dt: float) -> tuple[bool, float, float]:
@@ -219,12 +253,10 @@ def oscillation(y: np.ndarray, dt: float) -> tuple[bool, float, float]:
     criterion), the peak-to-peak of its second half less its trend line, and the
     frequency of that half's crossings of its trend line (two per cycle)."""
     h = y.size // 2
-    r1, r2 = _detrended(y[:h]), _detrended(y[h:2 * h])
-    crossings = int(np.count_nonzero(np.signbit(r2[1:]) != np.signbit(r2[:-1])))
-    pp1, pp2 = float(np.ptp(r1)), float(np.ptp(r2))
-    sustained = (pp2 > LIMIT_CYCLE_PP_DEG and pp2 >= LIMIT_CYCLE_KEEP * pp1
-                 and crossings >= LIMIT_CYCLE_CROSSINGS)
-    return sustained, pp2, crossings / (2.0 * h * dt)
+    pp1, pp2, crossings = _halves(np.ascontiguousarray(y, dtype=np.float64))
+    sustained = bool(pp2 > LIMIT_CYCLE_PP_DEG and pp2 >= LIMIT_CYCLE_KEEP * pp1
+                     and crossings >= LIMIT_CYCLE_CROSSINGS)
+    return sustained, float(pp2), crossings / (2.0 * h * dt)
 
 
 def operator_still(sc, t0: float, t1: float) -> bool:

@@ -78,6 +78,16 @@ def _run(kernel: str, sc, progress: Callable[[str], None] | None) -> None:
         Stepper(sc, progress=progress).step()
 
 
+def _summary_kernels() -> None:
+    """Compile the summary's limit-cycle kernel (:func:`smcspo.analysis.summary._halves`),
+    which a two-period run does not reach (a run shorter than 2 s is not judged)."""
+    import numpy as np
+
+    from smcspo.analysis.summary import _halves
+
+    _halves(np.zeros(4))
+
+
 def warmup(*, kernels: Iterable[str] = ("simulate",), models: Iterable[str] = SLAVE_MODELS,
            channel: bool = False,
            progress: Callable[[str], None] | None = None) -> list[dict]:
@@ -96,6 +106,7 @@ def warmup(*, kernels: Iterable[str] = ("simulate",), models: Iterable[str] = SL
         if bad:
             raise SmcspoError(f"warmup: unknown {name} {bad[0]!r}; allowed: {', '.join(allowed)}")
     dispatchers = _dispatchers()
+    _summary_kernels()
     out = []
     for model in models:
         for link in ((False, True) if channel else (False,)):

@@ -99,3 +99,18 @@ def test_check_refuses_short_or_nonfinite_logs(case):
     bad[5, 0, 0] = float("nan")
     assert not check_agreement(ref, bad, SAME_DISCRETISATION).ok
     assert check_agreement(ref, ref.copy(), SAME_DISCRETISATION).ok
+
+
+def test_runs_in_lanes_do_the_arithmetic_of_runs_one_after_another():
+    """benchmarks/lanes.py's bounded form: every shape and error model ends each run in
+    the very state the run-after-run loop reaches (the same operations in the same
+    order), on lane counts that do and do not fill a SIMD register."""
+    from benchmarks.lanes import measure
+
+    rows = measure(lanes=(3, 8), periods=400, repeats=1)
+    assert {(r["lanes"], r["error_model"], r["shape"]) for r in rows} == {
+        (L, em, s) for L in (3, 8) for em in ("python", "numpy")
+        for s in ("sequential", "lanes", "lanes, records")}
+    assert all(r["max_abs_diff"] == 0.0 for r in rows)
+    # the runs went somewhere: the joints follow their references (0.02 rad at 0.4 s)
+    assert all(1e-3 < r["max_abs_state"] < 1e3 for r in rows)

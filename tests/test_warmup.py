@@ -95,3 +95,24 @@ def test_the_cold_start_benchmark_reads_the_timing_the_command_prints():
     Run.compile_time_s, Run.compiled = 0.4, False
     assert _printed(f"wrote out/ ({timing(Run)})") == {
         "kernel_s": 0.123, "compile_s": 0.0, "cache_load_s": 0.4, "announced": False}
+
+
+def test_the_cache_key_covers_every_kernel_source_and_the_compile_flags(tmp_path, monkeypatch):
+    """The source hash that names the cache folder changes with a kernel file outside
+    the kernel folders (the summary's limit-cycle kernel) and with the file that holds
+    the kernels' compile flags (``NO_REFCOUNT``, ``FAST``), not with other code."""
+    from smcspo import _kernel_cache
+
+    copy = tmp_path / "smcspo"
+    shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__", "_kernels"))
+    monkeypatch.setattr(_kernel_cache, "_PACKAGE", copy)
+    base = _kernel_cache.source_hash()
+    assert base == _kernel_cache.source_hash()
+    seen = {base}
+    for rel, edited in (("cli.py", False), ("analysis/summary.py", True),
+                        ("_kernel_cache.py", True), ("sim/loop.py", True)):
+        with open(copy / rel, "a") as fh:
+            fh.write("\n# edited\n")
+        h = _kernel_cache.source_hash()
+        assert (h not in seen) == edited, rel
+        seen.add(h)

@@ -26,7 +26,7 @@ import numba
 _PACKAGE = Path(__file__).resolve().parent
 _KERNEL_DIRS = ("models", "control", "world", "sim", "runtime")
 #: Kernel source files outside those folders; this file too, whose compile flags
-#: (:data:`NO_REFCOUNT`, :data:`FAST`) the kernels take.
+#: (:data:`NO_REFCOUNT`) the kernels take.
 _KERNEL_FILES = ("identify.py", "hydraulic_params.py", "analysis/summary.py",
                  "_kernel_cache.py")
 

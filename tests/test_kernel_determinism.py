@@ -59,7 +59,7 @@ def test_no_kernel_takes_fast_math_licences():
 
     from smcspo import _kernel_cache
 
-    names = [f"smcspo.{f[:-3]}" for f in _kernel_cache._KERNEL_FILES]
+    names = [f"smcspo.{f[:-3].replace('/', '.')}" for f in _kernel_cache._KERNEL_FILES]
     for folder in _kernel_cache._KERNEL_DIRS:
         package = importlib.import_module(f"smcspo.{folder}")
         names += [package.__name__] + [i.name for i in pkgutil.walk_packages(

@@ -9,12 +9,16 @@ fixed RK4 steps (:mod:`smcspo.world.integrators.rk4`) for a constant cost per pe
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.world.environment import contact_torque, disturbance_torque, next_breakpoint
-from smcspo.world.hydraulics import Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV, hydraulic_slave_rhs
+from smcspo.world.hydraulics import (
+    N_HELD, Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV, slave_input_rhs, slave_state_rhs,
+)
 from smcspo.world.integrators.dopri5 import (
     DP5_A, DP5_C, DP5_E, FAC_MAX, FAC_MIN, H_MIN, MAX_STEPS, SAFETY,
 )
@@ -24,26 +28,44 @@ from smcspo.world.params import I_ACCEPTED, I_H, I_REJECTED, N_JOINTS, X_OM_S, X
 
 #: Rows of the hydraulic world's scratch ``work`` (:func:`smcspo.sim.loop.period_scratch`):
 #: seven stage derivatives, the trial state, the error scales, and the injected/external
-#: torques of a stage (first three entries). Nothing in it outlives a period; what the
-#: adaptive steps carry to the next period is the state ``integ``.
+#: torques of a stage (first three entries). What the adaptive steps carry to the next
+#: period is the state ``integ``; the scratch keeps only what saves work at the next
+#: period's start, checked before use: the last stage's derivative at the state the
+#: period ended on (the next first stage but for the inputs' terms, which its entries
+#: ``[:N_HELD]`` hold, :func:`hydraulic_world_rhs`), valid while ``work[W_TAU, W_HELD]``
+#: is 1 and the trial state ``work[W_XT]`` is the world's state.
 W_XT, W_SCALE, W_TAU = 7, 8, 9
+W_HELD = N_JOINTS
 N_WORK = 10
 @njit(cache=True, inline="always", **NO_REFCOUNT)
 def hydraulic_world_rhs(obstacles, cyl, sup, x, cmd, tau_e, dx):
     """Derivatives of the hydraulic slave's states (``x[X_TH_S:]``, into ``dx[X_TH_S:]``):
     the physical slave (:func:`smcspo.world.hydraulics.hydraulic_slave_rhs`) loaded by
-    the environment.
+    the environment; ``dx[:N_HELD]`` (the masters' entries, which this integrator does
+    not use) receives the terms the inputs act on
+    (:func:`smcspo.world.hydraulics.slave_state_rhs`), for :func:`hydraulic_input_rhs`.
 
     ``x``, ``dx``: ``(N_X + N_Z,)``; ``cmd``: the slave's actuator commands (base motor
     torque [N m], valve volts); ``tau_e``: (3,), the injected torques on entry, the
     external torques (injected plus contact) on return.
     """
+    held = slave_state_rhs(cyl, sup, x[X_TH_S:X_TH_S + N_JOINTS],
+                           x[X_OM_S:X_OM_S + N_JOINTS], x[X_Z:], dx[X_TH_S:X_TH_S + N_JOINTS],
+                           dx[X_Z:])
+    dx[0], dx[1], dx[2], dx[3], dx[4] = held  # N_HELD terms, within the masters' X_TH_S
+    hydraulic_input_rhs(obstacles, cyl, sup, x, cmd, tau_e, dx)
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def hydraulic_input_rhs(obstacles, cyl, sup, x, cmd, tau_e, dx):
+    """The entries of :func:`hydraulic_world_rhs` that the inputs (``cmd``, the injected
+    torques ``tau_e``, the contacts) act on, from the terms ``dx[:N_HELD]`` it stored
+    for the state ``x``: the joints' and the spools' accelerations, in place."""
     if obstacles.shape[0] > 0:
         for j in range(N_JOINTS):
             tau_e[j] += contact_torque(obstacles, j, x[X_TH_S + j], x[X_OM_S + j])
-    hydraulic_slave_rhs(cyl, sup, x[X_TH_S:X_TH_S + N_JOINTS], x[X_OM_S:X_OM_S + N_JOINTS],
-                        x[X_Z:], cmd, tau_e, dx[X_TH_S:X_TH_S + N_JOINTS],
-                        dx[X_OM_S:X_OM_S + N_JOINTS], dx[X_Z:])
+    slave_input_rhs(cyl, sup, x[X_OM_S:X_OM_S + N_JOINTS], x[X_Z:], cmd, tau_e, dx[0], dx[1],
+                    dx[2], dx[3], dx[4], dx[X_OM_S:X_OM_S + N_JOINTS], dx[X_Z:])
 
 
 @njit(cache=True, inline="always")
@@ -102,6 +124,15 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, in
     else:
         A, ns = RK4_A, 4
         h = dt / nsub
+    # the last period's last stage was at this state (first same as last but for the
+    # inputs, which have changed): the first stage takes only the inputs' terms anew
+    held = adaptive and work[W_TAU, W_HELD] == 1.0
+    if held:
+        for q in range(X_TH_S, n):
+            if xt[q] != x[q] or math.copysign(1.0, xt[q]) != math.copysign(1.0, x[q]):
+                held = False
+                break
+    work[W_TAU, W_HELD] = 0.0
     s = 0.0  # time into the period
     i = 0  # steps tried in this period
     have_k1 = False  # work[0] holds f at (t + s, x)
@@ -130,8 +161,9 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, in
             if st == 0:
                 if have_k1:
                     continue
-                for q in range(X_TH_S, n):
-                    xt[q] = x[q]
+                if not held:
+                    for q in range(X_TH_S, n):
+                        xt[q] = x[q]
             else:
                 for q in range(X_TH_S, n):
                     acc = 0.0
@@ -150,7 +182,13 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, in
             else:
                 for j in range(N_JOINTS):
                     tau_e[j] = stage[2, j, 2 * i + (st + 1) // 2]
-            hydraulic_world_rhs(obstacles, cyl, sup, xt, cmd, tau_e, work[st])
+            if held:  # st == 0: work[0] is the last period's last stage
+                for q in range(N_HELD):
+                    work[0, q] = work[6, q]
+                hydraulic_input_rhs(obstacles, cyl, sup, xt, cmd, tau_e, work[0])
+                held = False
+            else:
+                hydraulic_world_rhs(obstacles, cyl, sup, xt, cmd, tau_e, work[st])
         if not adaptive:
             k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
             for q in range(X_TH_S, n):
@@ -181,6 +219,7 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, in
             if last:
                 # carry what the control asked for before the step was cut to the period
                 integ[I_H] = min(dt, h_try, h * fac)
+                work[W_TAU, W_HELD] = 1.0  # work[6] is f at x (the state), work[W_XT] = x
                 return
             s += h
             if cut:

@@ -327,6 +327,10 @@ def piston_kinematics(cy, th, om):
     return L - cy.L0, r * om, r, rp
 
 
+#: How many terms :func:`slave_state_rhs` returns for :func:`slave_input_rhs`.
+N_HELD = 5
+
+
 @njit(cache=True, inline="always", **NO_REFCOUNT)
 def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
     """Derivatives of the physical slave (eq. 2-4, A1-A8), written in place.
@@ -344,15 +348,32 @@ def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
     Joint dynamics: base ``J om' = T_motor - B om - T_c tanh - tau_e``; cylinder joints
     ``(J_link + M_p r^2) om' + M_p r r' om^2 + tau_g(th) = F r - tau_e`` (the piston's
     kinetic energy ``M_p (r om)^2 / 2`` through the Lagrangian).
+
+    In two parts: what the state alone decides (:func:`slave_state_rhs`), then what the
+    inputs ``cmd`` and ``tau_e`` act on (:func:`slave_input_rhs`), so that a caller
+    holding the first part's terms for a state can take new inputs at that state
+    without the rest (:func:`smcspo.world.hydraulic.integrate_hydraulic_world`).
     """
+    tf, tq1, J1, tq2, J2 = slave_state_rhs(cyl, sup, th, om, z, dth, dz)
+    slave_input_rhs(cyl, sup, om, z, cmd, tau_e, tf, tq1, J1, tq2, J2, dom, dz)
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def slave_state_rhs(cyl, sup, th, om, z, dth, dz):
+    """The part of :func:`hydraulic_slave_rhs` that depends on the state alone: writes
+    ``dth`` and ``dz`` but for the spools' accelerations ``dz[Z_CYL k + Z_VV]``, and
+    returns the :data:`N_HELD` terms the inputs then act on: the base's friction torque
+    ``B om + T_c tanh`` [N m], and for each cylinder joint (link2, then the end effector)
+    its torque before the external one ``F r - M_p r r' om^2 - tau_g`` [N m] and its
+    inertia ``J_link + M_p r^2`` [kg m^2]."""
     s = sup[0]
     pt = s.p_tank
     ps = z[Z_PS]
     for j in range(3):
         dth[j] = om[j]
-    dom[0] = (base_motor_torque(s, cmd[0], om[0]) - base_friction(s, om[0])
-              - tau_e[0]) / base_inertia(s)
+    tf = base_friction(s, om[0])
     q_out = 0.0
+    tq1 = J1 = tq2 = J2 = 0.0
     for k in range(2):
         cy = cyl[k]
         j = k + 1
@@ -360,7 +381,7 @@ def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
         xv = z[o + Z_XV]
         p1 = z[o + Z_P1]
         p2 = z[o + Z_P2]
-        dz[o + Z_XV], dz[o + Z_VV] = spool_rhs(cy, cmd[j], xv, z[o + Z_VV])
+        dz[o + Z_XV] = z[o + Z_VV]
         x, xd, r, rp = piston_kinematics(cy, th[j], om[j])
         qa, qb, qs, qt = valve_flows(cy, ps, pt, p1, p2, xv)
         q_out += qs
@@ -368,11 +389,31 @@ def hydraulic_slave_rhs(cyl, sup, th, om, z, cmd, tau_e, dth, dom, dz):
         q_ab = cy.c_bypass * (p1 - p2)
         dz[o + Z_P1], dz[o + Z_P2] = chamber_rhs(cy, x, xd, p1, p2, qa - q_ab, qb - q_ab)
         F = cylinder_force(cy, x, xd, p1, p2)
+        tq = F * r - cy.M_p * r * rp * om[j] * om[j] - gravity_torque(cy.g_amp, cy.g_phase,
+                                                                       th[j])
         Jj = cy.J_link + cy.M_p * r * r
-        dom[j] = (F * r - cy.M_p * r * rp * om[j] * om[j]
-                  - gravity_torque(cy.g_amp, cy.g_phase, th[j]) - tau_e[j]) / Jj
+        if k == 0:
+            tq1, J1 = tq, Jj
+        else:
+            tq2, J2 = tq, Jj
     qp, qr = supply_flows(s, ps)
     dz[Z_PS] = (qp - qr - q_out) / s.c_supply
+    return tf, tq1, J1, tq2, J2
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def slave_input_rhs(cyl, sup, om, z, cmd, tau_e, tf, tq1, J1, tq2, J2, dom, dz):
+    """The part of :func:`hydraulic_slave_rhs` the inputs act on, from the terms
+    :func:`slave_state_rhs` returned for the state ``(om, z)``: the joints'
+    accelerations ``dom`` (the motor torque ``cmd[0]``, the external torques ``tau_e``)
+    and the spools' accelerations (the valve commands ``cmd[1:]``)."""
+    s = sup[0]
+    dom[0] = (base_motor_torque(s, cmd[0], om[0]) - tf - tau_e[0]) / base_inertia(s)
+    for k in range(2):
+        o = Z_CYL * k
+        dz[o + Z_VV] = spool_rhs(cyl[k], cmd[k + 1], z[o + Z_XV], z[o + Z_VV])[1]
+    dom[1] = (tq1 - tau_e[1]) / J1
+    dom[2] = (tq2 - tau_e[2]) / J2
 
 
 @njit(cache=True, **NO_REFCOUNT)

@@ -102,10 +102,9 @@ def actuator_range(itf, y_s, om):
     if itf.kind == ITF_BRIDGE or itf.kind == ITF_PRESSURE:
         d = itf.D_s * om
         # the command's +-u_max moves the spool over [-1, 1] shifted by the believed null
-        a = steady_joint_torque(itf, max(-1.0, itf.xv_null - 1.0), y_s, 0.0, itf.ps,
-                                itf.pt) + d
-        b = steady_joint_torque(itf, min(1.0, itf.xv_null + 1.0), y_s, 0.0, itf.ps,
-                                itf.pt) + d
+        r = moment_arm(itf.a, itf.b, itf.phi0, y_s)
+        a = steady_arm_torque(itf, max(-1.0, itf.xv_null - 1.0), r, 0.0, itf.ps, itf.pt) + d
+        b = steady_arm_torque(itf, min(1.0, itf.xv_null + 1.0), r, 0.0, itf.ps, itf.pt) + d
     else:
         g = itf.cmd_gain
         if itf.arm_ref > 0.0:
@@ -148,7 +147,7 @@ def _land_root(cl, X, Q):
     return w if Q >= 0.0 else -w
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always", **NO_REFCOUNT)
 def steady_bridge_force(cy, xv, xd, ps, pt):
     """Piston force of the valve-cylinder bridge in steady flow (A1-A2, A7 with
     ``p' = 0``) at normalised spool ``xv`` and piston speed ``xd`` [m/s], supply and
@@ -235,7 +234,13 @@ def steady_joint_torque(cy, xv, th, om, ps, pt):
     """Joint torque [N m] the cylinder joint delivers in steady flow at spool ``xv``,
     angle ``th`` and rate ``om``: ``r (F_bridge - B_p x' - F_c tanh(x'/v_c))`` with
     ``x' = r om`` (:func:`steady_bridge_force`, A8 without the piston's inertia)."""
-    r = moment_arm(cy.a, cy.b, cy.phi0, th)
+    return steady_arm_torque(cy, xv, moment_arm(cy.a, cy.b, cy.phi0, th), om, ps, pt)
+
+
+@njit(cache=True, inline="always")
+def steady_arm_torque(cy, xv, r, om, ps, pt):
+    """:func:`steady_joint_torque` at the moment arm ``r`` [m] of the joint's angle
+    (:func:`smcspo.models.linkage.moment_arm`), for callers that have it."""
     xd = r * om
     F = steady_bridge_force(cy, xv, xd, ps, pt)[0]
     return r * (F - cy.B_p * xd - cy.F_c * smooth_sign(xd / cy.v_c))
@@ -247,8 +252,9 @@ def bridge_command_volts(cy, T, th, om, ps, pt, guess_volts=np.nan):
     ``T`` [N m] (inverse of :func:`steady_joint_torque`; the valve's own null offset
     ``xv_bias`` is taken as unknown, i.e. 0). ``guess_volts``, e.g. the previous
     period's command, starts the inversion's Newton iteration."""
-    xd = moment_arm(cy.a, cy.b, cy.phi0, th) * om
-    F = piston_force_reference(cy, T, th, om)
+    r = moment_arm(cy.a, cy.b, cy.phi0, th)
+    xd = r * om
+    F = arm_force_reference(cy, T, r, om)
     return cy.u_max * spool_for_force(cy, F, xd, ps, pt, guess_volts / cy.u_max)
 
 
@@ -261,7 +267,12 @@ def piston_force_reference(cy, T, th, om):
     rate ``om`` is ``T`` [N m] by the interface's model (A8 without the piston's
     inertia): ``T / r + B_p x' + F_c tanh(x'/v_c)`` with ``x' = r om``; the force
     :func:`bridge_command_volts` inverts the bridge for."""
-    r = moment_arm(cy.a, cy.b, cy.phi0, th)
+    return arm_force_reference(cy, T, moment_arm(cy.a, cy.b, cy.phi0, th), om)
+
+
+@njit(cache=True, inline="always")
+def arm_force_reference(cy, T, r, om):
+    """:func:`piston_force_reference` at the moment arm ``r`` [m] of the joint's angle."""
     xd = r * om
     return T / r + cy.B_p * xd + cy.F_c * smooth_sign(xd / cy.v_c)
 

@@ -28,7 +28,8 @@ from smcspo.world.params import I_ACCEPTED, I_H, I_REJECTED, N_JOINTS, X_OM_S, X
 
 #: Rows of the hydraulic world's scratch ``work`` (:func:`smcspo.sim.loop.period_scratch`):
 #: seven stage derivatives, the trial state, the error scales, and the injected/external
-#: torques of a stage (first three entries). What the adaptive steps carry to the next
+#: torques of a stage (first three entries; the entries from ``X_TH_S`` on take a step's
+#: error ratios). What the adaptive steps carry to the next
 #: period is the state ``integ``; the scratch keeps only what saves work at the next
 #: period's start, checked before use: the last stage's derivative at the state the
 #: period ended on (the next first stage but for the inputs' terms, which its entries
@@ -69,6 +70,41 @@ def hydraulic_input_rhs(obstacles, cyl, sup, x, cmd, tau_e, dx):
 
 
 @njit(cache=True, inline="always")
+def stage_state(A, st, h, x, work, xt, lo, n):
+    """A Runge-Kutta stage's state ``xt = x + h sum_r A[st, r] k_r`` over ``r < st``
+    (``k_r = work[r]``), entries ``lo:n``; the sum in that order, written out for each
+    stage so that each entry is one expression of the stage's coefficients."""
+    k0, k1, k2, k3, k4, k5 = work[0], work[1], work[2], work[3], work[4], work[5]
+    if st == 1:
+        a0 = A[1, 0]
+        for q in range(lo, n):
+            xt[q] = x[q] + h * (0.0 + a0 * k0[q])
+    elif st == 2:
+        a0, a1 = A[2, 0], A[2, 1]
+        for q in range(lo, n):
+            xt[q] = x[q] + h * ((0.0 + a0 * k0[q]) + a1 * k1[q])
+    elif st == 3:
+        a0, a1, a2 = A[3, 0], A[3, 1], A[3, 2]
+        for q in range(lo, n):
+            xt[q] = x[q] + h * (((0.0 + a0 * k0[q]) + a1 * k1[q]) + a2 * k2[q])
+    elif st == 4:
+        a0, a1, a2, a3 = A[4, 0], A[4, 1], A[4, 2], A[4, 3]
+        for q in range(lo, n):
+            xt[q] = x[q] + h * ((((0.0 + a0 * k0[q]) + a1 * k1[q]) + a2 * k2[q])
+                                + a3 * k3[q])
+    elif st == 5:
+        a0, a1, a2, a3, a4 = A[5, 0], A[5, 1], A[5, 2], A[5, 3], A[5, 4]
+        for q in range(lo, n):
+            xt[q] = x[q] + h * (((((0.0 + a0 * k0[q]) + a1 * k1[q]) + a2 * k2[q])
+                                 + a3 * k3[q]) + a4 * k4[q])
+    else:
+        a0, a1, a2, a3, a4, a5 = A[6, 0], A[6, 1], A[6, 2], A[6, 3], A[6, 4], A[6, 5]
+        for q in range(lo, n):
+            xt[q] = x[q] + h * ((((((0.0 + a0 * k0[q]) + a1 * k1[q]) + a2 * k2[q])
+                                  + a3 * k3[q]) + a4 * k4[q]) + a5 * k5[q])
+
+
+@njit(cache=True, inline="always")
 def error_scales(cyl, sup, scale):
     """Per-state scales of the step-size control: 1 rad, 1 rad/s, a full spool stroke,
     the spool's ``w_v`` strokes per second, the relief pressure (the tolerance is relative
@@ -105,7 +141,9 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, in
     See docs/hydraulic-model.md, "Integration", for the accuracy and cost of both.
 
     ``work``: scratch of shape ``(N_WORK, N_X + N_Z)`` (rows :data:`W_XT` ...), owned by
-    the caller so that a period allocates nothing. Both methods go through one call site
+    the caller so that a period allocates nothing; with adaptive steps it keeps the last
+    stage for the next period's first (:data:`W_HELD`): a caller passes the same
+    ``work`` from period to period of one plant (``cyl``, ``sup``), or a fresh one (zeros). Both methods go through one call site
     of the right-hand side, inlined there: each call site is a copy of the whole
     hydraulic model for Numba to compile.
     """
@@ -165,11 +203,7 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, in
                     for q in range(X_TH_S, n):
                         xt[q] = x[q]
             else:
-                for q in range(X_TH_S, n):
-                    acc = 0.0
-                    for r in range(st):
-                        acc += A[st, r] * work[r, q]
-                    xt[q] = x[q] + h * acc
+                stage_state(A, st, h, x, work, xt, X_TH_S, n)
             if breaks:
                 ts = max(t + s + DP5_C[st] * h, t_floor)
                 if cut:
@@ -198,12 +232,17 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, in
                 return
             continue
         # the 7th stage was evaluated at the 5th-order solution xt (DP5_A's last row)
+        ratio = work[W_TAU]  # its entries from X_TH_S on
+        e0, e1, e2, e3, e4, e5, e6 = (DP5_E[0], DP5_E[1], DP5_E[2], DP5_E[3], DP5_E[4],
+                                      DP5_E[5], DP5_E[6])
+        k0, k1, k2, k3, k4, k5, k6 = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
+        for q in range(X_TH_S, n):
+            e = ((((((0.0 + e0 * k0[q]) + e1 * k1[q]) + e2 * k2[q]) + e3 * k3[q])
+                  + e4 * k4[q]) + e5 * k5[q]) + e6 * k6[q]
+            ratio[q] = abs(h * e) / (tol * (scale[q] + max(abs(x[q]), abs(xt[q]))))
         err = 0.0
         for q in range(X_TH_S, n):
-            e = 0.0
-            for r in range(7):
-                e += DP5_E[r] * work[r, q]
-            e = abs(h * e) / (tol * (scale[q] + max(abs(x[q]), abs(xt[q]))))
+            e = ratio[q]
             if e > err or e != e:  # a NaN sticks
                 err = e
         i += 1

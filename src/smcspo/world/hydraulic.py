@@ -20,7 +20,7 @@ from smcspo.world.hydraulics import (
     N_HELD, Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV, slave_input_rhs, slave_state_rhs,
 )
 from smcspo.world.integrators.dopri5 import (
-    DP5_A, DP5_C, DP5_E, FAC_MAX, FAC_MIN, H_MIN, MAX_STEPS, SAFETY,
+    DP5_A, DP5_C, DP5_E, ERR_GROWS_MOST, FAC_MAX, FAC_MIN, H_MIN, MAX_STEPS, SAFETY,
 )
 from smcspo.world.integrators.rk4 import RK4_A
 from smcspo.world.master import integrate_masters
@@ -252,7 +252,7 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, in
                 x[q] = xt[q]
                 work[0, q] = work[6, q]  # first same as last
             integ[I_ACCEPTED] += 1.0
-            fac = FAC_MAX if err == 0.0 else min(FAC_MAX, SAFETY * err ** -0.2)
+            fac = FAC_MAX if err <= ERR_GROWS_MOST else min(FAC_MAX, SAFETY * err ** -0.2)
             if rejected:
                 fac = min(fac, 1.0)
             if last:

@@ -195,7 +195,10 @@ def cavitation_flow(cy, p):
 def relief_flow(k, p_crack, width, p):
     """Flow of a relief valve ``k width softplus((p - p_crack)/width)`` [m^3/s]: smooth
     opening, linear above cracking (slope ``k``); exactly 0 far below cracking."""
-    x = (p - p_crack) / width
+    d = p - p_crack
+    if d < -(EXP_NEGLIGIBLE + 1.0) * width:
+        return 0.0  # x < -40 for certain, without the division (a chamber far below)
+    x = d / width
     if x < -EXP_NEGLIGIBLE:
         return 0.0
     return k * width * softplus(x)

@@ -25,6 +25,9 @@ DP5_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 /
                   -1 / 40])
 #: Step-size control (Hairer et al., II.4): safety factor, bounds of the change per step.
 SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 5.0
+#: An error estimate at most this small grows the step by ``FAC_MAX`` for certain
+#: (``SAFETY err^(-1/5) >= 1.01 FAC_MAX``): the power need not be evaluated.
+ERR_GROWS_MOST = 0.95 * (SAFETY / FAC_MAX) ** 5
 #: A period that needs more steps than this, or a step shorter than ``H_MIN dt``, is a
 #: singular plant: the supply pressure is set to NaN, which the loop reports as diverged.
 MAX_STEPS, H_MIN = 100000, 1e-12

@@ -67,22 +67,28 @@ def _sequential(P, M, X, n, dt):
         X[0, r], X[1, r], X[2, r], X[3, r], X[4, r] = x1, x2, h1, h2, h3
 
 
+@njit(inline="always")
+def _lane_period(sp, smc, P, X, r, t, dt):
+    """One period of run ``r`` in the lanes' arrays (inlined: it takes its caller's
+    error model)."""
+    J_t, B_t, a = P[6, r], P[7, r], P[8, r]
+    x1, x2, h1, h2, h3 = X[0, r], X[1, r], X[2, r], X[3, r], X[4, r]
+    u = smcspo_control(sp, smc, h1, h2, h3, x1, a * t * (30.0 - t),
+                       a * (30.0 - 2.0 * t), -2.0 * a)
+    d1, d2, d3 = spo_rhs(sp, h1, h2, h3, x1, u)
+    X[2, r], X[3, r], X[4, r] = h1 + dt * d1, h2 + dt * d2, h3 + dt * d3
+    x2 = x2 + dt * (u - B_t * x2) / J_t
+    X[1, r] = x2
+    X[0, r] = x1 + dt * x2
+
+
 def _lanes(P, M, X, n, dt):
     """All runs period by period, the runs the innermost loop."""
     for i in range(n):
         t = i * dt
         for r in range(X.shape[1]):
-            sp = SP(P[0, r], P[1, r], P[2, r], P[3, r], P[4, r], P[5, r], 0.0, 0.0)
-            smc = SM(M[0, r], M[1, r], M[2, r])
-            J_t, B_t, a = P[6, r], P[7, r], P[8, r]
-            x1, x2, h1, h2, h3 = X[0, r], X[1, r], X[2, r], X[3, r], X[4, r]
-            u = smcspo_control(sp, smc, h1, h2, h3, x1, a * t * (30.0 - t),
-                               a * (30.0 - 2.0 * t), -2.0 * a)
-            d1, d2, d3 = spo_rhs(sp, h1, h2, h3, x1, u)
-            X[2, r], X[3, r], X[4, r] = h1 + dt * d1, h2 + dt * d2, h3 + dt * d3
-            x2 = x2 + dt * (u - B_t * x2) / J_t
-            X[1, r] = x2
-            X[0, r] = x1 + dt * x2
+            _lane_period(SP(P[0, r], P[1, r], P[2, r], P[3, r], P[4, r], P[5, r], 0.0, 0.0),
+                         SM(M[0, r], M[1, r], M[2, r]), P, X, r, t, dt)
 
 
 def _lanes_records(R, S, P, X, n, dt):
@@ -90,16 +96,7 @@ def _lanes_records(R, S, P, X, n, dt):
     for i in range(n):
         t = i * dt
         for r in range(X.shape[1]):
-            sp, smc = R[r], S[r]
-            J_t, B_t, a = P[6, r], P[7, r], P[8, r]
-            x1, x2, h1, h2, h3 = X[0, r], X[1, r], X[2, r], X[3, r], X[4, r]
-            u = smcspo_control(sp, smc, h1, h2, h3, x1, a * t * (30.0 - t),
-                               a * (30.0 - 2.0 * t), -2.0 * a)
-            d1, d2, d3 = spo_rhs(sp, h1, h2, h3, x1, u)
-            X[2, r], X[3, r], X[4, r] = h1 + dt * d1, h2 + dt * d2, h3 + dt * d3
-            x2 = x2 + dt * (u - B_t * x2) / J_t
-            X[1, r] = x2
-            X[0, r] = x1 + dt * x2
+            _lane_period(R[r], S[r], P, X, r, t, dt)
 
 
 def runs(L: int, seed: int = 0):

@@ -216,7 +216,7 @@ def _halves(y):
     h = y.size // 2
     if h < 1:
         return 0.0, 0.0, 0
-    pp = np.zeros(2)
+    pp1 = pp2 = 0.0
     crossings = 0
     for k in range(2):
         lo = k * h
@@ -243,8 +243,11 @@ def _halves(y):
             if k == 1 and i > 0 and neg != neg_prev:
                 crossings += 1
             neg_prev = neg
-        pp[k] = r_max - r_min
-    return pp[0], pp[1], crossings
+        if k == 0:
+            pp1 = r_max - r_min
+        else:
+            pp2 = r_max - r_min
+    return pp1, pp2, crossings
 
 
 def oscillation(y: np.ndarray, dt: float) -> tuple[bool, float, float]:

@@ -60,6 +60,28 @@ def test_exact_step_is_exact_for_a_quadratic_input(K):
     np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-14)
 
 
+
+def test_each_joints_matrices_do_not_depend_on_the_others():
+    """:func:`smcspo.world.compile.device_steps` computes and keeps one device's three
+    joints at a time; the matrices are those of the six joints computed together (the
+    old compile), bit for bit, over random plants and periods, and the kept ones are
+    read-only."""
+    from smcspo.world.compile import device_steps
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        J = rng.uniform(1e-3, 60.0, 6)
+        B = rng.uniform(0.0, 600.0, 6)
+        K = np.concatenate([rng.uniform(0.0, 3000.0, 3), np.zeros(3)])
+        dt = float(rng.choice([1e-3, 5e-4, 2e-3]))
+        F, H = exact_step_matrices(J, B, K, dt)
+        for d in range(2):
+            s = slice(3 * d, 3 * d + 3)
+            f, h = device_steps(tuple(J[s]), tuple(B[s]), tuple(K[s]), dt)
+            assert np.array_equal(f, F[s]) and np.array_equal(h, H[s])
+    assert not f.flags.writeable and not h.flags.writeable
+
+
 def test_rk4_in_contact_is_fourth_order():
     """A slave joint pressed into an object oscillates about its equilibrium inside it,
     ``J th'' + (B + b) th' + k (th - pos) = u``, never leaving: the world takes RK4

@@ -2,12 +2,15 @@
 ``simulate(...).summary()`` of the same draw to 1e-9 (identified and hydraulic slave,
 diverging draws included); the summary without a log equals the summary of the log;
 re-validating the base with a run's overrides gives the scenario of a full validation,
-and the same refusal."""
+and the same refusal; a run that varies ``[mismatch]`` alone, compiled from its base's
+arrays, has the arrays of a full compile."""
 
 from __future__ import annotations
 
 import copy
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +19,9 @@ from smcspo.config import load_scenario, validate_raw
 from smcspo.config.loader import revalidate
 from smcspo.errors import ScenarioError
 from smcspo.experiments.hydraulic import hydraulic_overrides
+from smcspo.sim.compile import (
+    WORLD_RECORDS_ONLY, compile_mismatched, compile_scenario, only_mismatch,
+)
 from smcspo.sim.engine import simulate, simulate_summary
 from smcspo.sweep import Sweep
 from smcspo.sweep.worker import TAIL_COLUMNS, metric_columns
@@ -86,6 +92,73 @@ def test_hydraulic_rows_equal_single_runs_diverged_included():
     assert df["diverged"].tolist() == [False, True]
     assert np.isfinite(df["end_effector.max_p1_bar"]).all()
     assert_rows_are_single_runs(sw, df)
+
+
+
+def test_mismatch_rows_equal_single_runs():
+    """Runs that vary ``[mismatch]`` alone are compiled from the base's arrays
+    (:func:`compile_mismatched`): contact (the slave's records in its RK4 substeps), a
+    fixed ``[set]`` beside the draws, every drawn device and a list-valued joint."""
+    sw = Sweep({"base": "examples/contact-link2", "runs": 3, "seed": 2,
+                "set": {"duration_s": 6.5, "controller.K": 60.0}, "vary": {
+        "mismatch.slave_inertia": {"dist": "uniform", "low": 0.6, "high": 1.6},
+        "mismatch.slave_damping.1": {"dist": "log-uniform", "low": 0.5, "high": 2.0},
+        "mismatch.master_inertia": {"values": [0.9, 1.1]}}}, workers=1)
+    df = sw.run()
+    assert len(df) == 6 and (df["status"] == "ok").all()
+    assert df["link2.max_abs_error_deg"].nunique() == 6  # the draws reach the runs
+    assert (df["link2.rms_tau_e_error_contact_pct"] > 0.0).all()  # in contact
+    assert_rows_are_single_runs(sw, df)
+
+
+def _same_arrays(a, b, path="compiled") -> None:
+    """``a`` and ``b`` (namedtuples of arrays, scalars and None) hold the same bytes."""
+    if isinstance(a, tuple):
+        assert type(a) is type(b) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same_arrays(x, y, f"{path}.{getattr(a, '_fields', range(len(a)))[i]}")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), path
+    else:
+        assert a == b, path
+
+
+@pytest.mark.parametrize("name", ["paper/end-effector", "examples/delayed-link2-contact"])
+def test_compile_mismatched_equals_a_full_compile(name):
+    """Every ``[mismatch]`` key, alone and together, on a base with a channel or without:
+    the arrays of :func:`compile_scenario`, bit for bit."""
+    base = load_scenario(name)
+    compiled = compile_scenario(base)
+    keys = [f"mismatch.{k}" for k in base.mismatch.model_dump()]
+    for overrides in [{k: 1.3} for k in keys] + [{f"{k}.1": 0.7 for k in keys}]:
+        assert only_mismatch(overrides)
+        sc = revalidate(base, overrides)
+        _same_arrays(compile_mismatched(compiled, sc), compile_scenario(sc))
+    assert not only_mismatch({"mismatch.slave_inertia": 1.0, "duration_s": 2.0})
+
+
+def test_only_the_world_records_read_the_mismatch():
+    """:func:`compile_mismatched` remakes the world's joint records alone: it holds
+    while ``world_params`` is the only code a run's compile, kernels and summary go
+    through that reads a :data:`WORLD_RECORDS_ONLY` section (the callers that plan runs
+    and report them, ``experiments`` and ``tune``, are not such code). A new reader must
+    be made known there."""
+    import inspect
+
+    from smcspo.world.compile import world_params
+
+    src = Path(__file__).resolve().parents[1] / "src" / "smcspo"
+    run_code = [p for d in ("sim", "world", "control", "analysis", "sweep", "models")
+                for p in (src / d).rglob("*.py")] + [src / "hydraulic_params.py"]
+    readers = []
+    for section in WORLD_RECORDS_ONLY:
+        pattern = re.compile(rf"\.{section}\b|\[[\"']{section}[\"']\]")
+        for path in run_code:
+            for line in path.read_text().splitlines():
+                if pattern.search(line.split("#", 1)[0]):
+                    readers.append((path.relative_to(src).as_posix(), line.strip()))
+    assert readers == [("world/compile.py", "mm = sc.mismatch")], readers
+    assert "mm = sc.mismatch" in inspect.getsource(world_params)
 
 
 @pytest.mark.parametrize("name", ["paper/end-effector-contact", "examples/contact-link2"])

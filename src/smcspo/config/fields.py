@@ -29,6 +29,8 @@ JointName = Literal[JOINTS]  # type: ignore[valid-type]
 def _number(value: Any) -> float:
     """Accept a real number, NumPy's scalars included (not a bool, not a string); return
     a float."""
+    if type(value) is float:  # the common case, without the ABC checks below
+        return value
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise PydanticCustomError(
             "number_type", "must be a number, got {kind} {value}",
@@ -66,6 +68,10 @@ def _broadcaster(names: tuple[str, ...], kind: str):
     expected = f"must be one number or a list of {n} numbers [{', '.join(names)}]"
 
     def validate(value: Any) -> Any:
+        if type(value) is tuple and len(value) == n:  # the common cases first
+            return value
+        if type(value) is float or type(value) is int:
+            return (value,) * n
         if isinstance(value, np.ndarray) and value.ndim == 1:
             value = value.tolist()
         if isinstance(value, (list, tuple)):

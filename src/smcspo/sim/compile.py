@@ -1,11 +1,15 @@
 """Compile a validated :class:`~smcspo.config.Scenario` into the arrays of a run: the
 world (:func:`smcspo.world.compile.compile_world`), the two stations
 (:mod:`smcspo.control.compile`) and the run's settings.
+
+A sweep's runs that differ from their base in ``[mismatch]`` alone (the plants as built
+against the controllers' models) are compiled from the base's arrays by
+:func:`compile_mismatched`: only the world's joint records are made anew.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Iterable, NamedTuple
 
 import numpy as np
 
@@ -14,7 +18,7 @@ from smcspo.control.compile import (
 )
 from smcspo.sim.channel import Link, compile_link
 from smcspo.sim.params import SLAVE_HYDRAULIC, SLAVE_IDENTIFIED
-from smcspo.world.compile import World, compile_world
+from smcspo.world.compile import World, compile_world, world_params
 
 
 class Compiled(NamedTuple):
@@ -57,6 +61,30 @@ def compile_scenario(sc) -> Compiled:
                     float(sc.plant_tolerance) if hydraulic and sc.plant_integrator == "adaptive"
                     else 0.0, n_steps, SLAVE_HYDRAULIC if hydraulic else SLAVE_IDENTIFIED,
                     compile_link(sc, start, n_steps), has_transducers(sc))
+
+
+#: The scenario sections that only :func:`smcspo.world.compile.world_params` reads (the
+#: world's truth: the identified plants are the controllers' models times
+#: ``[mismatch]``); tests/test_sweep_fast.py checks that nothing else reads them.
+WORLD_RECORDS_ONLY = frozenset({"mismatch"})
+
+
+def only_mismatch(keys: Iterable[str]) -> bool:
+    """Whether every dotted override key in ``keys`` is in a section of
+    :data:`WORLD_RECORDS_ONLY` (so that :func:`compile_mismatched` applies)."""
+    return all(str(k).split(".", 1)[0] in WORLD_RECORDS_ONLY for k in keys)
+
+
+def compile_mismatched(base: Compiled, sc) -> Compiled:
+    """:func:`compile_scenario` of ``sc``, a scenario that differs from the one ``base``
+    was compiled from in :data:`WORLD_RECORDS_ONLY` alone (:func:`only_mismatch` of the
+    keys that differ): ``base`` with the world's ``WORLD_JOINT`` records of ``sc``,
+    everything else shared (the kernels only read a :class:`Compiled`; each run copies
+    the initial states it changes). The same arrays as a full compile, bit for bit
+    (tests/test_sweep_fast.py), at 0.56-0.59 times its cost (``paper/end-effector``,
+    slave inertia and damping drawn): the records' exact-step matrices (eq. 38-39, 48)
+    are most of what is left."""
+    return base._replace(world=base.world._replace(P=world_params(sc)))
 
 
 def has_transducers(sc) -> bool:

@@ -310,7 +310,8 @@ def simulate(scenario: Scenario | str | Path, *, overrides: Mapping[str, Any] | 
 
 def simulate_summary(scenario: Scenario | str | Path, *,
                      overrides: Mapping[str, Any] | None = None,
-                     operator_still: bool | None = None) -> dict[str, Any]:
+                     operator_still: bool | None = None,
+                     compiled: Compiled | None = None) -> dict[str, Any]:
     """``simulate(scenario).summary()`` without the log: the kernel adds each period's
     row to the summary's accumulators as it goes (:func:`smcspo.sim.loop.run_reduced`),
     the sweeps' fast path. The summary is that of :func:`simulate`'s result, number for
@@ -320,12 +321,16 @@ def simulate_summary(scenario: Scenario | str | Path, *,
     ``operator_still``: :func:`smcspo.analysis.summary.operator_still` of the run's
     final window, when the caller knows it (a sweep whose varied fields leave the
     operator and the injected torques alone computes it once); None: computed here.
+    ``compiled``: the scenario's :func:`~smcspo.sim.compile.compile_scenario`, when
+    the caller has it (a sweep run compiled from its base,
+    :func:`~smcspo.sim.compile.compile_mismatched`); None: compiled here.
     Memory is a few rows, whatever the duration.
     """
     from smcspo.analysis.summary import Metrics, run_summary
 
     sc = as_scenario(scenario, overrides)
-    compiled = compile_scenario(sc)
+    if compiled is None:
+        compiled = compile_scenario(sc)
     metrics = Metrics(sc, hydraulic=compiled.slave_model == SLAVE_HYDRAULIC)
     row = np.empty((log_rows(compiled), N_JOINTS))
     s = _RunState(compiled)

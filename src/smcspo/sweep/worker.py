@@ -5,7 +5,9 @@ function serves local processes and remote Dask workers that do not share a file
 system. Nothing here writes files; the parent collects and flushes rows.
 
 The fast path (issue 16): a worker validates the base once (:class:`_Base`) and applies
-each run's overrides to it (:func:`smcspo.config.loader.revalidate`); a run keeps no
+each run's overrides to it (:func:`smcspo.config.loader.revalidate`); runs that vary
+``[mismatch]`` alone are compiled from the base's arrays
+(:func:`smcspo.sim.compile.compile_mismatched`); a run keeps no
 log, its summary accumulated in the kernel (:func:`smcspo.sim.engine.simulate_summary`).
 A row is the one ``simulate(...).summary()`` of the same scenario gives
 (tests/test_sweep_fast.py).
@@ -67,6 +69,8 @@ class _Base:
         self.key = key
         self.scenario = scenario
         self.still: dict[tuple[float, float], bool] = {}
+        #: (the fixed overrides as JSON, their compiled scenario or None): the last chunk's
+        self._compiled: tuple[str, Any] | None = None
 
     @classmethod
     def get(cls, raw: Mapping[str, Any], source: str, base_dir: str | None) -> "_Base | None":
@@ -79,6 +83,22 @@ class _Base:
             except ScenarioError:
                 cls.last = cls(key, None)
         return cls.last if cls.last.scenario is not None else None
+
+    def compiled(self, fixed: Mapping[str, Any], base_dir: str | None):
+        """:func:`~smcspo.sim.compile.compile_scenario` of the base with the sweep's
+        fixed overrides (kept for the chunks of one sweep), None if they do not
+        validate alone."""
+        from smcspo.config.loader import revalidate
+        from smcspo.sim.compile import compile_scenario
+
+        key = json.dumps(fixed, sort_keys=True, default=str)
+        if self._compiled is None or self._compiled[0] != key:
+            try:
+                c = compile_scenario(revalidate(self.scenario, fixed, base_dir))
+            except ScenarioError:
+                c = None
+            self._compiled = (key, c)
+        return self._compiled[1]
 
     def operator_still(self, sc, overrides: Mapping[str, Any]) -> bool | None:
         """``operator_still`` of ``sc``'s final window, None where the overrides may
@@ -107,9 +127,12 @@ def run_one(raw: Mapping[str, Any], source: str, base_dir: str | None,
 
 
 def _run(base: _Base | None, raw: Mapping[str, Any], source: str, base_dir: str | None,
-         overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """:func:`run_one` on the worker's base (:meth:`_Base.get`, looked up once a chunk)."""
+         overrides: Mapping[str, Any], compiled=None) -> dict[str, Any]:
+    """:func:`run_one` on the worker's base (:meth:`_Base.get`, looked up once a chunk);
+    ``compiled``: the base's with the fixed overrides, for a run that varies
+    ``[mismatch]`` alone (:func:`smcspo.sim.compile.compile_mismatched`)."""
     from smcspo.config.loader import revalidate
+    from smcspo.sim.compile import compile_mismatched
     from smcspo.sim.engine import simulate_summary
 
     row: dict[str, Any] = {"diverged": False, "divergence_time_s": math.nan,
@@ -125,7 +148,8 @@ def _run(base: _Base | None, raw: Mapping[str, Any], source: str, base_dir: str 
         return row
     try:
         still = None if base is None else base.operator_still(sc, overrides)
-        summary = simulate_summary(sc, operator_still=still)
+        summary = simulate_summary(sc, operator_still=still, compiled=(
+            None if compiled is None else compile_mismatched(compiled, sc)))
     except Exception as exc:  # noqa: BLE001 - one broken run must not end the sweep
         row.update(status=STATUS_FAILED, error=f"{type(exc).__name__}: {exc}")
         return row
@@ -148,14 +172,21 @@ def run_chunk(raw: Mapping[str, Any], source: str, base_dir: str | None,
     Each row: ``run_id``, the varied values under their dotted names, the metrics
     ``<joint>.<metric>`` and :data:`TAIL_COLUMNS`.
     """
+    from smcspo.sim.compile import only_mismatch
+
     rows = []
     base = _Base.get(raw, source, base_dir)
+    compiled = None
     for run_id, values in items:
         overrides = dict(fixed)
         overrides.update(values)
         row: dict[str, Any] = {"run_id": int(run_id)}
         row.update({k: table_value(v) for k, v in values.items()})
-        row.update(_run(base, raw, source, base_dir, overrides))
+        mismatched = base is not None and only_mismatch(values)
+        if mismatched and compiled is None:
+            compiled = base.compiled(fixed, base_dir)
+        row.update(_run(base, raw, source, base_dir, overrides,
+                        compiled if mismatched else None))
         rows.append(row)
     return rows
 

@@ -9,6 +9,7 @@ datasheet sections with ``[hydraulic.oil]`` and ``[hydraulic.variation]``).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -82,13 +83,26 @@ def world_params(sc) -> np.ndarray:
     _, _, P["stop_lo_m"], P["stop_hi_m"] = end_stop_angles(sc)
     P["k_stop_m"] = sc.master.end_stop_stiffness
     P["b_stop_m"] = sc.master.end_stop_damping
-    F, H = exact_step_matrices(np.concatenate([P["J_m"], P["J_s"]]),
-                               np.concatenate([P["B_m"] + P["B_h"], P["B_s"]]),
-                               np.concatenate([P["K_h"], np.zeros(N_JOINTS)]), sc.dt_s)
-    P["F_m"], P["F_s"] = F[:N_JOINTS], F[N_JOINTS:]
-    P["H_m"], P["H_s"] = H[:N_JOINTS], H[N_JOINTS:]
+    P["F_m"], P["H_m"] = device_steps(tuple(P["J_m"]), tuple(P["B_m"] + P["B_h"]),
+                                      tuple(P["K_h"]), sc.dt_s)
+    P["F_s"], P["H_s"] = device_steps(tuple(P["J_s"]), tuple(P["B_s"]), (0.0,) * N_JOINTS,
+                                      sc.dt_s)
     P.flags.writeable = False
     return P
+
+
+@functools.lru_cache(maxsize=16)
+def device_steps(J: tuple, B: tuple, K: tuple, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(F, H)`` of one device's three joints (:func:`exact_step_matrices`, read-only),
+    kept for the next runs: a sweep that varies the slave leaves the master's alone,
+    and the matrix exponential is most of :func:`world_params`. Each joint's matrices
+    are those of the exponential of its own generator, so they are the same, bit for
+    bit, whether the joints are computed together with others or not
+    (tests/test_integrators.py)."""
+    F, H = exact_step_matrices(np.array(J), np.array(B), np.array(K), dt)
+    F.flags.writeable = False
+    H.flags.writeable = False
+    return F, H
 
 
 def operator_knots(sc):

@@ -25,9 +25,9 @@ from smcspo.sim.loop import period_buffers, period_scratch, run, run_reduced, st
 from smcspo.paper import CYLINDER_JOINTS, JOINTS, N_JOINTS
 from smcspo.sim.channel import link_bytes
 from smcspo.sim.params import (
-    CHANNEL_LOG_SIGNALS, HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG, N_LOG_CHANNEL,
-    N_LOG_HYDRAULIC, N_LOG_PRESSURE, PRESSURE_LOG_SIGNALS, SLAVE_HYDRAULIC,
-    SLOT_HYDRAULIC, SLOT_MASTER_OBSERVER, SLOT_SLAVE_OBSERVER, STATE_SIGNALS,
+    CHANNEL_LOG_SIGNALS, HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG, N_LOG_HYDRAULIC,
+    N_LOG_PRESSURE, PRESSURE_LOG_SIGNALS, SLAVE_HYDRAULIC, SLOT_HYDRAULIC,
+    SLOT_MASTER_OBSERVER, SLOT_SLAVE_OBSERVER, STATE_SIGNALS, layout_rows, log_layout,
 )
 from smcspo.world.hydraulics import Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV
 from smcspo.world.params import (
@@ -35,17 +35,12 @@ from smcspo.world.params import (
 )
 
 
-def _log_rows(hydraulic: bool, channel: bool, pressure: bool) -> int:
-    return ((N_LOG_PRESSURE if pressure else N_LOG_HYDRAULIC if hydraulic else N_LOG)
-            + (N_LOG_CHANNEL if channel else 0))
-
-
 def log_rows(compiled: Compiled) -> int:
     """Rows of the log per period: the hydraulic slave logs its pressures, spools and
     valve commands too (and, with pressure transducers, the pressure-derived reaction
     torque), a non-ideal channel its energies last."""
-    return _log_rows(compiled.slave_model == SLAVE_HYDRAULIC, compiled.link is not None,
-                     compiled.pressure)
+    return layout_rows(compiled.slave_model == SLAVE_HYDRAULIC, compiled.link is not None,
+                       compiled.pressure)
 
 
 def signal_names(hydraulic: bool, channel: bool, pressure: bool = False) -> tuple[str, ...]:
@@ -106,10 +101,8 @@ def row_is_finite(row: np.ndarray) -> bool:
     hydraulic rows give the base (it has no cylinder) aside."""
     if not np.isfinite(row[:N_LOG]).all():
         return False
-    n = row.shape[0]
-    end = (N_LOG_PRESSURE if n in (N_LOG_PRESSURE, N_LOG_PRESSURE + N_LOG_CHANNEL) else
-           N_LOG_HYDRAULIC if n in (N_LOG_HYDRAULIC, N_LOG_HYDRAULIC + N_LOG_CHANNEL) else
-           N_LOG)
+    hydraulic, pressure, _ = log_layout(row.shape[0])
+    end = N_LOG_PRESSURE if pressure else N_LOG_HYDRAULIC if hydraulic else N_LOG
     return bool(np.isfinite(row[N_LOG:end, 1:]).all() and np.isfinite(row[end:]).all())
 
 
@@ -171,8 +164,8 @@ def run_bytes(sc) -> dict[str, int]:
     n = int(round(sc.duration_s * sc.control_rate_hz))
     from smcspo.sim.compile import has_transducers
 
-    rows = _log_rows(sc.slave.model == "hydraulic", sc.channel is not None,
-                     has_transducers(sc))
+    rows = layout_rows(sc.slave.model == "hydraulic", sc.channel is not None,
+                       has_transducers(sc))
     return {"log": n * rows * N_JOINTS * _F8, "noise": n * noise_columns(sc) * _F8,
             "channel": link_bytes(sc)}
 

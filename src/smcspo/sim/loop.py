@@ -31,8 +31,8 @@ from smcspo.sim.channel import (
 from smcspo.sim.metrics import accumulate_period
 from smcspo.sim.params import (
     L_P1, L_P2, L_PERT_M, L_PERT_S, L_SPOOL, L_TAU_CONTACT, L_TAU_DIST, L_TAU_E, L_TAU_E_HAT, L_TAU_H, L_TAU_H_HAT,
-    L_TAU_E_HAT_PRESSURE, L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V, N_LOG,
-    N_LOG_CHANNEL, N_LOG_PRESSURE, PERIOD_SIGNALS, CHANNEL,
+    L_TAU_E_HAT_PRESSURE, L_THETA_M, L_THETA_S, L_U_M, L_U_S, L_VALVE_V,
+    PERIOD_SIGNALS, CHANNEL, logs_hydraulic, logs_pressure,
     SLOT_HYDRAULIC, SLOT_MASTER_OBSERVER, SLOT_SLAVE_OBSERVER,
 )
 from smcspo.world.environment import contact_torque
@@ -179,7 +179,7 @@ def log_hydraulic(cyl, x, io, log_row):
     pressures and spools at the period's start, and the valve commands after the
     amplifier's saturation (NaN for the base); with pressure transducers, the
     pressure-derived reaction torque at the period's start (``PRESSURE_LOG_SIGNALS``)."""
-    if log_row.shape[0] > N_LOG:
+    if logs_hydraulic(log_row.shape[0]):
         log_row[L_P1, 0] = np.nan
         log_row[L_P2, 0] = np.nan
         log_row[L_SPOOL, 0] = np.nan
@@ -190,8 +190,7 @@ def log_hydraulic(cyl, x, io, log_row):
             log_row[L_P2, k + 1] = x[o + Z_P2]
             log_row[L_SPOOL, k + 1] = x[o + Z_XV]
             log_row[L_VALVE_V, k + 1] = valve_volts(cyl[k], io.commands.actuator[k + 1])
-        n = log_row.shape[0]
-        if n == N_LOG_PRESSURE or n == N_LOG_PRESSURE + N_LOG_CHANNEL:
+        if logs_pressure(log_row.shape[0]):
             for j in range(N_JOINTS):
                 log_row[L_TAU_E_HAT_PRESSURE, j] = io.slave.tau_e_hat_pressure[j]
 

@@ -26,8 +26,7 @@ from numba import njit
 from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.sim.params import (
     L_P1, L_P2, L_PERT_M, L_PERT_S, L_TAU_CONTACT, L_TAU_DIST, L_TAU_E, L_TAU_E_HAT,
-    L_TAU_H, L_THETA_M, L_THETA_S, L_U_S, L_VALVE_V, N_LOG, N_LOG_CHANNEL,
-    N_LOG_HYDRAULIC, N_LOG_PRESSURE,
+    L_TAU_H, L_THETA_M, L_THETA_S, L_U_S, L_VALVE_V, logs_channel, logs_hydraulic,
 )
 
 #: Rows of ``r``.
@@ -44,7 +43,8 @@ N_H = 5
 
 @njit(cache=True, inline="always", **NO_REFCOUNT)
 def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
-    """Add period ``k``'s log row ``row`` (``(N_LOG, 3)``, or ``(N_LOG_HYDRAULIC, 3)``)
+    """Add period ``k``'s log row ``row`` (``(rows, 3)``, a layout of
+    :data:`smcspo.sim.params.LOG_LAYOUTS`)
     to ``r``, ``h`` and ``ring`` (see the module; ``slot = k % len(ring)``, which the
     loop counts rather than divides for). ``k_f``: the force scale per joint (eq. 40);
     ``stops``: ``(6, 3)`` end-stop angles ``[lo_s, hi_s, lo_m, hi_m]`` [rad], then the
@@ -58,6 +58,7 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
     Contact: the obstacles' torque (end stops included) is non-zero (row
     ``R_LAST_CONTACT``: the last such period + 1); free motion: the whole external
     torque (contact and injected) is zero."""
+    hydraulic = logs_hydraulic(row.shape[0])  # not a channel's rows alone
     for j in range(r.shape[1]):
         th_s = row[L_THETA_S, j]
         th_m = row[L_THETA_M, j]
@@ -99,7 +100,7 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
         if stop and r[R_FIRST_STOP, j] == 0.0:
             r[R_FIRST_STOP, j] = k + 1.0  # 0: never
         sat = abs(row[L_U_S, j]) >= stops[4, j]
-        if row.shape[0] > N_LOG and abs(row[L_VALVE_V, j]) >= stops[5, j]:
+        if hydraulic and abs(row[L_VALVE_V, j]) >= stops[5, j]:
             sat = True
         if sat:
             r[R_N_SAT, j] += 1.0
@@ -108,11 +109,10 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
         ring[slot, 0, j] = th_s
         ring[slot, 1, j] = th_m
     n = row.shape[0]
-    if (n == N_LOG + N_LOG_CHANNEL or n == N_LOG_HYDRAULIC + N_LOG_CHANNEL
-            or n == N_LOG_PRESSURE + N_LOG_CHANNEL):  # a [channel]: its drift, the last row
+    if logs_channel(n):  # a [channel]: its drift, the last row
         for j in range(r.shape[1]):
             r[R_MAX_DRIFT, j] = max(r[R_MAX_DRIFT, j], abs(row[n - 1, j]))
-    if h.shape[0] and row.shape[0] > N_LOG:
+    if h.shape[0] and hydraulic:
         for c in range(h.shape[1]):
             j = c + 1  # the cylinder joints: link2, end effector
             _max_into(h, H_MAX_P1, c, row[L_P1, j])

@@ -8,6 +8,7 @@ the world's :mod:`smcspo.world.params`.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from smcspo.control.params import (
     MASTER_MESSAGE, MASTER_TELEMETRY, SLAVE_COMMANDS, SLAVE_MESSAGE, SLAVE_TELEMETRY,
@@ -113,6 +114,62 @@ L_TAU_E_HAT_PRESSURE = N_LOG_HYDRAULIC
 #: (0 without TDPA).
 CHANNEL_LOG_SIGNALS = ("energy", "dissipated", "drift")
 N_LOG_CHANNEL = len(CHANNEL_LOG_SIGNALS)
+
+
+
+def layout_rows(hydraulic: bool, channel: bool, pressure: bool = False) -> int:
+    """Rows of a log period: ``LOG_SIGNALS``, then ``HYDRAULIC_LOG_SIGNALS`` on the
+    hydraulic slave (and ``PRESSURE_LOG_SIGNALS`` with pressure transducers), then
+    ``CHANNEL_LOG_SIGNALS`` with a ``[channel]``."""
+    return ((N_LOG_PRESSURE if pressure else N_LOG_HYDRAULIC if hydraulic else N_LOG)
+            + (N_LOG_CHANNEL if channel else 0))
+
+
+#: Each log layout's row count -> ``(hydraulic, pressure, channel)``: the one place a
+#: row count is read back as a layout (a kernel or a log knows its rows only).
+LOG_LAYOUTS = {layout_rows(h, c, p): (h, p, c) for h in (False, True) for c in (False, True)
+               for p in ((False, True) if h else (False,))}
+if len(LOG_LAYOUTS) != 6:  # two layouts of one row count could not be told apart
+    raise ImportError(f"smcspo.sim.params: log layouts share a row count: {LOG_LAYOUTS}")
+#: The row counts of the layouts with the hydraulic rows, with a channel's rows, and
+#: with the pressure row.
+HYDRAULIC_ROWS = tuple(n for n, (h, _, _) in LOG_LAYOUTS.items() if h)
+CHANNEL_ROWS = tuple(n for n, (_, _, c) in LOG_LAYOUTS.items() if c)
+PRESSURE_ROWS = tuple(n for n, (_, p, _) in LOG_LAYOUTS.items() if p)
+_HY0, _HY1, _HY2, _HY3 = HYDRAULIC_ROWS
+_CH0, _CH1, _CH2 = CHANNEL_ROWS
+_PR0, _PR1 = PRESSURE_ROWS
+
+
+def log_layout(rows: int) -> tuple[bool, bool, bool]:
+    """``(hydraulic, pressure, channel)`` of a log with ``rows`` rows a period."""
+    try:
+        return LOG_LAYOUTS[rows]
+    except KeyError:
+        raise ValueError(f"no log layout has {rows} rows a period (the layouts have "
+                         f"{sorted(LOG_LAYOUTS)})") from None
+
+
+@njit(cache=True, inline="always")
+def logs_hydraulic(rows):
+    """Whether a log row of ``rows`` signals has ``HYDRAULIC_LOG_SIGNALS`` (in a kernel:
+    :data:`HYDRAULIC_ROWS`; more rows than ``N_LOG`` may be a channel's alone)."""
+    return rows == _HY0 or rows == _HY1 or rows == _HY2 or rows == _HY3
+
+
+@njit(cache=True, inline="always")
+def logs_channel(rows):
+    """Whether a log row of ``rows`` signals ends with ``CHANNEL_LOG_SIGNALS`` (in a
+    kernel: :data:`CHANNEL_ROWS`)."""
+    return rows == _CH0 or rows == _CH1 or rows == _CH2
+
+
+@njit(cache=True, inline="always")
+def logs_pressure(rows):
+    """Whether a log row of ``rows`` signals has ``PRESSURE_LOG_SIGNALS`` (in a kernel:
+    :data:`PRESSURE_ROWS`)."""
+    return rows == _PR0 or rows == _PR1
+
 
 #: Divergence status of a period: 0, or ``1 + 3 * slot + joint`` for the first state
 #: found non-finite or out of its physical bounds, ``slot`` indexing these names (the

@@ -10,7 +10,7 @@ import numpy as np
 from smcspo.paper import CYLINDER_JOINTS, JOINTS
 from smcspo.sim.params import (
     CHANNEL_LOG_SIGNALS, HYDRAULIC_LOG_SIGNALS, LOG_SIGNALS, N_LOG, N_LOG_CHANNEL,
-    N_LOG_HYDRAULIC, N_LOG_PRESSURE, PRESSURE_LOG_SIGNALS,
+    N_LOG_HYDRAULIC, PRESSURE_LOG_SIGNALS, log_layout,
 )
 from smcspo.units import DEG
 
@@ -132,20 +132,18 @@ class Result:
     @property
     def hydraulic(self) -> bool:
         """Whether the run logged the hydraulic slave's signals."""
-        return self.log.shape[1] in (N_LOG_HYDRAULIC, N_LOG_HYDRAULIC + N_LOG_CHANNEL,
-                                     N_LOG_PRESSURE, N_LOG_PRESSURE + N_LOG_CHANNEL)
+        return log_layout(self.log.shape[1])[0]
 
     @property
     def pressure(self) -> bool:
         """Whether the run logged the pressure-derived reaction torque (a hydraulic slave
         with ``[hydraulic.transducers]``)."""
-        return self.log.shape[1] in (N_LOG_PRESSURE, N_LOG_PRESSURE + N_LOG_CHANNEL)
+        return log_layout(self.log.shape[1])[1]
 
     @property
     def channel(self) -> bool:
         """Whether the run logged a non-ideal channel's energies (``[channel]``)."""
-        return self.log.shape[1] in (N_LOG + N_LOG_CHANNEL, N_LOG_HYDRAULIC + N_LOG_CHANNEL,
-                                     N_LOG_PRESSURE + N_LOG_CHANNEL)
+        return log_layout(self.log.shape[1])[2]
 
     def columns(self, units: str = "deg") -> dict[str, np.ndarray]:
         """The log as named columns: ``t`` [s] and ``<stem>.<joint>``.

@@ -95,18 +95,26 @@ def test_hydraulic_rows_equal_single_runs_diverged_included():
 
 
 
-def test_mismatch_rows_equal_single_runs():
-    """Runs that vary ``[mismatch]`` alone are compiled from the base's arrays
-    (:func:`compile_mismatched`): contact (the slave's records in its RK4 substeps), a
-    fixed ``[set]`` beside the draws, every drawn device and a list-valued joint."""
-    sw = Sweep({"base": "examples/contact-link2", "runs": 3, "seed": 2,
+def test_mismatch_rows_equal_single_runs(monkeypatch):
+    """Runs that differ from an earlier one in ``[mismatch]`` alone are compiled from its
+    arrays (:func:`compile_mismatched`): contact (the slave's records in its RK4
+    substeps), a fixed ``[set]`` beside the draws, every drawn device, a list-valued
+    joint, and an obstacle's two stiffnesses (one full compile each)."""
+    import smcspo.sim.compile as compile_module
+
+    full = []
+    monkeypatch.setattr(compile_module, "compile_scenario",
+                        lambda sc: full.append(1) or compile_scenario(sc))
+    sw = Sweep({"base": "examples/contact-link2", "runs": 2, "seed": 2,
                 "set": {"duration_s": 6.5, "controller.K": 60.0}, "vary": {
         "mismatch.slave_inertia": {"dist": "uniform", "low": 0.6, "high": 1.6},
         "mismatch.slave_damping.1": {"dist": "log-uniform", "low": 0.5, "high": 2.0},
-        "mismatch.master_inertia": {"values": [0.9, 1.1]}}}, workers=1)
+        "mismatch.master_inertia": {"values": [0.9, 1.1]},
+        "environment.obstacles.0.stiffness": {"values": [2.0e4, 5.0e4]}}}, workers=1)
     df = sw.run()
-    assert len(df) == 6 and (df["status"] == "ok").all()
-    assert df["link2.max_abs_error_deg"].nunique() == 6  # the draws reach the runs
+    assert len(full) == 2  # the in-process sweep (workers=1): one per stiffness
+    assert len(df) == 8 and (df["status"] == "ok").all()
+    assert df["link2.max_abs_error_deg"].nunique() == 8  # the draws reach the runs
     assert (df["link2.rms_tau_e_error_contact_pct"] > 0.0).all()  # in contact
     assert_rows_are_single_runs(sw, df)
 

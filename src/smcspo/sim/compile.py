@@ -2,9 +2,10 @@
 world (:func:`smcspo.world.compile.compile_world`), the two stations
 (:mod:`smcspo.control.compile`) and the run's settings.
 
-A sweep's runs that differ from their base in ``[mismatch]`` alone (the plants as built
-against the controllers' models) are compiled from the base's arrays by
-:func:`compile_mismatched`: only the world's joint records are made anew.
+A sweep run that differs from an earlier one in ``[mismatch]`` alone (the plants as
+built against the controllers' models) is compiled from that run's arrays by
+:func:`compile_mismatched`: only the world's joint records are made anew
+(:meth:`smcspo.sweep.worker._Base.compile`).
 """
 
 from __future__ import annotations

@@ -5,9 +5,9 @@ function serves local processes and remote Dask workers that do not share a file
 system. Nothing here writes files; the parent collects and flushes rows.
 
 The fast path (issue 16): a worker validates the base once (:class:`_Base`) and applies
-each run's overrides to it (:func:`smcspo.config.loader.revalidate`); runs that vary
-``[mismatch]`` alone are compiled from the base's arrays
-(:func:`smcspo.sim.compile.compile_mismatched`); a run keeps no
+each run's overrides to it (:func:`smcspo.config.loader.revalidate`); a run whose
+overrides differ from an earlier run's in ``[mismatch]`` alone is compiled from that
+run's arrays (:meth:`_Base.compile`); a run keeps no
 log, its summary accumulated in the kernel (:func:`smcspo.sim.engine.simulate_summary`).
 A row is the one ``simulate(...).summary()`` of the same scenario gives
 (tests/test_sweep_fast.py).
@@ -52,6 +52,13 @@ def metric_columns(summary: Mapping[str, Any]) -> dict[str, float]:
     return out
 
 
+#: Compiled runs a worker keeps for the next runs that differ from them in
+#: ``[mismatch]`` alone (:meth:`_Base.compile`).
+KEPT_COMPILES = 8
+#: Largest compile kept, its noise draws and channel schedules [bytes] (a 30 s run at
+#: 1 kHz: 1.4 MB of draws, shared by the runs of one seed).
+KEPT_COMPILE_BYTES = 16 << 20
+
 #: Top-level sections whose overrides can change the operator's motion or the injected
 #: torques, on which the limit-cycle judgement's ``operator_still`` depends.
 MOTION_SECTIONS = frozenset({"operator", "disturbances", "preset"})
@@ -69,8 +76,9 @@ class _Base:
         self.key = key
         self.scenario = scenario
         self.still: dict[tuple[float, float], bool] = {}
-        #: (the fixed overrides as JSON, their compiled scenario or None): the last chunk's
-        self._compiled: tuple[str, Any] | None = None
+        #: compiled runs by their overrides outside ``[mismatch]`` (as JSON), the last
+        #: :data:`KEPT_COMPILES` used
+        self.compiled: dict[str, Any] = {}
 
     @classmethod
     def get(cls, raw: Mapping[str, Any], source: str, base_dir: str | None) -> "_Base | None":
@@ -84,21 +92,29 @@ class _Base:
                 cls.last = cls(key, None)
         return cls.last if cls.last.scenario is not None else None
 
-    def compiled(self, fixed: Mapping[str, Any], base_dir: str | None):
-        """:func:`~smcspo.sim.compile.compile_scenario` of the base with the sweep's
-        fixed overrides (kept for the chunks of one sweep), None if they do not
-        validate alone."""
-        from smcspo.config.loader import revalidate
-        from smcspo.sim.compile import compile_scenario
+    def compile(self, sc, overrides: Mapping[str, Any]):
+        """:func:`~smcspo.sim.compile.compile_scenario` of ``sc`` (this base with
+        ``overrides``): from a kept compile of the same overrides outside ``[mismatch]``
+        where there is one (:func:`~smcspo.sim.compile.compile_mismatched`: the world's
+        joint records anew, the same arrays as a full compile), else in full, and kept.
+        A sweep that draws the mismatch beside a few values of other fields (an
+        obstacle's stiffness, the controller) compiles in full once per value."""
+        from smcspo.sim.compile import compile_mismatched, compile_scenario, only_mismatch
 
-        key = json.dumps(fixed, sort_keys=True, default=str)
-        if self._compiled is None or self._compiled[0] != key:
-            try:
-                c = compile_scenario(revalidate(self.scenario, fixed, base_dir))
-            except ScenarioError:
-                c = None
-            self._compiled = (key, c)
-        return self._compiled[1]
+        key = json.dumps({k: v for k, v in overrides.items() if not only_mismatch((k,))},
+                         sort_keys=True, default=str)
+        like = self.compiled.pop(key, None)
+        if like is not None:
+            self.compiled[key] = like  # the latest last
+            return compile_mismatched(like, sc)
+        compiled = compile_scenario(sc)
+        w, link = compiled.world, compiled.link
+        if (w.noise.nbytes + (0 if link is None else link.sched_to_slave.nbytes
+                              + link.sched_to_master.nbytes)) <= KEPT_COMPILE_BYTES:
+            self.compiled[key] = compiled
+            while len(self.compiled) > KEPT_COMPILES:
+                del self.compiled[next(iter(self.compiled))]
+        return compiled
 
     def operator_still(self, sc, overrides: Mapping[str, Any]) -> bool | None:
         """``operator_still`` of ``sc``'s final window, None where the overrides may
@@ -127,12 +143,9 @@ def run_one(raw: Mapping[str, Any], source: str, base_dir: str | None,
 
 
 def _run(base: _Base | None, raw: Mapping[str, Any], source: str, base_dir: str | None,
-         overrides: Mapping[str, Any], compiled=None) -> dict[str, Any]:
-    """:func:`run_one` on the worker's base (:meth:`_Base.get`, looked up once a chunk);
-    ``compiled``: the base's with the fixed overrides, for a run that varies
-    ``[mismatch]`` alone (:func:`smcspo.sim.compile.compile_mismatched`)."""
+         overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """:func:`run_one` on the worker's base (:meth:`_Base.get`, looked up once a chunk)."""
     from smcspo.config.loader import revalidate
-    from smcspo.sim.compile import compile_mismatched
     from smcspo.sim.engine import simulate_summary
 
     row: dict[str, Any] = {"diverged": False, "divergence_time_s": math.nan,
@@ -149,7 +162,7 @@ def _run(base: _Base | None, raw: Mapping[str, Any], source: str, base_dir: str 
     try:
         still = None if base is None else base.operator_still(sc, overrides)
         summary = simulate_summary(sc, operator_still=still, compiled=(
-            None if compiled is None else compile_mismatched(compiled, sc)))
+            None if base is None else base.compile(sc, overrides)))
     except Exception as exc:  # noqa: BLE001 - one broken run must not end the sweep
         row.update(status=STATUS_FAILED, error=f"{type(exc).__name__}: {exc}")
         return row
@@ -172,21 +185,14 @@ def run_chunk(raw: Mapping[str, Any], source: str, base_dir: str | None,
     Each row: ``run_id``, the varied values under their dotted names, the metrics
     ``<joint>.<metric>`` and :data:`TAIL_COLUMNS`.
     """
-    from smcspo.sim.compile import only_mismatch
-
     rows = []
     base = _Base.get(raw, source, base_dir)
-    compiled = None
     for run_id, values in items:
         overrides = dict(fixed)
         overrides.update(values)
         row: dict[str, Any] = {"run_id": int(run_id)}
         row.update({k: table_value(v) for k, v in values.items()})
-        mismatched = base is not None and only_mismatch(values)
-        if mismatched and compiled is None:
-            compiled = base.compiled(fixed, base_dir)
-        row.update(_run(base, raw, source, base_dir, overrides,
-                        compiled if mismatched else None))
+        row.update(_run(base, raw, source, base_dir, overrides))
         rows.append(row)
     return rows
 

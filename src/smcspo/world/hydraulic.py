@@ -18,11 +18,9 @@ from smcspo._kernel_cache import NO_REFCOUNT
 from smcspo.world.environment import contact_torque, disturbance_torque, next_breakpoint
 from smcspo.world.hydraulics import (
     N_HELD, Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV, slave_input_rhs, slave_state_rhs,
-    spool_reference,
 )
 from smcspo.world.integrators.dopri5 import (
-    DP5_A, DP5_C, DP5_E, DP5_Q5, DP5_Q6, DP5_Q7, DP5_R6, ERR_GROWS_MOST, FAC_MAX, FAC_MIN,
-    H_MIN, MAX_STEPS, SAFETY,
+    DP5_A, DP5_C, DP5_E, ERR_GROWS_MOST, FAC_MAX, FAC_MIN, H_MIN, MAX_STEPS, SAFETY,
 )
 from smcspo.world.integrators.rk4 import RK4_A
 from smcspo.world.master import integrate_masters
@@ -123,49 +121,6 @@ def error_scales(cyl, sup, scale):
     scale[X_Z + Z_PS] = sup[0].p_relief
 
 
-#: A first try of a period whose spools' error ratio (:func:`spool_error_ratio`) is
-#: above this is rejected without being evaluated: the step's own estimate, the same
-#: to round-off (relative 1e-9 or less, tested), would exceed 1 for certain.
-SPOOL_REJECTS = 1.0 + 1e-6
-
-
-@njit(cache=True, inline="always")
-def spool_error_ratio(cyl, cmd, scale, x, h, tol):
-    """The largest error ratio of the spools' states (``xv``, ``vv``) that a
-    Dormand-Prince step of ``h`` [s] from ``x`` will report (the ratios of
-    :func:`integrate_hydraulic_world`), known before the step: a spool
-    (:func:`smcspo.world.hydraulics.spool_rhs`) is linear in its own states alone and
-    its command is held, so for its state's deviation ``d`` from rest at
-    ``spool_reference(cmd)`` and its matrix ``M`` the step's error estimate is exactly
-    ``Q(h M) d`` (:data:`smcspo.world.integrators.dopri5.DP5_Q5` ...) and its new
-    deviation ``R(h M) d`` (:data:`~smcspo.world.integrators.dopri5.DP5_R6`), up to
-    round-off. The command's jump at each period's start makes the first step's spool
-    error the one that rejects steps (docs/performance.md, "Issue 16, fourth round")."""
-    r = 0.0
-    for k in range(2):
-        cy = cyl[k]
-        o = X_Z + Z_CYL * k
-        w = cy.w_v
-        m10, m11 = -w * w * h, -2.0 * cy.zeta_v * w * h  # h M = [[0, h], [m10, m11]]
-        d0 = x[o + Z_XV] - spool_reference(cy, cmd[k + 1])
-        d1 = x[o + Z_VV]
-        # Horner: Q(z) = z^5 (DP5_Q5 + z (DP5_Q6 + z DP5_Q7))
-        a, b = DP5_Q7 * d0, DP5_Q7 * d1
-        a, b = h * b + DP5_Q6 * d0, m10 * a + m11 * b + DP5_Q6 * d1
-        a, b = h * b + DP5_Q5 * d0, m10 * a + m11 * b + DP5_Q5 * d1
-        for _ in range(5):
-            a, b = h * b, m10 * a + m11 * b
-        # R(z) - 1 = z (1 + z (1/2 + z (1/6 + z (1/24 + z (1/120 + z DP5_R6)))))
-        c0, c1 = DP5_R6 * d0, DP5_R6 * d1
-        for ck in (1 / 120, 1 / 24, 1 / 6, 1 / 2, 1.0):
-            c0, c1 = h * c1 + ck * d0, m10 * c0 + m11 * c1 + ck * d1
-        c0, c1 = h * c1, m10 * c0 + m11 * c1
-        xv, vv = x[o + Z_XV], x[o + Z_VV]
-        r = max(r, abs(a) / (tol * (scale[o + Z_XV] + max(abs(xv), abs(xv + c0)))),
-                abs(b) / (tol * (scale[o + Z_VV] + max(abs(vv), abs(vv + c1)))))
-    return r
-
-
 @njit(cache=True, **NO_REFCOUNT)
 def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, integ, u_m,
                               cmd, t, dt, nsub, tol, work):
@@ -240,21 +195,6 @@ def integrate_hydraulic_world(P, cyl, sup, obstacles, disturbances, stage, x, in
                         h = tb - (t + s)
                         last = False
                     tb_left = np.nextafter(tb, -np.inf)
-        if adaptive and s == 0.0:
-            # the period's first step: the command has just jumped, and the spools' error
-            # alone may reject the step for certain; it is rejected as the step control
-            # would reject it, without its stages
-            e_sp = spool_error_ratio(cyl, cmd, scale, x, h, tol)
-            if e_sp > SPOOL_REJECTS:
-                i += 1
-                integ[I_REJECTED] += 1.0
-                if i >= MAX_STEPS or h < H_MIN * dt:
-                    x[X_Z + Z_PS] = np.nan
-                    return
-                last = False
-                rejected = True
-                h *= max(FAC_MIN, SAFETY * e_sp ** -0.2)
-                continue
         for st in range(ns):
             if st == 0:
                 if have_k1:

@@ -80,20 +80,12 @@ def valve_volts(cy, u):
 
 
 @njit(cache=True, inline="always")
-def spool_reference(cy, u):
-    """The spool's position at rest for the command ``u`` [V]: ``xv_ref = sat(u)/u_max +
-    xv_bias`` (the K_sv of Fig. A1, normalised) [-]."""
-    return valve_volts(cy, u) / cy.u_max + cy.xv_bias
-
-
-@njit(cache=True, inline="always")
 def spool_rhs(cy, u, xv, vv):
-    """Spool dynamics ``xv'' = w^2 (xv_ref - xv) - 2 zeta w xv'`` with ``xv_ref``
-    :func:`spool_reference`: linear, and with the command held over a control period
-    autonomous (:func:`smcspo.world.hydraulic.spool_error_ratio` relies on both).
+    """Spool dynamics ``xv'' = w^2 (xv_ref - xv) - 2 zeta w xv'`` with
+    ``xv_ref = sat(u)/u_max + xv_bias`` (the K_sv of Fig. A1, normalised).
 
     Returns ``(xv', vv')`` [1/s, 1/s^2]."""
-    xref = spool_reference(cy, u)
+    xref = valve_volts(cy, u) / cy.u_max + cy.xv_bias
     w = cy.w_v
     return vv, w * w * (xref - xv) - 2.0 * cy.zeta_v * w * vv
 

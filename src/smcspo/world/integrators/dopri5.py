@@ -23,14 +23,6 @@ DP5_A = np.array([
 ])
 DP5_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525,
                   -1 / 40])
-#: The error estimate on a linear system ``y' = M y``: ``h sum_i DP5_E[i] k_i = Q(h M) y``,
-#: ``Q(z) = R(z) - R_hat(z)`` the difference of the two stability polynomials,
-#: ``DP5_Q5 z^5 + DP5_Q6 z^6 + DP5_Q7 z^7`` (the lower powers vanish by the order
-#: conditions; exact fractions of :data:`DP5_A` and :data:`DP5_E`, tested).
-DP5_Q5, DP5_Q6, DP5_Q7 = -97 / 120000, 13 / 40000, -1 / 24000
-#: The 5th-order solution on ``y' = M y``: ``R(h M) y``, ``R(z) = sum_{k <= 5} z^k / k! +
-#: DP5_R6 z^6`` (the stability polynomial; tested against the tableau).
-DP5_R6 = 1 / 600
 #: Step-size control (Hairer et al., II.4): safety factor, bounds of the change per step.
 SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 5.0
 #: An error estimate at most this small grows the step by ``FAC_MAX`` for certain

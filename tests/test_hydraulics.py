@@ -75,7 +75,7 @@ def deriv(cyl, sup, Y, cmd, tau_e, lock):
         c = cyl[k]
         o = hy.Z_CYL * k
         p1, p2 = z[o + hy.Z_P1], z[o + hy.Z_P2]
-        x, xd, r, _ = hy.piston_kinematics(c, th[k + 1], om[k + 1])
+        x, xd, r, _, _ = hy.piston_kinematics(c, th[k + 1], om[k + 1])
         qa, qb, qs, qt = hy.valve_flows(c, ps, pt, p1, p2, z[o + hy.Z_XV])
         V1, V2 = hy.chamber_volumes(c, x)
         e = 6 * k

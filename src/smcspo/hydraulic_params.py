@@ -85,6 +85,9 @@ CYL_PARAMS = np.dtype([
     # link (eq. 3-4): J th'' + ... + g_amp cos(th + g_phase)
     ("J_link", "f8"),             # link inertia about the joint [kg m^2]
     ("g_amp", "f8"), ("g_phase", "f8"),  # gravity torque amplitude [N m], phase [rad]
+    # the same torque from the linkage's angle th + phi0, by angle addition:
+    # g_amp cos(g_phase - phi0) and g_amp sin(g_phase - phi0) [N m]
+    ("g_cos", "f8"), ("g_sin", "f8"),
 ])
 
 SUP_PARAMS = np.dtype([
@@ -439,6 +442,8 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
         r["a"], r["b"], r["phi0"], r["L0"] = g.a, g.b, g.phi0, g.L0
         r["J_link"] = l.J_link
         r["g_amp"], r["g_phase"] = l.gravity_amp_phase()
+        r["g_cos"] = r["g_amp"] * math.cos(r["g_phase"] - g.phi0)
+        r["g_sin"] = r["g_amp"] * math.sin(r["g_phase"] - g.phi0)
     sup = np.zeros(1, dtype=SUP_PARAMS)
     s, b, q = sup[0], p.base, p.supply
     s["q_pump"], s["p_pump_max"], s["dp_pump_cut"] = q.q_pump, q.p_pump_max, q.dp_pump_cut

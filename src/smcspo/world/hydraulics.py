@@ -318,16 +318,20 @@ def base_friction(s, om):
 
 @njit(cache=True, inline="always")
 def piston_kinematics(cy, th, om):
-    """``(x, x', r, r')``: piston position [m] and speed [m/s], moment arm [m] and its
-    slope [m/rad] at joint angle ``th`` [rad] and rate ``om`` [rad/s]."""
+    """``(x, x', r, r', tau_g)``: piston position [m] and speed [m/s], moment arm [m]
+    and its slope [m/rad] at joint angle ``th`` [rad] and rate ``om`` [rad/s], and the
+    link's gravity torque ``g_amp cos(th + g_phase)`` [N m] (eq. 3-4,
+    :func:`smcspo.models.gravity.gravity_torque`) from the same angle's cosine and sine
+    by angle addition (``cy.g_cos``, ``cy.g_sin``; equal to round-off)."""
     # one cosine, sine and square root for L, r and r' (smcspo.models.linkage's formulas)
     ab = cy.a * cy.b
     phi = th + cy.phi0
     cs = np.cos(phi)
+    sn = np.sin(phi)
     L = np.sqrt(cy.a * cy.a + cy.b * cy.b - 2.0 * ab * cs)
-    r = ab * np.sin(phi) / L
+    r = ab * sn / L
     rp = (ab * cs - r * r) / L
-    return L - cy.L0, r * om, r, rp
+    return L - cy.L0, r * om, r, rp, cy.g_cos * cs - cy.g_sin * sn
 
 
 #: How many terms :func:`slave_state_rhs` returns for :func:`slave_input_rhs`.
@@ -385,15 +389,14 @@ def slave_state_rhs(cyl, sup, th, om, z, dth, dz):
         p1 = z[o + Z_P1]
         p2 = z[o + Z_P2]
         dz[o + Z_XV] = z[o + Z_VV]
-        x, xd, r, rp = piston_kinematics(cy, th[j], om[j])
+        x, xd, r, rp, tau_g = piston_kinematics(cy, th[j], om[j])
         qa, qb, qs, qt = valve_flows(cy, ps, pt, p1, p2, xv)
         q_out += qs
         # cross-port (piston bypass) laminar flow A -> B: damps without drawing supply
         q_ab = cy.c_bypass * (p1 - p2)
         dz[o + Z_P1], dz[o + Z_P2] = chamber_rhs(cy, x, xd, p1, p2, qa - q_ab, qb - q_ab)
         F = cylinder_force(cy, x, xd, p1, p2)
-        tq = F * r - cy.M_p * r * rp * om[j] * om[j] - gravity_torque(cy.g_amp, cy.g_phase,
-                                                                       th[j])
+        tq = F * r - cy.M_p * r * rp * om[j] * om[j] - tau_g
         Jj = cy.J_link + cy.M_p * r * r
         if k == 0:
             tq1, J1 = tq, Jj

@@ -88,6 +88,8 @@ CYL_PARAMS = np.dtype([
     # the same torque from the linkage's angle th + phi0, by angle addition:
     # g_amp cos(g_phase - phi0) and g_amp sin(g_phase - phi0) [N m]
     ("g_cos", "f8"), ("g_sin", "f8"),
+    # a reciprocal the right-hand side multiplies by (a division costs several products)
+    ("inv_v_c", "f8"),            # 1/v_c [s/m]
 ])
 
 SUP_PARAMS = np.dtype([
@@ -112,6 +114,11 @@ SUP_PARAMS = np.dtype([
     ("T_motor_max", "f8"), # motor torque limit [N m, motor side]
     ("w_motor_knee", "f8"),# motor rated speed, end of the flat torque [rad/s]
     ("w_motor_max", "f8"), # motor speed at which torque reaches 0 [rad/s]
+    # reciprocals the right-hand side multiplies by: 1/om_c [s/rad], 1/dp_pump_cut,
+    # 1/dp_relief [1/Pa], 1/c_supply [Pa/m^3], and of the base's inertia about the
+    # vertical axis with the reflected rotor, 1/(J_load + n_gear^2 J_rotor) [1/(kg m^2)]
+    ("inv_om_c", "f8"), ("inv_dp_pump_cut", "f8"), ("inv_dp_relief", "f8"),
+    ("inv_c_supply", "f8"), ("inv_J_base", "f8"),
 ])
 
 
@@ -444,6 +451,7 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
         r["g_amp"], r["g_phase"] = l.gravity_amp_phase()
         r["g_cos"] = r["g_amp"] * math.cos(r["g_phase"] - g.phi0)
         r["g_sin"] = r["g_amp"] * math.sin(r["g_phase"] - g.phi0)
+        r["inv_v_c"] = 1.0 / cy.v_c
     sup = np.zeros(1, dtype=SUP_PARAMS)
     s, b, q = sup[0], p.base, p.supply
     s["q_pump"], s["p_pump_max"], s["dp_pump_cut"] = q.q_pump, q.p_pump_max, q.dp_pump_cut
@@ -455,6 +463,9 @@ def compile_hydraulic_params(p: HydraulicSlaveParams) -> tuple[np.ndarray, np.nd
         b.B_motor, b.B_out, b.T_c_out, b.om_c)
     s["T_motor_max"], s["w_motor_knee"], s["w_motor_max"] = (
         b.T_motor_max, b.w_motor_knee, b.w_motor_max)
+    s["inv_om_c"], s["inv_dp_pump_cut"] = 1.0 / b.om_c, 1.0 / q.dp_pump_cut
+    s["inv_dp_relief"], s["inv_c_supply"] = 1.0 / q.dp_relief, 1.0 / q.c_supply
+    s["inv_J_base"] = 1.0 / (b.J_load + b.n_gear * b.n_gear * b.J_rotor)
     # recarray views: attribute access from Python too (numba reads both alike)
     return cyl.view(np.recarray), sup.view(np.recarray)
 

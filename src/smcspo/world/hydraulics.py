@@ -274,7 +274,7 @@ def end_stop_force(cy, x, xd):
 def cylinder_force(cy, x, xd, p1, p2):
     """Net force on the piston rod, extending positive [N] (A8 without ``M_p x''``):
     ``A1 p1 - A2 p2 - B_p x' - F_c tanh(x'/v_c) + F_stop``."""
-    return (cy.A1 * p1 - cy.A2 * p2 - cy.B_p * xd - cy.F_c * smooth_sign(xd / cy.v_c)
+    return (cy.A1 * p1 - cy.A2 * p2 - cy.B_p * xd - cy.F_c * smooth_sign(xd * cy.inv_v_c)
             + end_stop_force(cy, x, xd))
 
 
@@ -283,8 +283,8 @@ def supply_flows(s, ps):
     """``(q_pump, q_relief)`` [m^3/s]: pump flow, cut off over ``dp_pump_cut`` above
     ``p_pump_max``; relief flow ``k_relief dp_relief softplus((ps - p_relief)/dp_relief)``
     (smooth opening, linear above cracking)."""
-    cut = min(1.0, max(0.0, 1.0 - (ps - s.p_pump_max) / s.dp_pump_cut))
-    qr = s.k_relief * s.dp_relief * softplus((ps - s.p_relief) / s.dp_relief)
+    cut = min(1.0, max(0.0, 1.0 - (ps - s.p_pump_max) * s.inv_dp_pump_cut))
+    qr = s.k_relief * s.dp_relief * softplus((ps - s.p_relief) * s.inv_dp_relief)
     return s.q_pump * cut, qr
 
 
@@ -304,16 +304,10 @@ def base_motor_torque(s, T_cmd, om):
 
 
 @njit(cache=True, inline="always")
-def base_inertia(s):
-    """Base inertia about the vertical axis with the reflected rotor [kg m^2]."""
-    return s.J_load + s.n_gear * s.n_gear * s.J_rotor
-
-
-@njit(cache=True, inline="always")
 def base_friction(s, om):
     """Base friction torque, viscous (output + reflected motor) and tanh Coulomb [N m]."""
     B = s.B_out + s.n_gear * s.n_gear * s.B_motor
-    return B * om + s.T_c_out * smooth_sign(om / s.om_c)
+    return B * om + s.T_c_out * smooth_sign(om * s.inv_om_c)
 
 
 @njit(cache=True, inline="always")
@@ -329,8 +323,9 @@ def piston_kinematics(cy, th, om):
     cs = np.cos(phi)
     sn = np.sin(phi)
     L = np.sqrt(cy.a * cy.a + cy.b * cy.b - 2.0 * ab * cs)
-    r = ab * sn / L
-    rp = (ab * cs - r * r) / L
+    inv_L = 1.0 / L
+    r = ab * sn * inv_L
+    rp = (ab * cs - r * r) * inv_L
     return L - cy.L0, r * om, r, rp, cy.g_cos * cs - cy.g_sin * sn
 
 
@@ -403,7 +398,7 @@ def slave_state_rhs(cyl, sup, th, om, z, dth, dz):
         else:
             tq2, J2 = tq, Jj
     qp, qr = supply_flows(s, ps)
-    dz[Z_PS] = (qp - qr - q_out) / s.c_supply
+    dz[Z_PS] = (qp - qr - q_out) * s.inv_c_supply
     return tf, tq1, J1, tq2, J2
 
 
@@ -414,7 +409,7 @@ def slave_input_rhs(cyl, sup, om, z, cmd, tau_e, tf, tq1, J1, tq2, J2, dom, dz):
     accelerations ``dom`` (the motor torque ``cmd[0]``, the external torques ``tau_e``)
     and the spools' accelerations (the valve commands ``cmd[1:]``)."""
     s = sup[0]
-    dom[0] = (base_motor_torque(s, cmd[0], om[0]) - tf - tau_e[0]) / base_inertia(s)
+    dom[0] = (base_motor_torque(s, cmd[0], om[0]) - tf - tau_e[0]) * s.inv_J_base
     for k in range(2):
         o = Z_CYL * k
         dz[o + Z_VV] = spool_rhs(cyl[k], cmd[k + 1], z[o + Z_XV], z[o + Z_VV])[1]

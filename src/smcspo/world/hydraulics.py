@@ -274,7 +274,7 @@ def end_stop_force(cy, x, xd):
 def cylinder_force(cy, x, xd, p1, p2):
     """Net force on the piston rod, extending positive [N] (A8 without ``M_p x''``):
     ``A1 p1 - A2 p2 - B_p x' - F_c tanh(x'/v_c) + F_stop``."""
-    return (cy.A1 * p1 - cy.A2 * p2 - cy.B_p * xd - cy.F_c * smooth_sign(xd / cy.v_c)
+    return (cy.A1 * p1 - cy.A2 * p2 - cy.B_p * xd - cy.F_c * smooth_sign(xd * cy.inv_v_c)
             + end_stop_force(cy, x, xd))
 
 
@@ -283,8 +283,8 @@ def supply_flows(s, ps):
     """``(q_pump, q_relief)`` [m^3/s]: pump flow, cut off over ``dp_pump_cut`` above
     ``p_pump_max``; relief flow ``k_relief dp_relief softplus((ps - p_relief)/dp_relief)``
     (smooth opening, linear above cracking)."""
-    cut = min(1.0, max(0.0, 1.0 - (ps - s.p_pump_max) / s.dp_pump_cut))
-    qr = s.k_relief * s.dp_relief * softplus((ps - s.p_relief) / s.dp_relief)
+    cut = min(1.0, max(0.0, 1.0 - (ps - s.p_pump_max) * s.inv_dp_pump_cut))
+    qr = s.k_relief * s.dp_relief * softplus((ps - s.p_relief) * s.inv_dp_relief)
     return s.q_pump * cut, qr
 
 
@@ -304,30 +304,29 @@ def base_motor_torque(s, T_cmd, om):
 
 
 @njit(cache=True, inline="always")
-def base_inertia(s):
-    """Base inertia about the vertical axis with the reflected rotor [kg m^2]."""
-    return s.J_load + s.n_gear * s.n_gear * s.J_rotor
-
-
-@njit(cache=True, inline="always")
 def base_friction(s, om):
     """Base friction torque, viscous (output + reflected motor) and tanh Coulomb [N m]."""
     B = s.B_out + s.n_gear * s.n_gear * s.B_motor
-    return B * om + s.T_c_out * smooth_sign(om / s.om_c)
+    return B * om + s.T_c_out * smooth_sign(om * s.inv_om_c)
 
 
 @njit(cache=True, inline="always")
 def piston_kinematics(cy, th, om):
-    """``(x, x', r, r')``: piston position [m] and speed [m/s], moment arm [m] and its
-    slope [m/rad] at joint angle ``th`` [rad] and rate ``om`` [rad/s]."""
+    """``(x, x', r, r', tau_g)``: piston position [m] and speed [m/s], moment arm [m]
+    and its slope [m/rad] at joint angle ``th`` [rad] and rate ``om`` [rad/s], and the
+    link's gravity torque ``g_amp cos(th + g_phase)`` [N m] (eq. 3-4,
+    :func:`smcspo.models.gravity.gravity_torque`) from the same angle's cosine and sine
+    by angle addition (``cy.g_cos``, ``cy.g_sin``; equal to round-off)."""
     # one cosine, sine and square root for L, r and r' (smcspo.models.linkage's formulas)
     ab = cy.a * cy.b
     phi = th + cy.phi0
     cs = np.cos(phi)
+    sn = np.sin(phi)
     L = np.sqrt(cy.a * cy.a + cy.b * cy.b - 2.0 * ab * cs)
-    r = ab * np.sin(phi) / L
-    rp = (ab * cs - r * r) / L
-    return L - cy.L0, r * om, r, rp
+    inv_L = 1.0 / L
+    r = ab * sn * inv_L
+    rp = (ab * cs - r * r) * inv_L
+    return L - cy.L0, r * om, r, rp, cy.g_cos * cs - cy.g_sin * sn
 
 
 #: How many terms :func:`slave_state_rhs` returns for :func:`slave_input_rhs`.
@@ -385,22 +384,21 @@ def slave_state_rhs(cyl, sup, th, om, z, dth, dz):
         p1 = z[o + Z_P1]
         p2 = z[o + Z_P2]
         dz[o + Z_XV] = z[o + Z_VV]
-        x, xd, r, rp = piston_kinematics(cy, th[j], om[j])
+        x, xd, r, rp, tau_g = piston_kinematics(cy, th[j], om[j])
         qa, qb, qs, qt = valve_flows(cy, ps, pt, p1, p2, xv)
         q_out += qs
         # cross-port (piston bypass) laminar flow A -> B: damps without drawing supply
         q_ab = cy.c_bypass * (p1 - p2)
         dz[o + Z_P1], dz[o + Z_P2] = chamber_rhs(cy, x, xd, p1, p2, qa - q_ab, qb - q_ab)
         F = cylinder_force(cy, x, xd, p1, p2)
-        tq = F * r - cy.M_p * r * rp * om[j] * om[j] - gravity_torque(cy.g_amp, cy.g_phase,
-                                                                       th[j])
+        tq = F * r - cy.M_p * r * rp * om[j] * om[j] - tau_g
         Jj = cy.J_link + cy.M_p * r * r
         if k == 0:
             tq1, J1 = tq, Jj
         else:
             tq2, J2 = tq, Jj
     qp, qr = supply_flows(s, ps)
-    dz[Z_PS] = (qp - qr - q_out) / s.c_supply
+    dz[Z_PS] = (qp - qr - q_out) * s.inv_c_supply
     return tf, tq1, J1, tq2, J2
 
 
@@ -411,7 +409,7 @@ def slave_input_rhs(cyl, sup, om, z, cmd, tau_e, tf, tq1, J1, tq2, J2, dom, dz):
     accelerations ``dom`` (the motor torque ``cmd[0]``, the external torques ``tau_e``)
     and the spools' accelerations (the valve commands ``cmd[1:]``)."""
     s = sup[0]
-    dom[0] = (base_motor_torque(s, cmd[0], om[0]) - tf - tau_e[0]) / base_inertia(s)
+    dom[0] = (base_motor_torque(s, cmd[0], om[0]) - tf - tau_e[0]) * s.inv_J_base
     for k in range(2):
         o = Z_CYL * k
         dz[o + Z_VV] = spool_rhs(cyl[k], cmd[k + 1], z[o + Z_XV], z[o + Z_VV])[1]

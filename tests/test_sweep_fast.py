@@ -119,6 +119,19 @@ def test_mismatch_rows_equal_single_runs(monkeypatch):
     assert_rows_are_single_runs(sw, df)
 
 
+def test_channel_rows_equal_single_runs():
+    """The identified slave with a ``[channel]`` (TDPA, loss): its log rows end with the
+    channel's, and the sweep's one-row buffer is summarised as ``simulate``'s log
+    (tests/test_log_layouts.py: no valve row read past it)."""
+    sw = Sweep({"base": "examples/delayed-link2-contact", "runs": 3, "seed": 1,
+                "set": {"duration_s": 4.0}, "vary": {
+        "mismatch.slave_inertia": {"dist": "uniform", "low": 0.8, "high": 1.25}}},
+        workers=1)
+    df = sw.run()
+    assert (df["status"] == "ok").all() and df["link2.max_abs_error_deg"].nunique() == 3
+    assert_rows_are_single_runs(sw, df)
+
+
 def _same_arrays(a, b, path="compiled") -> None:
     """``a`` and ``b`` (namedtuples of arrays, scalars and None) hold the same bytes."""
     if isinstance(a, tuple):

@@ -315,7 +315,7 @@ def simulate_summary(scenario: Scenario | str | Path, *,
     final window, when the caller knows it (a sweep whose varied fields leave the
     operator and the injected torques alone computes it once); None: computed here.
     ``compiled``: the scenario's :func:`~smcspo.sim.compile.compile_scenario`, when
-    the caller has it (a sweep run compiled from its base,
+    the caller has it (a sweep run compiled from an earlier run's arrays,
     :func:`~smcspo.sim.compile.compile_mismatched`); None: compiled here.
     Memory is a few rows, whatever the duration.
     """

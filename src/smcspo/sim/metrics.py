@@ -58,7 +58,6 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
     Contact: the obstacles' torque (end stops included) is non-zero (row
     ``R_LAST_CONTACT``: the last such period + 1); free motion: the whole external
     torque (contact and injected) is zero."""
-    hydraulic = logs_hydraulic(row.shape[0])  # not a channel's rows alone
     for j in range(r.shape[1]):
         th_s = row[L_THETA_S, j]
         th_m = row[L_THETA_M, j]
@@ -100,7 +99,9 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
         if stop and r[R_FIRST_STOP, j] == 0.0:
             r[R_FIRST_STOP, j] = k + 1.0  # 0: never
         sat = abs(row[L_U_S, j]) >= stops[4, j]
-        if hydraulic and abs(row[L_VALVE_V, j]) >= stops[5, j]:
+        # a valve row in the hydraulic layouts only (an identified log with a channel's
+        # rows has more rows than N_LOG, and no valve)
+        if logs_hydraulic(row.shape[0]) and abs(row[L_VALVE_V, j]) >= stops[5, j]:
             sat = True
         if sat:
             r[R_N_SAT, j] += 1.0
@@ -112,7 +113,7 @@ def accumulate_period(row, k, slot, r, h, ring, k_f, stops):
     if logs_channel(n):  # a [channel]: its drift, the last row
         for j in range(r.shape[1]):
             r[R_MAX_DRIFT, j] = max(r[R_MAX_DRIFT, j], abs(row[n - 1, j]))
-    if h.shape[0] and hydraulic:
+    if h.shape[0] and logs_hydraulic(row.shape[0]):
         for c in range(h.shape[1]):
             j = c + 1  # the cylinder joints: link2, end effector
             _max_into(h, H_MAX_P1, c, row[L_P1, j])

@@ -99,6 +99,7 @@ class _Base:
         joint records anew, the same arrays as a full compile), else in full, and kept.
         A sweep that draws the mismatch beside a few values of other fields (an
         obstacle's stiffness, the controller) compiles in full once per value."""
+        from smcspo.sim.channel import link_bytes
         from smcspo.sim.compile import compile_mismatched, compile_scenario, only_mismatch
 
         key = json.dumps({k: v for k, v in overrides.items() if not only_mismatch((k,))},
@@ -108,9 +109,7 @@ class _Base:
             self.compiled[key] = like  # the latest last
             return compile_mismatched(like, sc)
         compiled = compile_scenario(sc)
-        w, link = compiled.world, compiled.link
-        if (w.noise.nbytes + (0 if link is None else link.sched_to_slave.nbytes
-                              + link.sched_to_master.nbytes)) <= KEPT_COMPILE_BYTES:
+        if compiled.world.noise.nbytes + link_bytes(sc) <= KEPT_COMPILE_BYTES:
             self.compiled[key] = compiled
             while len(self.compiled) > KEPT_COMPILES:
                 del self.compiled[next(iter(self.compiled))]

@@ -116,7 +116,6 @@ CHANNEL_LOG_SIGNALS = ("energy", "dissipated", "drift")
 N_LOG_CHANNEL = len(CHANNEL_LOG_SIGNALS)
 
 
-
 def layout_rows(hydraulic: bool, channel: bool, pressure: bool = False) -> int:
     """Rows of a log period: ``LOG_SIGNALS``, then ``HYDRAULIC_LOG_SIGNALS`` on the
     hydraulic slave (and ``PRESSURE_LOG_SIGNALS`` with pressure transducers), then

@@ -144,8 +144,18 @@ def run_one(raw: Mapping[str, Any], source: str, base_dir: str | None,
 def _run(base: _Base | None, raw: Mapping[str, Any], source: str, base_dir: str | None,
          overrides: Mapping[str, Any]) -> dict[str, Any]:
     """:func:`run_one` on the worker's base (:meth:`_Base.get`, looked up once a chunk)."""
+    row, prepared = _prepare(base, raw, source, base_dir, overrides)
+    if prepared is None:
+        return row
+    return _finish(row, lambda: _summary(*prepared))
+
+
+def _prepare(base: _Base | None, raw: Mapping[str, Any], source: str, base_dir: str | None,
+             overrides: Mapping[str, Any]) -> tuple[dict[str, Any], tuple | None]:
+    """A run's row of status columns and ``(scenario, compiled, operator_still)``, or
+    ``(row, None)`` when it is already decided (invalid, failed to compile); ``compiled``
+    is None without a base (:func:`~smcspo.sim.engine.simulate_summary` compiles)."""
     from smcspo.config.loader import revalidate
-    from smcspo.sim.engine import simulate_summary
 
     row: dict[str, Any] = {"diverged": False, "divergence_time_s": math.nan,
                            "divergence_joint": "", "divergence_signal": "",
@@ -157,11 +167,27 @@ def _run(base: _Base | None, raw: Mapping[str, Any], source: str, base_dir: str 
             sc = revalidate(base.scenario, overrides, base_dir)
     except ScenarioError as exc:
         row.update(status=STATUS_INVALID, error=str(exc))
-        return row
+        return row, None
+    if base is None:
+        return row, (sc, None, None)
     try:
-        still = None if base is None else base.operator_still(sc, overrides)
-        summary = simulate_summary(sc, operator_still=still, compiled=(
-            None if base is None else base.compile(sc, overrides)))
+        return row, (sc, base.compile(sc, overrides), base.operator_still(sc, overrides))
+    except Exception as exc:  # noqa: BLE001 - one broken run must not end the sweep
+        row.update(status=STATUS_FAILED, error=f"{type(exc).__name__}: {exc}")
+        return row, None
+
+
+def _summary(sc, compiled, still) -> dict[str, Any]:
+    from smcspo.sim.engine import simulate_summary
+
+    return simulate_summary(sc, operator_still=still, compiled=compiled)
+
+
+def _finish(row: dict[str, Any], summary) -> dict[str, Any]:
+    """``row`` with the metrics and divergence of ``summary()`` (a run's summary), or
+    the failure it raised."""
+    try:
+        summary = summary()
     except Exception as exc:  # noqa: BLE001 - one broken run must not end the sweep
         row.update(status=STATUS_FAILED, error=f"{type(exc).__name__}: {exc}")
         return row
@@ -183,16 +209,48 @@ def run_chunk(raw: Mapping[str, Any], source: str, base_dir: str | None,
 
     Each row: ``run_id``, the varied values under their dotted names, the metrics
     ``<joint>.<metric>`` and :data:`TAIL_COLUMNS`.
+
+    Runs that :mod:`smcspo.sim.lanes` covers and that share a world (the operator's
+    motion, obstacles, noise draws: runs compiled from one another) go side by side in
+    lanes, up to ``LP`` at a time (:func:`smcspo.sim.lanes.simulate_summaries`, the
+    same summaries bit for bit); the others one by one.
     """
-    rows = []
+    from smcspo.sim.lanes import LP, batch_key, lanes_refusal, simulate_summaries
+
+    rows: list[dict[str, Any]] = []
+    batches: dict[tuple, list] = {}
     base = _Base.get(raw, source, base_dir)
+
+    def flush(key) -> None:
+        batch = batches.pop(key)
+        try:
+            summaries = simulate_summaries([p[0] for _, p in batch], [p[1] for _, p in batch],
+                                           operator_still=[p[2] for _, p in batch])
+        except Exception:  # noqa: BLE001 - one by one, each run's own error in its row
+            summaries = [None] * len(batch)
+        for (row, p), summary in zip(batch, summaries):
+            _finish(row, (lambda s=summary: s) if summary is not None
+                    else (lambda p=p: _summary(*p)))
+
     for run_id, values in items:
         overrides = dict(fixed)
         overrides.update(values)
         row: dict[str, Any] = {"run_id": int(run_id)}
         row.update({k: table_value(v) for k, v in values.items()})
-        row.update(_run(base, raw, source, base_dir, overrides))
+        status, prepared = _prepare(base, raw, source, base_dir, overrides)
+        row.update(status)
         rows.append(row)
+        if prepared is None:
+            continue
+        if prepared[1] is None or lanes_refusal(prepared[1]) is not None:
+            _finish(row, lambda p=prepared: _summary(*p))
+            continue
+        key = batch_key(prepared[1])
+        batches.setdefault(key, []).append((row, prepared))
+        if len(batches[key]) == LP:
+            flush(key)
+    for key in list(batches):
+        flush(key)
     return rows
 
 

@@ -61,8 +61,17 @@ def _blas_threads():
 @njit(cache=True, inline="always")
 def exact_step(F, H, a, b, v0, v1, v2):
     """``F [a, b] + H [v0, v1, v2]``: one exact period (see :func:`exact_step_matrices`)."""
-    return (F[0, 0] * a + F[0, 1] * b + H[0, 0] * v0 + H[0, 1] * v1 + H[0, 2] * v2,
-            F[1, 0] * a + F[1, 1] * b + H[1, 0] * v0 + H[1, 1] * v1 + H[1, 2] * v2)
+    return exact_step_entries(F[0, 0], F[0, 1], F[1, 0], F[1, 1], H[0, 0], H[0, 1],
+                              H[0, 2], H[1, 0], H[1, 1], H[1, 2], a, b, v0, v1, v2)
+
+
+@njit(cache=True, inline="always")
+def exact_step_entries(f00, f01, f10, f11, h00, h01, h02, h10, h11, h12, a, b, v0, v1, v2):
+    """:func:`exact_step` on the matrices' entries (``f01`` is ``F[0, 1]``): the form of
+    runs side by side, whose matrices are rows over the runs
+    (:mod:`smcspo.sim.lanes`)."""
+    return (f00 * a + f01 * b + h00 * v0 + h01 * v1 + h02 * v2,
+            f10 * a + f11 * b + h10 * v0 + h11 * v1 + h12 * v2)
 
 
 #: Below this ``|B tau / J|`` :func:`unit_step_response` sums its series (14 terms: the

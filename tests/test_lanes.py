@@ -1,0 +1,124 @@
+"""Runs side by side in lanes (smcspo.sim.lanes): each run's summary is its
+single-run summary bit for bit, diverged runs included, and what lanes do not cover is
+named."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from smcspo.config import load_scenario
+from smcspo.sim.compile import compile_mismatched, compile_scenario
+from smcspo.sim.engine import simulate_summary
+from smcspo.sim.lanes import LP, batch_key, lanes_refusal, simulate_summaries
+
+
+def _flat(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, prefix + k + "."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def _same(a, b):
+    """Every entry equal (NaN equal to NaN), the kernel's wall time aside."""
+    fa, fb = _flat(a), _flat(b)
+    assert fa.keys() == fb.keys()
+    for k, v in fb.items():
+        if k.endswith("wall_time_s"):
+            continue
+        w = fa[k]
+        if isinstance(v, float) and math.isnan(v):
+            assert isinstance(w, float) and math.isnan(w), k
+        else:
+            assert w == v, (k, w, v)
+
+
+def _batch(name, draws, duration, seed=0, extra=None):
+    rng = np.random.default_rng(seed)
+    base_ov = {"duration_s": duration, **(extra or {})}
+    base = compile_scenario(load_scenario(name, overrides=base_ov))
+    scs, cs = [], []
+    for _ in range(draws):
+        ov = dict(base_ov)
+        ov["mismatch.slave_inertia"] = float(rng.uniform(0.8, 1.25))
+        ov["mismatch.slave_damping"] = float(rng.uniform(0.8, 1.25))
+        sc = load_scenario(name, overrides=ov)
+        scs.append(sc)
+        cs.append(compile_mismatched(base, sc))
+    return scs, cs
+
+
+@pytest.mark.parametrize("name, duration", [
+    ("paper/end-effector", 4.0),          # free motion, both devices' end stops far
+    ("paper/end-effector-contact", 30.0),  # contact: slaves in RK4 lane by lane
+])
+def test_lanes_equal_single_runs(name, duration):
+    scs, cs = _batch(name, 5, duration)
+    assert lanes_refusal(cs[0]) is None
+    assert len({batch_key(c) for c in cs}) == 1
+    lanes = simulate_summaries(scs, cs)
+    for sc, c, got in zip(scs, cs, lanes):
+        _same(got, simulate_summary(sc, compiled=c))
+    if "contact" in name:
+        assert all(s["end_effector"]["contact_s"] > 1.0 for s in lanes)
+
+
+def test_lanes_with_their_own_gains_and_a_full_batch():
+    """Every run its own gains (the compile of each in full) and the master near its
+    end stops: a batch of LP runs, each its single run."""
+    rng = np.random.default_rng(3)
+    scs = [load_scenario("paper/link2", overrides={
+        "duration_s": 2.0,
+        "controller.K": [8.0, float(rng.uniform(10.0, 60.0)), 13.0],
+        "observer.slave.eps0_deg": float(rng.uniform(0.5, 2.0)),
+        "impedance.damping": [200.0, float(rng.uniform(300.0, 600.0)), 200.0],
+        "mismatch.slave_inertia": float(rng.uniform(0.8, 1.25)),
+    }) for _ in range(LP)]
+    cs = [compile_scenario(sc) for sc in scs]
+    base = cs[0]
+    cs = [c._replace(world=c.world._replace(knot_t=base.world.knot_t, knot_q=base.world.knot_q,
+                                            knot_n=base.world.knot_n,
+                                            knot_kind=base.world.knot_kind,
+                                            obstacles=base.world.obstacles,
+                                            noise=base.world.noise)) for c in cs]
+    for sc, c, got in zip(scs, cs, simulate_summaries(scs, cs)):
+        _same(got, simulate_summary(sc, compiled=c))
+
+
+def test_a_diverged_run_is_reported_as_alone():
+    """A run that leaves its bounds (here a rate bound of 0.05 rad/s on its end effector,
+    which the motion exceeds after a few seconds) beside runs that do not: its
+    divergence report and summary are its single run's."""
+    scs, cs = _batch("paper/end-effector", 4, 4.0)
+    P = cs[1].world.P.copy()
+    P["om_max"][2] = 0.05
+    cs[1] = cs[1]._replace(world=cs[1].world._replace(P=P))
+    lanes = simulate_summaries(scs, cs)
+    single = [simulate_summary(sc, compiled=c) for sc, c in zip(scs, cs)]
+    assert single[1]["divergence"] is not None
+    assert all(s["divergence"] is None for i, s in enumerate(single) if i != 1)
+    for got, want in zip(lanes, single):
+        _same(got, want)
+
+
+@pytest.mark.parametrize("name, overrides, reason", [
+    ("paper/end-effector", {"channel.delay_s": 0.005}, "channel"),
+    ("paper/end-effector", {"controller.kind": "pid", "controller.pid.bandwidth": 10.0},
+     "PID"),
+])
+def test_what_lanes_do_not_cover_is_named(name, overrides, reason):
+    c = compile_scenario(load_scenario(name, overrides={"duration_s": 0.01, **overrides}))
+    assert reason in lanes_refusal(c)
+
+
+def test_the_hydraulic_slave_is_not_covered():
+    c = compile_scenario(load_scenario("paper/end-effector", overrides={
+        "duration_s": 0.01, "slave.model": "hydraulic", "mismatch.slave_inertia": 1.0,
+        "mismatch.slave_damping": 1.0}))
+    assert "hydraulic" in lanes_refusal(c)

@@ -75,36 +75,39 @@ _SPO = namedtuple("_SPO", "k1 k2 alpha3 eps0 J B g_amp g_phase")
 _SMC = namedtuple("_SMC", "c K e")
 _IMP = namedtuple("_IMP", "J_d B_d K_d th_ref")
 
-#: Parameter rows over the lanes (``Q``).
+# The rows of ``A`` (run_lanes): each row holds one number of every lane.
+#: Parameters: the master's SPO, impedance and limit; the slave's SPO, sliding mode and
+#: limit; the exact steps' F, H (entries in C order) of the master with the hand and
+#: of the slave; the hand; the sensors; the bounds; the summary's thresholds.
 (Q_MK1, Q_MK2, Q_MA3, Q_MEPS, Q_MJ, Q_MB, Q_JD, Q_BD, Q_KD, Q_KF, Q_THREF, Q_UMAX_M,
  Q_SK1, Q_SK2, Q_SA3, Q_SEPS, Q_SJ, Q_SB, Q_C, Q_K, Q_E, Q_UMAX_S,
  Q_FM, Q_HM, Q_FS, Q_HS) = (*range(22), 22, 26, 32, 36)
 (Q_KH, Q_BH, Q_NOISE, Q_RES, Q_TH_LO, Q_TH_HI, Q_OM_MAX, Q_STOP_LO_M, Q_STOP_HI_M,
  Q_LO_S, Q_HI_S, Q_LO_M, Q_HI_M, Q_SAT_U, Q_KF_METRIC) = range(42, 57)
 N_Q = 57
-#: State rows (``X``): the world's joint, the master's and the slave's SPO, the slave's
-#: reference state and the reaction estimate the master reflects (the slave's message).
-X_LTH_M, X_LOM_M, X_LTH_S, X_LOM_S, X_M1, X_M2, X_M3, X_S1, X_S2, X_S3, X_XD, X_TEH = range(12)
-N_XL = 12
-#: Scratch rows (``W``) of one period.
-(W_TAUC, W_V0, W_V1, W_V2, W_US, W_TH1, W_OM1, W_REACH, W_FB_M, W_FB_S, W_FAIL) = range(11)
-N_W = 11
-#: Where the states, the accumulators and the scratch start among the rows of ``A``.
-O_X = N_Q
-O_R = O_X + N_XL
-O_W = O_R + N_R
-N_A = O_W + N_W
+#: States: the world's joint, the master's and the slave's SPO, the slave's reference
+#: state and the reaction estimate the master reflects (the slave's last message).
+(S_TH_M, S_OM_M, S_TH_S, S_OM_S, S_M1, S_M2, S_M3, S_S1, S_S2, S_S3, S_XD,
+ S_TEH) = range(N_Q, N_Q + 12)
+#: The summary's accumulators: row ``O_R + R_*`` (:mod:`smcspo.sim.metrics`).
+O_R = N_Q + 12
+#: Scratch of one period: what one phase leaves the next.
+(W_TAUC, W_V0, W_V1, W_V2, W_US, W_TH1, W_REACH, W_FB_M, W_FB_S, W_FAIL, W_YS, W_H1,
+ W_H2, W_D1, W_D2, W_UM, W_PERT_M, W_TEH0, W_PERT_S, W_TH0_M, W_OM0_M, W_TH0_S,
+ W_OM0_S) = range(O_R + N_R, O_R + N_R + 23)
+N_A = O_R + N_R + 23
 
-
-#: Lanes of one batch at most: the rows of ``A`` are this many entries apart, so that
-#: the vectorizer sees the rows' distances as constants.
+#: Lanes of one batch at most: a row of ``A`` has ``N_JOINTS * LP`` entries, so that the
+#: rows' distances are constants to the vectorizer (16 was the fastest of 8-64).
 LP = 16
+#: Entries of a row of ``A``.
+ROW = N_JOINTS * LP
 
 
 @njit(cache=True, inline="always")
-def _at(row, j, r):
-    """Where lane ``r`` of joint ``j`` has row ``row`` in ``A``."""
-    return (row * N_JOINTS + j) * LP + r
+def _at(row, n):
+    """Where lane ``n = j LP + r`` (joint ``j`` of run ``r``) has row ``row`` in ``A``."""
+    return row * ROW + n
 
 
 @njit(cache=True, inline="always")
@@ -123,25 +126,27 @@ def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturb
               noise, dt, nsub, n_steps, ref_kind, status, done, alive, stage, xs):
     """Run ``L = len(status)`` runs side by side for ``n_steps`` periods from ``t = 0``.
 
-    ``A`` (:data:`N_A`, 3, L): every lane's numbers, ``A[_at(row, j, r)]`` for joint ``j`` of
-    run ``r``: the parameters (rows ``Q_*``), the states (``O_X + X_*``), the summary's
-    accumulators (``O_R + R_*``, :mod:`smcspo.sim.metrics`) and a period's scratch
-    (``O_W + W_*``), in one array so that the vectorizer need not check the rows for
-    overlap; ``ring`` (m, 2, 3, L): the summary's final window (:mod:`smcspo.sim.metrics`), updated; ``Pw`` (L, 3): the
+    ``A`` (``N_A * ROW``,): every lane's numbers, row ``row`` of lane ``n = j LP + r``
+    (joint ``j`` of run ``r``) at ``row * ROW + n``: parameters (rows ``Q_*``), states
+    (``S_*``), the summary's accumulators (``O_R + R_*``, updated) and a period's
+    scratch (``W_*``), one array so that the vectorizer need not check rows for
+    overlap; ``ring`` (m, 2, 3, LP): the summary's final window. ``Pw`` (L, 3): the
     runs' ``WORLD_JOINT`` records (read by the lane-by-lane steps near end stops and
     obstacles); ``obstacles`` ... ``noise``: the runs' shared world
     (:class:`smcspo.world.compile.World`); ``ref_kind``: the slaves' reference
     (``SLAVE_PARAMS.reference``). ``status``, ``done`` (L,) int arrays, zero on entry:
     a run that leaves its bounds gets :func:`smcspo.sim.loop.check_state`'s status and
     the periods done, its last included (its lanes' numbers are then meaningless).
-    Scratch (:func:`lane_scratch`): ``alive`` (L,) int ones,
-    ``stage`` (3, 3, 2 nsub + 1) zeros, ``xs`` (12,).
+    Scratch (:func:`lane_scratch`): ``alive`` (L,) int ones, ``stage`` (3, 3,
+    2 nsub + 1) zeros, ``xs`` (12,).
 
-    Each loop over the lanes is a function of its own (:func:`_contact`,
-    :func:`_period`, :func:`_near_obstacles`, :func:`_bounds`), whose values the
-    vectorizer sees end with the loop; each counts its lanes from 0 (a lane index of
-    unknown sign makes Numba's negative-index wraparound an indirect address, which
-    stops the vectorizer).
+    A period is phases, each a loop over the lanes in a function of its own
+    (:func:`_contact`, :func:`_master`, :func:`_slave`, :func:`_world`,
+    :func:`_near_obstacles`, :func:`_bounds`): short loop bodies, whose iterations the
+    processor overlaps (one long body is one long chain of dependent divisions), and
+    whose values end with the loop, as the vectorizer needs. Each counts its lanes
+    from 0 (a lane index of unknown sign makes Numba's negative-index wraparound an
+    indirect address, which also stops the vectorizer).
     """
     n_lanes = status.shape[0]
     n_alive = n_lanes
@@ -154,12 +159,13 @@ def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturb
         t = k * dt
         world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, stage)
         _contact(A, ring, obstacles, slot, n_lanes)
-        n_fb = _period(A, stage, noise[kz], k, dt, nsub, ref_kind, n_lanes)
+        _master(A, noise[kz], dt, n_lanes)
+        _slave(A, dt, ref_kind, n_lanes)
+        n_fb = _world(A, stage, k, dt, nsub, n_lanes)
         n_fb += _near_obstacles(A, obstacles, n_lanes)
         if n_fb:  # lane by lane: RK4 near the end stops and obstacles
             _fallbacks(A, Pw, obstacles, stage, xs, alive, dt, h, nsub)
-        n_fail = _bounds(A, n_lanes)
-        if n_fail:
+        if _bounds(A, n_lanes):
             for r in range(n_lanes):
                 if alive[r]:
                     code = _status(A, r)
@@ -183,29 +189,107 @@ def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturb
 
 @njit(cache=True, **LANES)
 def _contact(A, ring, obstacles, slot, L):
-    """``W_TAUC``: the obstacles' torque on the lanes of joint ``j`` at the
-    period's start (:func:`smcspo.world.environment.contact_torque`)."""
+    """At the period's start: the obstacles' torque on each slave (``W_TAUC``,
+    :func:`smcspo.world.environment.contact_torque`), and the angles into the summary's
+    final window."""
     for j in range(N_JOINTS):
         for r in range(L):
-            A[_at(O_W + W_TAUC, j, r)] = 0.0
-            ring[slot, 0, j, r] = A[_at(O_X + X_LTH_S, j, r)]  # the summary's final window
-            ring[slot, 1, j, r] = A[_at(O_X + X_LTH_M, j, r)]
+            n = j * LP + r
+            A[_at(W_TAUC, n)] = 0.0
+            ring[slot, 0, j, r] = A[_at(S_TH_S, n)]
+            ring[slot, 1, j, r] = A[_at(S_TH_M, n)]
         for i in range(obstacles.shape[0]):
             if int(obstacles[i, 0]) != j:
                 continue
             pos, side, ko, bo = obstacles[i, 1], obstacles[i, 2], obstacles[i, 3], obstacles[i, 4]
             for r in range(L):
-                A[_at(O_W + W_TAUC, j, r)] += wall_torque(pos, side, ko, bo, A[_at(O_X + X_LTH_S, j, r)], A[_at(O_X + X_LOM_S, j, r)])
+                n = j * LP + r
+                A[_at(W_TAUC, n)] += wall_torque(pos, side, ko, bo, A[_at(S_TH_S, n)],
+                                                 A[_at(S_OM_S, n)])
 
 
 @njit(cache=True, **LANES)
-def _period(A, stage, draws, k, dt, nsub, ref_kind, L):
-    """One period of the lanes of joint ``j``, in
-    :func:`smcspo.sim.loop.control_period`'s order: sensors (the draws ``dm``, ``ds``),
-    master station, slave station, the summary's reductions of the period's log row,
-    and the world's exact steps (the slave's kept by :func:`_near_obstacles`). Returns
-    the number of masters near an end stop (``W_FB_M``: their RK4 steps left to
-    :func:`_fallbacks`)."""
+def _master(A, draws, dt, L):
+    """Both sensors (:func:`smcspo.world.sensors.sense_angles`, the period's standard
+    normal ``draws``) and the master station
+    (:func:`smcspo.control.master.master_step`: position-force, the SPO's estimate)."""
+    for j in range(N_JOINTS):
+        dm = draws[j]
+        ds = draws[N_JOINTS + j]
+        for r in range(L):
+            n = j * LP + r
+            noise = A[_at(Q_NOISE, n)]
+            res = A[_at(Q_RES, n)]
+            y_m = measure(A[_at(S_TH_M, n)], noise, res, dm)
+            A[_at(W_YS, n)] = measure(A[_at(S_TH_S, n)], noise, res, ds)
+            sp = _SPO(A[_at(Q_MK1, n)], A[_at(Q_MK2, n)], A[_at(Q_MA3, n)], A[_at(Q_MEPS, n)],
+                      A[_at(Q_MJ, n)], A[_at(Q_MB, n)], 0.0, 0.0)
+            h1 = A[_at(S_M1, n)]
+            h2 = A[_at(S_M2, n)]
+            h3 = A[_at(S_M3, n)]
+            psi = psi_hat(sp.alpha3, h2, h3)
+            tau_h_hat = sp.J * psi
+            teh = A[_at(S_TEH, n)]
+            imp = _IMP(A[_at(Q_JD, n)], A[_at(Q_BD, n)], A[_at(Q_KD, n)], A[_at(Q_THREF, n)])
+            u = impedance_control(imp, sp.J, sp.B, h1, h2, tau_h_hat, A[_at(Q_KF, n)] * teh)
+            u_m = saturate(u, A[_at(Q_UMAX_M, n)])
+            d1, d2, d3 = spo_rhs(sp, h1, h2, h3, y_m, u_m)
+            A[_at(S_M1, n)] = _flush(h1 + dt * d1)
+            A[_at(S_M2, n)] = _flush(h2 + dt * d2)
+            A[_at(S_M3, n)] = _flush(h3 + dt * d3)
+            # the message to the slave, the command, and the log row's master signals
+            A[_at(W_H1, n)] = h1
+            A[_at(W_H2, n)] = h2
+            A[_at(W_D1, n)] = d1
+            A[_at(W_D2, n)] = d2
+            A[_at(W_UM, n)] = u_m
+            A[_at(W_PERT_M, n)] = tau_h_hat
+            A[_at(W_TEH0, n)] = teh
+
+
+@njit(cache=True, **LANES)
+def _slave(A, dt, ref_kind, L):
+    """The slave station on the master's message of this period
+    (:func:`smcspo.control.slave.slave_step`: the reference ``ref_kind``, SMCSPO, the
+    torque interface, the SPO's estimate), and its message to the master."""
+    for j in range(N_JOINTS):
+        for r in range(L):
+            n = j * LP + r
+            sp = _SPO(A[_at(Q_SK1, n)], A[_at(Q_SK2, n)], A[_at(Q_SA3, n)], A[_at(Q_SEPS, n)],
+                      A[_at(Q_SJ, n)], A[_at(Q_SB, n)], 0.0, 0.0)
+            s1 = A[_at(S_S1, n)]
+            s2 = A[_at(S_S2, n)]
+            s3 = A[_at(S_S3, n)]
+            y_s = A[_at(W_YS, n)]
+            A[_at(W_PERT_S, n)] = sp.J * psi_hat(sp.alpha3, s2, s3)
+            c = A[_at(Q_C, n)]
+            x_d, xd_dot, xd_ddot = desired_trajectory(
+                ref_kind, c, A[_at(W_H1, n)], A[_at(W_H2, n)], A[_at(W_D1, n)],
+                A[_at(W_D2, n)], A[_at(S_XD, n)])
+            u = smcspo_control(sp, _SMC(c, A[_at(Q_K, n)], A[_at(Q_E, n)]), s1, s2, s3, y_s,
+                               x_d, xd_dot, xd_ddot)
+            A[_at(S_XD, n)] = _flush(x_d + dt * xd_dot)
+            u_s = min(max(saturate(u, A[_at(Q_UMAX_S, n)]), -np.inf), np.inf)
+            A[_at(W_US, n)] = u_s
+            e1, e2, e3 = spo_rhs(sp, s1, s2, s3, y_s, u_s)
+            s1 = _flush(s1 + dt * e1)
+            s2 = _flush(s2 + dt * e2)
+            s3 = _flush(s3 + dt * e3)
+            A[_at(S_S1, n)] = s1
+            A[_at(S_S2, n)] = s2
+            A[_at(S_S3, n)] = s3
+            A[_at(S_TEH, n)] = -(sp.J * psi_hat(sp.alpha3, s2, s3))
+
+
+@njit(cache=True, **LANES)
+def _world(A, stage, k, dt, nsub, L):
+    """The summary's reductions of the period's log row
+    (:func:`smcspo.sim.metrics.accumulate_period` as selects), then the world's exact
+    steps: the master with the hand (:func:`smcspo.world.master.integrate_masters`),
+    and the slave clear of contact, their starts kept (``W_TH0_*``, ``W_OM0_*``) for
+    the lanes near an end stop or obstacle, whose steps :func:`_fallbacks` takes again.
+    Returns the number of masters near an end stop (``W_FB_M``; the slaves':
+    :func:`_near_obstacles`)."""
     kf = float(k)
     k1 = k + 1.0
     n_fb = 0
@@ -213,133 +297,112 @@ def _period(A, stage, draws, k, dt, nsub, ref_kind, L):
         q0, q1, q2 = stage[0, j, 0], stage[0, j, 1], stage[0, j, 2]
         w0, w1, w2 = stage[1, j, 0], stage[1, j, 1], stage[1, j, 2]
         td0, td1, td2 = stage[2, j, 0], stage[2, j, nsub], stage[2, j, 2 * nsub]
-        dm = draws[j]
-        ds = draws[N_JOINTS + j]
         for r in range(L):
-            th_m = A[_at(O_X + X_LTH_M, j, r)]
-            om_m = A[_at(O_X + X_LOM_M, j, r)]
-            th_s = A[_at(O_X + X_LTH_S, j, r)]
-            om_s = A[_at(O_X + X_LOM_S, j, r)]
-            # sensors (world.sensors.sense_angles)
-            y_m = measure(th_m, A[_at(Q_NOISE, j, r)], A[_at(Q_RES, j, r)], dm)
-            y_s = measure(th_s, A[_at(Q_NOISE, j, r)], A[_at(Q_RES, j, r)], ds)
-            # master station (control.master.master_step: position-force, SPO)
-            spm = _SPO(A[_at(Q_MK1, j, r)], A[_at(Q_MK2, j, r)], A[_at(Q_MA3, j, r)], A[_at(Q_MEPS, j, r)], A[_at(Q_MJ, j, r)],
-                       A[_at(Q_MB, j, r)], 0.0, 0.0)
-            h1 = A[_at(O_X + X_M1, j, r)]
-            h2 = A[_at(O_X + X_M2, j, r)]
-            h3 = A[_at(O_X + X_M3, j, r)]
-            psi = psi_hat(spm.alpha3, h2, h3)
-            tau_h_hat = spm.J * psi
-            teh = A[_at(O_X + X_TEH, j, r)]
-            u = impedance_control(_IMP(A[_at(Q_JD, j, r)], A[_at(Q_BD, j, r)], A[_at(Q_KD, j, r)], A[_at(Q_THREF, j, r)]),
-                                  spm.J, spm.B, h1, h2, tau_h_hat, A[_at(Q_KF, j, r)] * teh)
-            u_m = saturate(u, A[_at(Q_UMAX_M, j, r)])
-            d1, d2, d3 = spo_rhs(spm, h1, h2, h3, y_m, u_m)
-            A[_at(O_X + X_M1, j, r)] = _flush(h1 + dt * d1)
-            A[_at(O_X + X_M2, j, r)] = _flush(h2 + dt * d2)
-            A[_at(O_X + X_M3, j, r)] = _flush(h3 + dt * d3)
-            # slave station (control.slave.slave_step: SMCSPO, torque interface, SPO)
-            sps = _SPO(A[_at(Q_SK1, j, r)], A[_at(Q_SK2, j, r)], A[_at(Q_SA3, j, r)], A[_at(Q_SEPS, j, r)], A[_at(Q_SJ, j, r)],
-                       A[_at(Q_SB, j, r)], 0.0, 0.0)
-            s1 = A[_at(O_X + X_S1, j, r)]
-            s2 = A[_at(O_X + X_S2, j, r)]
-            s3 = A[_at(O_X + X_S3, j, r)]
-            pert_s = sps.J * psi_hat(sps.alpha3, s2, s3)
-            c = A[_at(Q_C, j, r)]
-            x_d, xd_dot, xd_ddot = desired_trajectory(ref_kind, c, h1, h2, d1, d2,
-                                                      A[_at(O_X + X_XD, j, r)])
-            u = smcspo_control(sps, _SMC(c, A[_at(Q_K, j, r)], A[_at(Q_E, j, r)]), s1, s2, s3, y_s, x_d,
-                               xd_dot, xd_ddot)
-            A[_at(O_X + X_XD, j, r)] = _flush(x_d + dt * xd_dot)
-            u_s = min(max(saturate(u, A[_at(Q_UMAX_S, j, r)]), -np.inf), np.inf)
-            e1, e2, e3 = spo_rhs(sps, s1, s2, s3, y_s, u_s)
-            s1 = _flush(s1 + dt * e1)
-            s2 = _flush(s2 + dt * e2)
-            s3 = _flush(s3 + dt * e3)
-            A[_at(O_X + X_S1, j, r)] = s1
-            A[_at(O_X + X_S2, j, r)] = s2
-            A[_at(O_X + X_S3, j, r)] = s3
-            A[_at(O_X + X_TEH, j, r)] = -(sps.J * psi_hat(sps.alpha3, s2, s3))  # the slave's message
-            # the summary (sim.metrics.accumulate_period on the period's log row)
-            tau_c = A[_at(O_W + W_TAUC, j, r)]
+            n = j * LP + r
+            th_m = A[_at(S_TH_M, n)]
+            om_m = A[_at(S_OM_M, n)]
+            th_s = A[_at(S_TH_S, n)]
+            om_s = A[_at(S_OM_S, n)]
+            u_s = A[_at(W_US, n)]
+            teh = A[_at(W_TEH0, n)]
+            K_h = A[_at(Q_KH, n)]
+            B_h = A[_at(Q_BH, n)]
+            # the summary
+            tau_c = A[_at(W_TAUC, n)]
             te = tau_c + td0
             e = th_s - th_m
             ae = abs(e)
-            better = ae > A[_at(O_R + R_MAX_ERR, j, r)]
-            A[_at(O_R + R_MAX_ERR, j, r)] = ae if better else A[_at(O_R + R_MAX_ERR, j, r)]
-            A[_at(O_R + R_ARG_ERR, j, r)] = kf if better else A[_at(O_R + R_ARG_ERR, j, r)]
-            A[_at(O_R + R_SQ_ERR, j, r)] += e * e
-            A[_at(O_R + R_MAX_TH_M, j, r)] = max(A[_at(O_R + R_MAX_TH_M, j, r)], abs(th_m))
-            A[_at(O_R + R_MAX_TAU_E, j, r)] = max(A[_at(O_R + R_MAX_TAU_E, j, r)], abs(te))
+            # A store of "new if c else old" becomes a masked store, which is slow (tens
+            # of cycles on AMD Zen 2), and Numba's max() is such a select: each select
+            # is written as a max or a sum, and each max stored plus 0.0 (the value's
+            # own bits: the accumulators are never negative, and k rises).
+            i = _at(O_R + R_MAX_ERR, n)
+            better = ae > A[i]
+            A[i] = max(A[i], ae) + 0.0
+            i = _at(O_R + R_ARG_ERR, n)
+            A[i] = max(A[i], kf if better else 0.0) + 0.0
+            A[_at(O_R + R_SQ_ERR, n)] += e * e
+            i = _at(O_R + R_MAX_TH_M, n)
+            A[i] = max(A[i], abs(th_m)) + 0.0
+            i = _at(O_R + R_MAX_TAU_E, n)
+            A[i] = max(A[i], abs(te)) + 0.0
             dd = teh - te
-            A[_at(O_R + R_SQ_EST, j, r)] += dd * dd
-            A[_at(O_R + R_MAX_PERT_M, j, r)] = max(A[_at(O_R + R_MAX_PERT_M, j, r)], abs(spm.J * psi))
-            A[_at(O_R + R_MAX_PERT_S, j, r)] = max(A[_at(O_R + R_MAX_PERT_S, j, r)], abs(pert_s))
+            A[_at(O_R + R_SQ_EST, n)] += dd * dd
+            i = _at(O_R + R_MAX_PERT_M, n)
+            A[i] = max(A[i], abs(A[_at(W_PERT_M, n)])) + 0.0
+            i = _at(O_R + R_MAX_PERT_S, n)
+            A[i] = max(A[i], abs(A[_at(W_PERT_S, n)])) + 0.0
             contact = tau_c != 0.0
             free = (not contact) & (te == 0.0)
-            A[_at(O_R + R_N_CONTACT, j, r)] += 1.0 if contact else 0.0
-            A[_at(O_R + R_LAST_CONTACT, j, r)] = k1 if contact else A[_at(O_R + R_LAST_CONTACT, j, r)]
-            A[_at(O_R + R_SQ_EST_CONTACT, j, r)] += dd * dd if contact else 0.0
-            v = A[_at(O_R + R_MAX_EST_CONTACT, j, r)]
-            A[_at(O_R + R_MAX_EST_CONTACT, j, r)] = max(v, abs(dd)) if contact else v
-            v = A[_at(O_R + R_MAX_TAU_CONTACT, j, r)]
-            A[_at(O_R + R_MAX_TAU_CONTACT, j, r)] = max(v, abs(te)) if contact else v
-            g = hand_torque(A[_at(Q_KH, j, r)], A[_at(Q_BH, j, r)], q0, w0, th_m, om_m) - A[_at(Q_KF_METRIC, j, r)] * te
-            A[_at(O_R + R_SQ_TRANSP_CONTACT, j, r)] += g * g if contact else 0.0
-            A[_at(O_R + R_N_FREE, j, r)] += 1.0 if free else 0.0
-            A[_at(O_R + R_SQ_EST_FREE, j, r)] += teh * teh if free else 0.0
-            v = A[_at(O_R + R_MAX_EST_FREE, j, r)]
-            A[_at(O_R + R_MAX_EST_FREE, j, r)] = max(v, abs(teh)) if free else v
-            A[_at(O_R + R_N_DIST, j, r)] += 1.0 if td0 != 0.0 else 0.0
-            stop_s = (th_s < A[_at(Q_LO_S, j, r)]) | (th_s > A[_at(Q_HI_S, j, r)])
-            stop_m = (th_m < A[_at(Q_LO_M, j, r)]) | (th_m > A[_at(Q_HI_M, j, r)])
-            A[_at(O_R + R_N_STOP_S, j, r)] += 1.0 if stop_s else 0.0
-            A[_at(O_R + R_N_STOP_M, j, r)] += 1.0 if stop_m else 0.0
-            v = A[_at(O_R + R_FIRST_STOP, j, r)]
-            A[_at(O_R + R_FIRST_STOP, j, r)] = k1 if (stop_s | stop_m) & (v == 0.0) else v
-            sat = abs(u_s) >= A[_at(Q_SAT_U, j, r)]
-            A[_at(O_R + R_N_SAT, j, r)] += 1.0 if sat else 0.0
-            v = A[_at(O_R + R_FIRST_SAT, j, r)]
-            A[_at(O_R + R_FIRST_SAT, j, r)] = k1 if sat & (v == 0.0) else v
-            # world: the master with the hand (world.master.integrate_masters) and the
-            # slave clear of contact (world.identified.integrate_world), exact steps
-            K_h = A[_at(Q_KH, j, r)]
-            B_h = A[_at(Q_BH, j, r)]
+            A[_at(O_R + R_N_CONTACT, n)] += 1.0 if contact else 0.0
+            i = _at(O_R + R_LAST_CONTACT, n)
+            A[i] = max(A[i], k1 if contact else 0.0) + 0.0
+            A[_at(O_R + R_SQ_EST_CONTACT, n)] += dd * dd if contact else 0.0
+            i = _at(O_R + R_MAX_EST_CONTACT, n)
+            A[i] = max(A[i], abs(dd) if contact else 0.0) + 0.0
+            i = _at(O_R + R_MAX_TAU_CONTACT, n)
+            A[i] = max(A[i], abs(te) if contact else 0.0) + 0.0
+            g = hand_torque(K_h, B_h, q0, w0, th_m, om_m) - A[_at(Q_KF_METRIC, n)] * te
+            A[_at(O_R + R_SQ_TRANSP_CONTACT, n)] += g * g if contact else 0.0
+            A[_at(O_R + R_N_FREE, n)] += 1.0 if free else 0.0
+            A[_at(O_R + R_SQ_EST_FREE, n)] += teh * teh if free else 0.0
+            i = _at(O_R + R_MAX_EST_FREE, n)
+            A[i] = max(A[i], abs(teh) if free else 0.0) + 0.0
+            A[_at(O_R + R_N_DIST, n)] += 1.0 if td0 != 0.0 else 0.0
+            stop_s = (th_s < A[_at(Q_LO_S, n)]) | (th_s > A[_at(Q_HI_S, n)])
+            stop_m = (th_m < A[_at(Q_LO_M, n)]) | (th_m > A[_at(Q_HI_M, n)])
+            A[_at(O_R + R_N_STOP_S, n)] += 1.0 if stop_s else 0.0
+            A[_at(O_R + R_N_STOP_M, n)] += 1.0 if stop_m else 0.0
+            i = _at(O_R + R_FIRST_STOP, n)
+            A[i] += k1 if (stop_s | stop_m) & (A[i] == 0.0) else 0.0
+            sat = abs(u_s) >= A[_at(Q_SAT_U, n)]
+            A[_at(O_R + R_N_SAT, n)] += 1.0 if sat else 0.0
+            i = _at(O_R + R_FIRST_SAT, n)
+            A[i] += k1 if sat & (A[i] == 0.0) else 0.0
+            # the world over the period, the commands held
+            u_m = A[_at(W_UM, n)]
             v0 = u_m + K_h * q0 + B_h * w0
             v1 = u_m + K_h * q1 + B_h * w1
             v2 = u_m + K_h * q2 + B_h * w2
             a, b = exact_step_entries(
-                A[_at(Q_FM, j, r)], A[_at(Q_FM + 1, j, r)], A[_at(Q_FM + 2, j, r)], A[_at(Q_FM + 3, j, r)], A[_at(Q_HM, j, r)],
-                A[_at(Q_HM + 1, j, r)], A[_at(Q_HM + 2, j, r)], A[_at(Q_HM + 3, j, r)], A[_at(Q_HM + 4, j, r)],
-                A[_at(Q_HM + 5, j, r)], th_m, om_m, v0, v1, v2)
+                A[_at(Q_FM, n)], A[_at(Q_FM + 1, n)], A[_at(Q_FM + 2, n)],
+                A[_at(Q_FM + 3, n)], A[_at(Q_HM, n)], A[_at(Q_HM + 1, n)],
+                A[_at(Q_HM + 2, n)], A[_at(Q_HM + 3, n)], A[_at(Q_HM + 4, n)],
+                A[_at(Q_HM + 5, n)], th_m, om_m, v0, v1, v2)
             reach = abs(b - om_m) * dt * 0.25
-            clear_m = ((min(th_m, a) - reach > A[_at(Q_STOP_LO_M, j, r)])
-                       & (max(th_m, a) + reach < A[_at(Q_STOP_HI_M, j, r)]))
-            A[_at(O_X + X_LTH_M, j, r)] = _flush(a) if clear_m else th_m
-            A[_at(O_X + X_LOM_M, j, r)] = _flush(b) if clear_m else om_m
-            A[_at(O_W + W_FB_M, j, r)] = 0.0 if clear_m else 1.0
-            A[_at(O_W + W_V0, j, r)] = v0
-            A[_at(O_W + W_V1, j, r)] = v1
-            A[_at(O_W + W_V2, j, r)] = v2
-            A[_at(O_W + W_US, j, r)] = u_s
+            clear_m = ((min(th_m, a) - reach > A[_at(Q_STOP_LO_M, n)])
+                       & (max(th_m, a) + reach < A[_at(Q_STOP_HI_M, n)]))
+            # both steps' ends stored, the starts kept for _fallbacks
+            A[_at(S_TH_M, n)] = _flush(a)
+            A[_at(S_OM_M, n)] = _flush(b)
+            A[_at(W_TH0_M, n)] = th_m
+            A[_at(W_OM0_M, n)] = om_m
+            A[_at(W_FB_M, n)] = 0.0 if clear_m else 1.0
+            A[_at(W_V0, n)] = v0
+            A[_at(W_V1, n)] = v1
+            A[_at(W_V2, n)] = v2
             th1, om1 = exact_step_entries(
-                A[_at(Q_FS, j, r)], A[_at(Q_FS + 1, j, r)], A[_at(Q_FS + 2, j, r)], A[_at(Q_FS + 3, j, r)], A[_at(Q_HS, j, r)],
-                A[_at(Q_HS + 1, j, r)], A[_at(Q_HS + 2, j, r)], A[_at(Q_HS + 3, j, r)], A[_at(Q_HS + 4, j, r)],
-                A[_at(Q_HS + 5, j, r)], th_s, om_s, u_s - td0, u_s - td1, u_s - td2)
-            A[_at(O_W + W_TH1, j, r)] = th1
-            A[_at(O_W + W_OM1, j, r)] = om1
-            A[_at(O_W + W_REACH, j, r)] = abs(om1 - om_s) * dt * 0.25
-            A[_at(O_W + W_FB_S, j, r)] = 0.0
+                A[_at(Q_FS, n)], A[_at(Q_FS + 1, n)], A[_at(Q_FS + 2, n)],
+                A[_at(Q_FS + 3, n)], A[_at(Q_HS, n)], A[_at(Q_HS + 1, n)],
+                A[_at(Q_HS + 2, n)], A[_at(Q_HS + 3, n)], A[_at(Q_HS + 4, n)],
+                A[_at(Q_HS + 5, n)], th_s, om_s, u_s - td0, u_s - td1, u_s - td2)
+            A[_at(S_TH_S, n)] = _flush(th1)
+            A[_at(S_OM_S, n)] = _flush(om1)
+            A[_at(W_TH0_S, n)] = th_s
+            A[_at(W_OM0_S, n)] = om_s
+            A[_at(W_TH1, n)] = th1
+            A[_at(W_REACH, n)] = abs(om1 - om_s) * dt * 0.25
+            A[_at(W_FB_S, n)] = 0.0
             n_fb += 0 if clear_m else 1
     return n_fb
 
 
 @njit(cache=True, **LANES)
 def _near_obstacles(A, obstacles, L):
-    """Keep the slave's exact step on the lanes of joint ``j`` that stay clear
-    of every obstacle (:func:`smcspo.world.identified.clear_of_obstacles`); flag the
-    others (``W_FB_S``) for :func:`_fallbacks` and return their number."""
+    """Flag the slaves whose exact step comes near an obstacle
+    (:func:`smcspo.world.identified.clear_of_obstacles`; ``W_FB_S``, the number of
+    obstacles near) for :func:`_fallbacks`, and return their number; the others keep
+    their exact step."""
     n_fb = 0
     for j in range(N_JOINTS):
         for i in range(obstacles.shape[0]):
@@ -347,57 +410,58 @@ def _near_obstacles(A, obstacles, L):
                 continue
             pos, side = obstacles[i, 1], obstacles[i, 2]
             for r in range(L):
-                near = (max(side * (A[_at(O_X + X_LTH_S, j, r)] - pos), side * (A[_at(O_W + W_TH1, j, r)] - pos))
-                        + A[_at(O_W + W_REACH, j, r)] >= 0.0)
-                A[_at(O_W + W_FB_S, j, r)] = 1.0 if near else A[_at(O_W + W_FB_S, j, r)]
+                n = j * LP + r
+                near = (max(side * (A[_at(W_TH0_S, n)] - pos), side * (A[_at(W_TH1, n)] - pos))
+                        + A[_at(W_REACH, n)] >= 0.0)
+                A[_at(W_FB_S, n)] += 1.0 if near else 0.0
         for r in range(L):
-            near = A[_at(O_W + W_FB_S, j, r)] != 0.0
-            A[_at(O_X + X_LTH_S, j, r)] = A[_at(O_X + X_LTH_S, j, r)] if near else _flush(A[_at(O_W + W_TH1, j, r)])
-            A[_at(O_X + X_LOM_S, j, r)] = A[_at(O_X + X_LOM_S, j, r)] if near else _flush(A[_at(O_W + W_OM1, j, r)])
-            n_fb += 1 if near else 0
+            n_fb += 1 if A[_at(W_FB_S, j * LP + r)] != 0.0 else 0
     return n_fb
 
 
 @njit(cache=True, **LANES)
 def _fallbacks(A, Pw, obstacles, stage, xs, alive, dt, h, nsub):
-    """The flagged lanes of joint ``j`` one by one, with the scalar code: a master near
-    its end stops (:func:`smcspo.world.master.master_rk4`), a slave near an obstacle
+    """The flagged lanes one by one, with the scalar code: a master near its end stops
+    (:func:`smcspo.world.master.master_rk4`), a slave near an obstacle
     (:func:`smcspo.world.identified.integrate_slave_rk4`); runs that left their bounds
     are skipped."""
     for j in range(N_JOINTS):
         for r in range(alive.shape[0]):
+            n = j * LP + r
             if not alive[r]:
                 continue
             p = Pw[r, j]
-            if A[_at(O_W + W_FB_M, j, r)] != 0.0:
-                a, b = master_rk4(p, A[_at(O_X + X_LTH_M, j, r)], A[_at(O_X + X_LOM_M, j, r)], A[_at(O_W + W_V0, j, r)], A[_at(O_W + W_V1, j, r)],
-                                  A[_at(O_W + W_V2, j, r)], dt, nsub)
-                A[_at(O_X + X_LTH_M, j, r)] = _flush(a)
-                A[_at(O_X + X_LOM_M, j, r)] = _flush(b)
-            if A[_at(O_W + W_FB_S, j, r)] != 0.0:
-                xs[X_TH_S + j] = A[_at(O_X + X_LTH_S, j, r)]
-                xs[X_OM_S + j] = A[_at(O_X + X_LOM_S, j, r)]
-                integrate_slave_rk4(p, obstacles, stage, j, xs, A[_at(O_W + W_US, j, r)], h, nsub)
-                A[_at(O_X + X_LTH_S, j, r)] = _flush(xs[X_TH_S + j])
-                A[_at(O_X + X_LOM_S, j, r)] = _flush(xs[X_OM_S + j])
+            if A[_at(W_FB_M, n)] != 0.0:
+                a, b = master_rk4(p, A[_at(W_TH0_M, n)], A[_at(W_OM0_M, n)], A[_at(W_V0, n)],
+                                  A[_at(W_V1, n)], A[_at(W_V2, n)], dt, nsub)
+                A[_at(S_TH_M, n)] = _flush(a)
+                A[_at(S_OM_M, n)] = _flush(b)
+            if A[_at(W_FB_S, n)] != 0.0:
+                xs[X_TH_S + j] = A[_at(W_TH0_S, n)]
+                xs[X_OM_S + j] = A[_at(W_OM0_S, n)]
+                integrate_slave_rk4(p, obstacles, stage, j, xs, A[_at(W_US, n)], h, nsub)
+                A[_at(S_TH_S, n)] = _flush(xs[X_TH_S + j])
+                A[_at(S_OM_S, n)] = _flush(xs[X_OM_S + j])
 
 
 @njit(cache=True, **LANES)
 def _bounds(A, L):
-    """``W_FAIL``: which lanes of joint ``j`` left their bounds after the period
+    """``W_FAIL``: which lanes left their bounds after the period
     (:func:`smcspo.sim.loop.check_state`'s tests); returns their number."""
-    n_fail = 0
     n_fail = 0
     for j in range(N_JOINTS):
         for r in range(L):
-            ok = ((A[_at(Q_TH_LO, j, r)] <= A[_at(O_X + X_LTH_M, j, r)]) & (A[_at(O_X + X_LTH_M, j, r)] <= A[_at(Q_TH_HI, j, r)])
-                  & (abs(A[_at(O_X + X_LOM_M, j, r)]) <= A[_at(Q_OM_MAX, j, r)])
-                  & (A[_at(Q_TH_LO, j, r)] <= A[_at(O_X + X_LTH_S, j, r)]) & (A[_at(O_X + X_LTH_S, j, r)] <= A[_at(Q_TH_HI, j, r)])
-                  & (abs(A[_at(O_X + X_LOM_S, j, r)]) <= A[_at(Q_OM_MAX, j, r)])
-                  & (abs(A[_at(O_X + X_M1, j, r)]) < np.inf) & (abs(A[_at(O_X + X_M2, j, r)]) < np.inf)
-                  & (abs(A[_at(O_X + X_M3, j, r)]) < np.inf) & (abs(A[_at(O_X + X_S1, j, r)]) < np.inf)
-                  & (abs(A[_at(O_X + X_S2, j, r)]) < np.inf) & (abs(A[_at(O_X + X_S3, j, r)]) < np.inf))
-            A[_at(O_W + W_FAIL, j, r)] = 0.0 if ok else 1.0
+            n = j * LP + r
+            lo = A[_at(Q_TH_LO, n)]
+            hi = A[_at(Q_TH_HI, n)]
+            om_max = A[_at(Q_OM_MAX, n)]
+            th_m = A[_at(S_TH_M, n)]
+            th_s = A[_at(S_TH_S, n)]
+            ok = ((lo <= th_m) & (th_m <= hi) & (abs(A[_at(S_OM_M, n)]) <= om_max)
+                  & (lo <= th_s) & (th_s <= hi) & (abs(A[_at(S_OM_S, n)]) <= om_max))
+            for row in (S_M1, S_M2, S_M3, S_S1, S_S2, S_S3):
+                ok &= abs(A[_at(row, n)]) < np.inf
+            A[_at(W_FAIL, n)] = 0.0 if ok else 1.0
             n_fail += 0 if ok else 1
     return n_fail
 
@@ -407,19 +471,20 @@ def _status(A, r):
     """:func:`smcspo.sim.loop.check_state`'s status of run ``r`` from its lanes, in its
     order (joint by joint: the angles and rates, then the observers)."""
     for j in range(N_JOINTS):
-        if A[_at(O_W + W_FAIL, j, r)] == 0.0:
+        n = j * LP + r
+        if A[_at(W_FAIL, n)] == 0.0:
             continue
         for slot in range(4):
-            v = A[_at(O_X + (X_LTH_M, X_LOM_M, X_LTH_S, X_LOM_S)[slot], j, r)]
+            v = A[_at((S_TH_M, S_OM_M, S_TH_S, S_OM_S)[slot], n)]
             if slot % 2 == 0:
-                if not (A[_at(Q_TH_LO, j, r)] <= v <= A[_at(Q_TH_HI, j, r)]):
+                if not (A[_at(Q_TH_LO, n)] <= v <= A[_at(Q_TH_HI, n)]):
                     return 1 + 3 * slot + j
-            elif not (abs(v) <= A[_at(Q_OM_MAX, j, r)]):
+            elif not (abs(v) <= A[_at(Q_OM_MAX, n)]):
                 return 1 + 3 * slot + j
         for i in range(3):
-            if not (abs(A[_at(O_X + X_M1 + i, j, r)]) < np.inf):
+            if not (abs(A[_at(S_M1 + i, n)]) < np.inf):
                 return 1 + 3 * SLOT_MASTER_OBSERVER + j
-            if not (abs(A[_at(O_X + X_S1 + i, j, r)]) < np.inf):
+            if not (abs(A[_at(S_S1 + i, n)]) < np.inf):
                 return 1 + 3 * SLOT_SLAVE_OBSERVER + j
     return 0
 
@@ -474,66 +539,60 @@ def batch_key(compiled) -> tuple:
             float(compiled.slave["reference"][0]))
 
 
-def _rows(values: np.ndarray) -> np.ndarray:
-    """(L, 3) values by run and joint -> one row over the lanes, ``j L + r``."""
-    return np.ascontiguousarray(values.T).reshape(-1)
-
-
 def lane_arrays(compileds: Sequence, metrics: Sequence) -> tuple:
     """``(A, ring, Pw)`` of :func:`run_lanes` for the runs ``compileds`` with their
     summaries' accumulators ``metrics`` (:class:`smcspo.analysis.summary.Metrics`):
-    parameters and initial states in ``A`` (flat: rows of ``N_JOINTS * LP``, the
-    lanes past ``L`` zero), the accumulators and ``ring`` zero."""
+    parameters and initial states in ``A`` (the lanes past the runs' zero), the
+    accumulators and ``ring`` zero."""
     from smcspo.sim.engine import _RunState
 
     L = len(compileds)
-    Pm = np.stack([c.master for c in compileds])
-    Ps = np.stack([c.slave for c in compileds])
-    Pw = np.stack([c.world.P for c in compileds])
     if not 1 <= L <= LP:
         raise ValueError(f"{L} runs: a batch of lanes holds 1 to {LP}")
-    A3 = np.zeros((N_A, N_JOINTS, LP))
-    Q = np.zeros((N_Q, 3 * L))
-    for row, v in (
-            (Q_MK1, Pm["spo"]["k1"]), (Q_MK2, Pm["spo"]["k2"]), (Q_MA3, Pm["spo"]["alpha3"]),
-            (Q_MEPS, Pm["spo"]["eps0"]), (Q_MJ, Pm["spo"]["J"]), (Q_MB, Pm["spo"]["B"]),
-            (Q_JD, Pm["impedance"]["J_d"]), (Q_BD, Pm["impedance"]["B_d"]),
-            (Q_KD, Pm["impedance"]["K_d"]), (Q_KF, Pm["impedance"]["k_f"]),
-            (Q_THREF, Pm["impedance"]["th_ref"]), (Q_UMAX_M, Pm["u_max"]),
-            (Q_SK1, Ps["spo"]["k1"]), (Q_SK2, Ps["spo"]["k2"]), (Q_SA3, Ps["spo"]["alpha3"]),
-            (Q_SEPS, Ps["spo"]["eps0"]), (Q_SJ, Ps["spo"]["J"]), (Q_SB, Ps["spo"]["B"]),
-            (Q_C, Ps["smc"]["c"]), (Q_K, Ps["smc"]["K"]), (Q_E, Ps["smc"]["e"]),
-            (Q_UMAX_S, Ps["u_max"]), (Q_KH, Pw["K_h"]), (Q_BH, Pw["B_h"]),
-            (Q_NOISE, Pw["noise_std"]), (Q_RES, Pw["resolution"]), (Q_TH_LO, Pw["th_lo"]),
-            (Q_TH_HI, Pw["th_hi"]), (Q_OM_MAX, Pw["om_max"]),
-            (Q_STOP_LO_M, Pw["stop_lo_m"]), (Q_STOP_HI_M, Pw["stop_hi_m"])):
-        Q[row] = _rows(v)
-    for row, f, shape in ((Q_FM, "F_m", (2, 2)), (Q_HM, "H_m", (2, 3)),
-                          (Q_FS, "F_s", (2, 2)), (Q_HS, "H_s", (2, 3))):
-        flat = Pw[f].reshape(L, N_JOINTS, -1)  # F[0, 0], F[0, 1], F[1, 0], ...
-        for i in range(shape[0] * shape[1]):
-            Q[row + i] = _rows(flat[:, :, i])
-    stops = np.stack([mt.stops for mt in metrics])  # (L, 6, 3)
-    for i, row in enumerate((Q_LO_S, Q_HI_S, Q_LO_M, Q_HI_M, Q_SAT_U)):
-        Q[row] = _rows(stops[:, i])
-    Q[Q_KF_METRIC] = _rows(np.stack([mt.k_f for mt in metrics]))
-    X = np.zeros((N_XL, 3 * L))
+    c0 = compileds[0]
+    # records filled row by row (np.stack promotes structured dtypes field by field)
+    Pm = np.empty((L, N_JOINTS), c0.master.dtype)
+    Ps = np.empty((L, N_JOINTS), c0.slave.dtype)
+    Pw = np.empty((L, N_JOINTS), c0.world.P.dtype)
+    for i, c in enumerate(compileds):
+        Pm[i] = c.master
+        Ps[i] = c.slave
+        Pw[i] = c.world.P
     states = [_RunState(c) for c in compileds]
     x = np.stack([s.x for s in states])
     obs_m = np.stack([s.master["obs"][0] for s in states])  # (L, 3, 3)
     obs_s = np.stack([s.slave["obs"][0] for s in states])
-    for row, v in ((X_LTH_M, x[:, 0:3]), (X_LOM_M, x[:, 3:6]), (X_LTH_S, x[:, 6:9]),
-                   (X_LOM_S, x[:, 9:12]),
-                   (X_M1, obs_m[:, :, 0]), (X_M2, obs_m[:, :, 1]), (X_M3, obs_m[:, :, 2]),
-                   (X_S1, obs_s[:, :, 0]), (X_S2, obs_s[:, :, 1]), (X_S3, obs_s[:, :, 2]),
-                   (X_XD, np.stack([s.slave["x_d"][0] for s in states])),
-                   (X_TEH, np.stack([s.channel["master_received"]["tau_e_hat"][0]
-                                     for s in states]))):
-        X[row] = _rows(v)
-    A3[:N_Q, :, :L] = Q.reshape(N_Q, N_JOINTS, L)
-    A3[O_X:O_R, :, :L] = X.reshape(N_XL, N_JOINTS, L)
+    stops = np.stack([mt.stops for mt in metrics])  # (L, 6, 3)
+    rows = [
+        (Q_MK1, Pm["spo"]["k1"]), (Q_MK2, Pm["spo"]["k2"]), (Q_MA3, Pm["spo"]["alpha3"]),
+        (Q_MEPS, Pm["spo"]["eps0"]), (Q_MJ, Pm["spo"]["J"]), (Q_MB, Pm["spo"]["B"]),
+        (Q_JD, Pm["impedance"]["J_d"]), (Q_BD, Pm["impedance"]["B_d"]),
+        (Q_KD, Pm["impedance"]["K_d"]), (Q_KF, Pm["impedance"]["k_f"]),
+        (Q_THREF, Pm["impedance"]["th_ref"]), (Q_UMAX_M, Pm["u_max"]),
+        (Q_SK1, Ps["spo"]["k1"]), (Q_SK2, Ps["spo"]["k2"]), (Q_SA3, Ps["spo"]["alpha3"]),
+        (Q_SEPS, Ps["spo"]["eps0"]), (Q_SJ, Ps["spo"]["J"]), (Q_SB, Ps["spo"]["B"]),
+        (Q_C, Ps["smc"]["c"]), (Q_K, Ps["smc"]["K"]), (Q_E, Ps["smc"]["e"]),
+        (Q_UMAX_S, Ps["u_max"]), (Q_KH, Pw["K_h"]), (Q_BH, Pw["B_h"]),
+        (Q_NOISE, Pw["noise_std"]), (Q_RES, Pw["resolution"]), (Q_TH_LO, Pw["th_lo"]),
+        (Q_TH_HI, Pw["th_hi"]), (Q_OM_MAX, Pw["om_max"]),
+        (Q_STOP_LO_M, Pw["stop_lo_m"]), (Q_STOP_HI_M, Pw["stop_hi_m"]),
+        (Q_KF_METRIC, np.stack([mt.k_f for mt in metrics])),
+        (S_TH_M, x[:, 0:3]), (S_OM_M, x[:, 3:6]), (S_TH_S, x[:, 6:9]), (S_OM_S, x[:, 9:12]),
+        (S_M1, obs_m[:, :, 0]), (S_M2, obs_m[:, :, 1]), (S_M3, obs_m[:, :, 2]),
+        (S_S1, obs_s[:, :, 0]), (S_S2, obs_s[:, :, 1]), (S_S3, obs_s[:, :, 2]),
+        (S_XD, np.stack([s.slave["x_d"][0] for s in states])),
+        (S_TEH, np.stack([s.channel["master_received"]["tau_e_hat"][0] for s in states])),
+    ]
+    for i, row in enumerate((Q_LO_S, Q_HI_S, Q_LO_M, Q_HI_M, Q_SAT_U)):
+        rows.append((row, stops[:, i]))
+    for row, f in ((Q_FM, "F_m"), (Q_HM, "H_m"), (Q_FS, "F_s"), (Q_HS, "H_s")):
+        flat = Pw[f].reshape(L, N_JOINTS, -1)  # F[0, 0], F[0, 1], F[1, 0], ...
+        rows.extend((row + i, flat[:, :, i]) for i in range(flat.shape[2]))
+    A = np.zeros((N_A, N_JOINTS, LP))
+    for row, v in rows:
+        A[row, :, :L] = v.T  # (L, 3) by run and joint -> [joint, run]
     ring = np.zeros((metrics[0].ring.shape[0], 2, N_JOINTS, LP))
-    return A3.reshape(-1), ring, Pw
+    return A.reshape(-1), ring, Pw
 
 
 def simulate_summaries(scenarios: Sequence, compileds: Sequence, *,
@@ -566,7 +625,7 @@ def simulate_summaries(scenarios: Sequence, compileds: Sequence, *,
         if status[r]:
             out.append(simulate_summary(sc, compiled=compileds[r], operator_still=still[r]))
             continue
-        mt.r[:] = A.reshape(N_A, N_JOINTS, LP)[O_R:O_W, :, r]
+        mt.r[:] = A.reshape(N_A, N_JOINTS, LP)[O_R:O_R + N_R, :, r]
         mt.ring[:] = ring[:, :, :, r]
         mt.n = int(done[r])
         out.append(run_summary(mt, sc, periods=int(done[r]), wall_time_s=wall,

@@ -91,6 +91,22 @@ def test_lanes_with_their_own_gains_and_a_full_batch():
         _same(got, simulate_summary(sc, compiled=c))
 
 
+def test_masters_at_their_end_stops_step_lane_by_lane():
+    """Masters pressed against an end stop (the end effector's put at 40 deg, which the
+    operator's motion to 81 deg passes): their RK4 steps, lane by lane, are the single
+    runs' (and some runs' stop is further, so lanes differ in which step they take)."""
+    scs, cs = _batch("paper/end-effector", 4, 20.0)
+    for i, c in enumerate(cs):
+        P = c.world.P.copy()
+        P["stop_hi_m"][2] = np.deg2rad(40.0 + 30.0 * (i % 2))
+        cs[i] = c._replace(world=c.world._replace(P=P))
+    lanes = simulate_summaries(scs, cs)
+    for sc, c, got in zip(scs, cs, lanes):
+        want = simulate_summary(sc, compiled=c)
+        _same(got, want)
+        assert want["end_effector"]["max_abs_theta_m_deg"] < 72.0  # held by the stop
+
+
 def test_a_diverged_run_is_reported_as_alone():
     """A run that leaves its bounds (here a rate bound of 0.05 rad/s on its end effector,
     which the motion exceeds after a few seconds) beside runs that do not: its
@@ -122,3 +138,36 @@ def test_the_hydraulic_slave_is_not_covered():
         "duration_s": 0.01, "slave.model": "hydraulic", "mismatch.slave_inertia": 1.0,
         "mismatch.slave_damping": 1.0}))
     assert "hydraulic" in lanes_refusal(c)
+
+
+def test_sweep_workers_run_lanes(monkeypatch):
+    """A worker's chunk of a mismatch sweep goes through the lanes (counted), and its
+    rows are the single runs' rows."""
+    import smcspo.sim.lanes as lanes_mod
+    from smcspo.sweep import Sweep
+    from smcspo.sweep.worker import metric_columns, run_chunk
+
+    calls = []
+    real = lanes_mod.simulate_summaries
+
+    def counted(scs, cs, **kw):
+        calls.append(len(cs))
+        return real(scs, cs, **kw)
+
+    monkeypatch.setattr(lanes_mod, "simulate_summaries", counted)
+    sw = Sweep({"base": "paper/end-effector", "seed": 0, "runs": LP + 3,
+                "set": {"duration_s": 2.0},
+                "vary": {"mismatch.slave_inertia": {"dist": "uniform", "low": 0.8,
+                                                    "high": 1.25}}}, workers=1)
+    items = list(sw.spec.iter_runs())
+    from pathlib import Path
+
+    rows = run_chunk(sw.base.raw, sw.base.source_file,
+                     str(Path(sw.base.source_file).parent), dict(sw.spec.fixed), items)
+    assert calls == [LP, 3]
+    for row, (_, values) in zip(rows, items):
+        want = metric_columns(simulate_summary("paper/end-effector", overrides={
+            "duration_s": 2.0, **values}))
+        for k, v in want.items():
+            assert row[k] == v or (math.isnan(v) and math.isnan(row[k])), k
+        assert row["status"] == "ok"

@@ -140,10 +140,17 @@ def test_the_hydraulic_slave_is_not_covered():
     assert "hydraulic" in lanes_refusal(c)
 
 
-def test_sweep_workers_run_lanes(monkeypatch):
-    """A worker's chunk of a mismatch sweep goes through the lanes (counted), and its
-    rows are the single runs' rows."""
+@pytest.mark.parametrize("field, low, high", [
+    ("mismatch.slave_inertia", 0.8, 1.25),  # each run compiled from the first
+    ("impedance.inertia", 1.5, 2.5),        # each run compiled in full
+])
+def test_sweep_workers_run_lanes(monkeypatch, field, low, high):
+    """A worker's chunk of a sweep goes through the lanes (counted: LP + 3 runs are a
+    batch of LP and one of 3, which runs run by run, below MIN_LANES), also when each
+    run is compiled in full (the same noise draws made one array), and its rows are the
+    single runs' rows."""
     import smcspo.sim.lanes as lanes_mod
+    from smcspo.sim.lanes import MIN_LANES
     from smcspo.sweep import Sweep
     from smcspo.sweep.worker import metric_columns, run_chunk
 
@@ -157,14 +164,14 @@ def test_sweep_workers_run_lanes(monkeypatch):
     monkeypatch.setattr(lanes_mod, "simulate_summaries", counted)
     sw = Sweep({"base": "paper/end-effector", "seed": 0, "runs": LP + 3,
                 "set": {"duration_s": 2.0},
-                "vary": {"mismatch.slave_inertia": {"dist": "uniform", "low": 0.8,
-                                                    "high": 1.25}}}, workers=1)
+                "vary": {field: {"dist": "uniform", "low": low, "high": high}}}, workers=1)
     items = list(sw.spec.iter_runs())
     from pathlib import Path
 
     rows = run_chunk(sw.base.raw, sw.base.source_file,
                      str(Path(sw.base.source_file).parent), dict(sw.spec.fixed), items)
-    assert calls == [LP, 3]
+    assert 3 < MIN_LANES <= LP
+    assert calls == [LP]
     for row, (_, values) in zip(rows, items):
         want = metric_columns(simulate_summary("paper/end-effector", overrides={
             "duration_s": 2.0, **values}))

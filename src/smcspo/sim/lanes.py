@@ -102,6 +102,9 @@ N_A = O_R + N_R + 23
 LP = 16
 #: Entries of a row of ``A``.
 ROW = N_JOINTS * LP
+#: Fewest runs worth a batch: below, the lanes' loops cost more a run than the scalar
+#: kernel (one lane: about 600 against 310-350 ns a period).
+MIN_LANES = 4
 
 
 @njit(cache=True, inline="always")
@@ -529,14 +532,15 @@ def lanes_refusal(compiled) -> str | None:
 
 
 def batch_key(compiled) -> tuple:
-    """What the runs of one batch share: the operator's motion, obstacles, noise draws
-    (by identity: runs compiled from one another share them,
-    :func:`smcspo.sim.compile.compile_mismatched`), period, substeps, duration and the
-    slaves' reference."""
+    """What the runs of one batch share: the operator's motion and the obstacles (by
+    content), the noise draws (by identity: runs compiled from one another share them,
+    :func:`smcspo.sim.compile.compile_mismatched`, and a sweep worker gives runs of the
+    same draws the same array, :meth:`smcspo.sweep.worker._Base.compile`), period,
+    substeps, duration and the slaves' reference."""
     w = compiled.world
-    return (id(w.knot_t), id(w.knot_q), id(w.knot_n), id(w.knot_kind), id(w.obstacles),
-            id(w.noise), compiled.dt, compiled.nsub, compiled.n_steps,
-            float(compiled.slave["reference"][0]))
+    arrays = (w.knot_t, w.knot_q, w.knot_n, w.knot_kind, w.obstacles)
+    return (tuple((a.shape, a.tobytes()) for a in arrays), id(w.noise), compiled.dt,
+            compiled.nsub, compiled.n_steps, float(compiled.slave["reference"][0]))
 
 
 def lane_arrays(compileds: Sequence, metrics: Sequence) -> tuple:

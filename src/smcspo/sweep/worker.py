@@ -21,6 +21,8 @@ import os
 import time
 from typing import Any, Mapping, Sequence
 
+import numpy as np
+
 from smcspo.config import validate_raw
 from smcspo.errors import ScenarioError
 from smcspo.paper import JOINTS
@@ -109,6 +111,12 @@ class _Base:
             self.compiled[key] = like  # the latest last
             return compile_mismatched(like, sc)
         compiled = compile_scenario(sc)
+        for kept in self.compiled.values():  # the same draws: the same array, so that
+            # the runs can share a batch of lanes (smcspo.sim.lanes.batch_key)
+            n = kept.world.noise
+            if n.shape == compiled.world.noise.shape and np.array_equal(n, compiled.world.noise):
+                compiled = compiled._replace(world=compiled.world._replace(noise=n))
+                break
         if compiled.world.noise.nbytes + link_bytes(sc) <= KEPT_COMPILE_BYTES:
             self.compiled[key] = compiled
             while len(self.compiled) > KEPT_COMPILES:
@@ -212,10 +220,10 @@ def run_chunk(raw: Mapping[str, Any], source: str, base_dir: str | None,
 
     Runs that :mod:`smcspo.sim.lanes` covers and that share a world (the operator's
     motion, obstacles, noise draws: runs compiled from one another) go side by side in
-    lanes, up to ``LP`` at a time (:func:`smcspo.sim.lanes.simulate_summaries`, the
-    same summaries bit for bit); the others one by one.
+    lanes, ``MIN_LANES`` to ``LP`` at a time (:func:`smcspo.sim.lanes.simulate_summaries`,
+    the same summaries bit for bit); the others one by one.
     """
-    from smcspo.sim.lanes import LP, batch_key, lanes_refusal, simulate_summaries
+    from smcspo.sim.lanes import LP, MIN_LANES, batch_key, lanes_refusal, simulate_summaries
 
     rows: list[dict[str, Any]] = []
     batches: dict[tuple, list] = {}
@@ -223,6 +231,10 @@ def run_chunk(raw: Mapping[str, Any], source: str, base_dir: str | None,
 
     def flush(key) -> None:
         batch = batches.pop(key)
+        if len(batch) < MIN_LANES:  # too few to gain from lanes
+            for row, p in batch:
+                _finish(row, lambda p=p: _summary(*p))
+            return
         try:
             summaries = simulate_summaries([p[0] for _, p in batch], [p[1] for _, p in batch],
                                            operator_still=[p[2] for _, p in batch])

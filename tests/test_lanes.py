@@ -133,6 +133,13 @@ def test_what_lanes_do_not_cover_is_named(name, overrides, reason):
     assert reason in lanes_refusal(c)
 
 
+def test_runs_that_cannot_share_lanes_are_refused():
+    scs, cs = _batch("paper/end-effector", 2, 0.5)
+    other = load_scenario("paper/end-effector", overrides={"duration_s": 0.6})
+    with pytest.raises(ValueError, match="run 1 cannot share"):
+        simulate_summaries([scs[0], other], [cs[0], compile_scenario(other)])
+
+
 def test_the_hydraulic_slave_is_not_covered():
     c = compile_scenario(load_scenario("paper/end-effector", overrides={
         "duration_s": 0.01, "slave.model": "hydraulic", "mismatch.slave_inertia": 1.0,

@@ -5,11 +5,14 @@ in SIMD lanes (issue 16).
 joints with record parameters, and a division checks its divisor, so none of it
 vectorizes across runs (docs/performance.md, "What lanes would buy"). Here each joint of
 each run is a *lane*: on the identified slave with the ideal channel the three joints'
-loops (master, channel, slave, world) are independent, so lane ``n = j L + r`` (joint
-``j`` of run ``r`` of ``L``) carries one joint's whole bilateral loop. Every parameter
-and state is a row over the lanes (a structure of arrays), the innermost loop runs over
-the lanes, and the kernel is compiled with IEEE division (``error_model="numpy"``):
-LLVM then advances four lanes per instruction.
+loops (master, channel, slave, world) are independent, so lane ``n = j LP + r`` (joint
+``j`` of run ``r``, up to :data:`LP` runs) carries one joint's whole bilateral loop: the
+master device with the hand (eq. 38), the master SPO (eq. 9-12) and impedance control
+(eq. 40-41), the slave's reference (eq. 42-46), SMCSPO (eq. 26, 47), the slave SPO and
+``tau_e_hat = -J_s psihat_s`` (eq. 36-37), the identified slave (eq. 39, 48). Every
+parameter and state is a row over the lanes (a structure of arrays), the innermost loop
+runs over the lanes, and the kernel is compiled with IEEE division
+(``error_model="numpy"``): LLVM then advances four lanes per instruction.
 
 The arithmetic is the stations' and the world's own inline kernels
 (:func:`~smcspo.control.spo.spo_rhs`, :func:`~smcspo.control.sliding_mode.smcspo_control`,
@@ -145,11 +148,10 @@ def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturb
 
     A period is phases, each a loop over the lanes in a function of its own
     (:func:`_contact`, :func:`_master`, :func:`_slave`, :func:`_world`,
-    :func:`_near_obstacles`, :func:`_bounds`): short loop bodies, whose iterations the
-    processor overlaps (one long body is one long chain of dependent divisions), and
-    whose values end with the loop, as the vectorizer needs. Each counts its lanes
-    from 0 (a lane index of unknown sign makes Numba's negative-index wraparound an
-    indirect address, which also stops the vectorizer).
+    :func:`_near_obstacles`, :func:`_bounds`), whose values end with the loop, as the
+    vectorizer needs (one loop with values used after it was not vectorized). Each
+    counts its lanes from 0 (a lane index of unknown sign makes Numba's negative-index
+    wraparound an indirect address, which also stops the vectorizer).
     """
     n_lanes = status.shape[0]
     n_alive = n_lanes
@@ -215,7 +217,9 @@ def _contact(A, ring, obstacles, slot, L):
 def _master(A, draws, dt, L):
     """Both sensors (:func:`smcspo.world.sensors.sense_angles`, the period's standard
     normal ``draws``) and the master station
-    (:func:`smcspo.control.master.master_step`: position-force, the SPO's estimate)."""
+    (:func:`smcspo.control.master.master_step`: position-force, the SPO's estimate):
+    ``tau_h_hat = J_m psihat_m`` (eq. 12), ``u_m`` (eq. 41, reflecting ``k_f tau_e_hat``),
+    the SPO's forward Euler step (eq. 9-11) and its rates, sent to the slave."""
     for j in range(N_JOINTS):
         dm = draws[j]
         ds = draws[N_JOINTS + j]
@@ -253,8 +257,9 @@ def _master(A, draws, dt, L):
 @njit(cache=True, **LANES)
 def _slave(A, dt, ref_kind, L):
     """The slave station on the master's message of this period
-    (:func:`smcspo.control.slave.slave_step`: the reference ``ref_kind``, SMCSPO, the
-    torque interface, the SPO's estimate), and its message to the master."""
+    (:func:`smcspo.control.slave.slave_step`: the reference ``ref_kind``, eq. 42-46;
+    SMCSPO, eq. 26 and 47; the torque interface; the SPO, eq. 9-11), and its message to
+    the master, ``tau_e_hat = -J_s psihat_s`` (eq. 36-37)."""
     for j in range(N_JOINTS):
         for r in range(L):
             n = j * LP + r
@@ -612,6 +617,13 @@ def simulate_summaries(scenarios: Sequence, compileds: Sequence, *,
     from smcspo.sim.engine import simulate_summary
 
     L = len(compileds)
+    key = batch_key(compileds[0])
+    for i, c in enumerate(compileds):
+        why = lanes_refusal(c)
+        if why is not None or batch_key(c) != key:
+            raise ValueError(f"run {i} cannot share these lanes: "
+                             + (why or "its motion, obstacles, noise draws, period, duration "
+                                "or reference differ from run 0's"))
     still = list(operator_still) if operator_still is not None else [None] * L
     metrics = [Metrics(sc) for sc in scenarios]
     A, ring, Pw = lane_arrays(compileds, metrics)

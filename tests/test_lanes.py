@@ -15,6 +15,23 @@ from smcspo.sim.engine import simulate_summary
 from smcspo.sim.lanes import LP, batch_key, lanes_refusal, simulate_summaries
 
 
+@pytest.fixture
+def batches(monkeypatch):
+    """The sizes of the batches that ran in lanes (so that a test whose runs fell back
+    to one by one fails)."""
+    import smcspo.sim.lanes as lanes_mod
+
+    sizes = []
+    real = lanes_mod._summaries_in_lanes
+
+    def counted(scs, cs, still):
+        sizes.append(len(cs))
+        return real(scs, cs, still)
+
+    monkeypatch.setattr(lanes_mod, "_summaries_in_lanes", counted)
+    return sizes
+
+
 def _flat(d, prefix=""):
     out = {}
     for k, v in d.items():
@@ -58,18 +75,19 @@ def _batch(name, draws, duration, seed=0, extra=None):
     ("paper/end-effector", 4.0),          # free motion, both devices' end stops far
     ("paper/end-effector-contact", 30.0),  # contact: slaves in RK4 lane by lane
 ])
-def test_lanes_equal_single_runs(name, duration):
+def test_lanes_equal_single_runs(name, duration, batches):
     scs, cs = _batch(name, 5, duration)
     assert lanes_refusal(cs[0]) is None
     assert len({batch_key(c) for c in cs}) == 1
     lanes = simulate_summaries(scs, cs)
+    assert batches == [5]
     for sc, c, got in zip(scs, cs, lanes):
         _same(got, simulate_summary(sc, compiled=c))
     if "contact" in name:
         assert all(s["end_effector"]["contact_s"] > 1.0 for s in lanes)
 
 
-def test_lanes_with_their_own_gains_and_a_full_batch():
+def test_lanes_with_their_own_gains_and_a_full_batch(batches):
     """Every run its own gains (the compile of each in full) and the master near its
     end stops: a batch of LP runs, each its single run."""
     rng = np.random.default_rng(3)
@@ -89,9 +107,10 @@ def test_lanes_with_their_own_gains_and_a_full_batch():
                                             noise=base.world.noise)) for c in cs]
     for sc, c, got in zip(scs, cs, simulate_summaries(scs, cs)):
         _same(got, simulate_summary(sc, compiled=c))
+    assert batches == [LP]
 
 
-def test_masters_at_their_end_stops_step_lane_by_lane():
+def test_masters_at_their_end_stops_step_lane_by_lane(batches):
     """Masters pressed against an end stop (the end effector's put at 40 deg, which the
     operator's motion to 81 deg passes): their RK4 steps, lane by lane, are the single
     runs' (and some runs' stop is further, so lanes differ in which step they take)."""
@@ -101,13 +120,14 @@ def test_masters_at_their_end_stops_step_lane_by_lane():
         P["stop_hi_m"][2] = np.deg2rad(40.0 + 30.0 * (i % 2))
         cs[i] = c._replace(world=c.world._replace(P=P))
     lanes = simulate_summaries(scs, cs)
+    assert batches == [4]
     for sc, c, got in zip(scs, cs, lanes):
         want = simulate_summary(sc, compiled=c)
         _same(got, want)
         assert want["end_effector"]["max_abs_theta_m_deg"] < 72.0  # held by the stop
 
 
-def test_a_diverged_run_is_reported_as_alone():
+def test_a_diverged_run_is_reported_as_alone(batches):
     """A run that leaves its bounds (here a rate bound of 0.05 rad/s on its end effector,
     which the motion exceeds after a few seconds) beside runs that do not: its
     divergence report and summary are its single run's."""
@@ -116,6 +136,7 @@ def test_a_diverged_run_is_reported_as_alone():
     P["om_max"][2] = 0.05
     cs[1] = cs[1]._replace(world=cs[1].world._replace(P=P))
     lanes = simulate_summaries(scs, cs)
+    assert batches == [4]
     single = [simulate_summary(sc, compiled=c) for sc, c in zip(scs, cs)]
     assert single[1]["divergence"] is not None
     assert all(s["divergence"] is None for i, s in enumerate(single) if i != 1)
@@ -133,11 +154,24 @@ def test_what_lanes_do_not_cover_is_named(name, overrides, reason):
     assert reason in lanes_refusal(c)
 
 
-def test_runs_that_cannot_share_lanes_are_refused():
-    scs, cs = _batch("paper/end-effector", 2, 0.5)
-    other = load_scenario("paper/end-effector", overrides={"duration_s": 0.6})
-    with pytest.raises(ValueError, match="run 1 cannot share"):
-        simulate_summaries([scs[0], other], [cs[0], compile_scenario(other)])
+def test_runs_are_grouped_by_what_they_share(batches):
+    """Runs of two durations, a PID run (not covered) and 20 runs of one world: the
+    groups split evenly into batches of at most LP, a group below MIN_LANES and the PID
+    run one by one; every summary in its place and its single run's."""
+    from smcspo.sim.lanes import MIN_LANES
+
+    scs, cs = _batch("paper/end-effector", 20, 0.5)
+    short, short_c = _batch("paper/end-effector", MIN_LANES - 1, 0.3, seed=1)
+    pid = load_scenario("paper/end-effector", overrides={
+        "duration_s": 0.5, "controller.kind": "pid", "controller.pid.bandwidth": 10.0})
+    order = [0, 1, 20, 2, 21, 3, 22] + list(range(4, 20))
+    all_sc = scs + short + [pid]
+    all_c = cs + short_c + [compile_scenario(pid)]
+    order.insert(5, len(all_sc) - 1)
+    got = simulate_summaries([all_sc[i] for i in order], [all_c[i] for i in order])
+    assert sorted(batches) == [10, 10]
+    for i, g in zip(order, got):
+        _same(g, simulate_summary(all_sc[i], compiled=all_c[i]))
 
 
 def test_the_hydraulic_slave_is_not_covered():
@@ -151,24 +185,13 @@ def test_the_hydraulic_slave_is_not_covered():
     ("mismatch.slave_inertia", 0.8, 1.25),  # each run compiled from the first
     ("impedance.inertia", 1.5, 2.5),        # each run compiled in full
 ])
-def test_sweep_workers_run_lanes(monkeypatch, field, low, high):
-    """A worker's chunk of a sweep goes through the lanes (counted: LP + 3 runs are a
-    batch of LP and one of 3, which runs run by run, below MIN_LANES), also when each
-    run is compiled in full (the same noise draws made one array), and its rows are the
-    single runs' rows."""
-    import smcspo.sim.lanes as lanes_mod
-    from smcspo.sim.lanes import MIN_LANES
+def test_sweep_workers_run_lanes(batches, field, low, high):
+    """A worker's chunk of a sweep goes through the lanes (LP + 3 runs: two batches), also
+    when each run is compiled in full (the same noise draws made one array), and its
+    rows are the single runs' rows."""
     from smcspo.sweep import Sweep
     from smcspo.sweep.worker import metric_columns, run_chunk
 
-    calls = []
-    real = lanes_mod.simulate_summaries
-
-    def counted(scs, cs, **kw):
-        calls.append(len(cs))
-        return real(scs, cs, **kw)
-
-    monkeypatch.setattr(lanes_mod, "simulate_summaries", counted)
     sw = Sweep({"base": "paper/end-effector", "seed": 0, "runs": LP + 3,
                 "set": {"duration_s": 2.0},
                 "vary": {field: {"dist": "uniform", "low": low, "high": high}}}, workers=1)
@@ -177,8 +200,7 @@ def test_sweep_workers_run_lanes(monkeypatch, field, low, high):
 
     rows = run_chunk(sw.base.raw, sw.base.source_file,
                      str(Path(sw.base.source_file).parent), dict(sw.spec.fixed), items)
-    assert 3 < MIN_LANES <= LP
-    assert calls == [LP]
+    assert sorted(batches) == [(LP + 3) // 2, (LP + 4) // 2]
     for row, (_, values) in zip(rows, items):
         want = metric_columns(simulate_summary("paper/end-effector", overrides={
             "duration_s": 2.0, **values}))

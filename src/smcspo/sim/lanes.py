@@ -607,24 +607,41 @@ def lane_arrays(compileds: Sequence, metrics: Sequence) -> tuple:
 def simulate_summaries(scenarios: Sequence, compileds: Sequence, *,
                        operator_still: Sequence[bool | None] | None = None
                        ) -> list[dict[str, Any]]:
-    """:func:`smcspo.sim.engine.simulate_summary` of each run, the runs side by side in
-    lanes (:func:`run_lanes`): the validated ``scenarios`` and their ``compileds``,
-    which must share :func:`batch_key` and pass :func:`lanes_refusal`. A run that
-    diverges is run again alone, for its divergence report and the periods
-    :func:`~smcspo.sim.engine.simulate` keeps. ``wall_time_s`` of a lanes run is its
-    share of the batch's kernel time."""
+    """:func:`smcspo.sim.engine.simulate_summary` of each run (the validated
+    ``scenarios`` and their ``compileds``), in order: the runs the lanes cover
+    (:func:`lanes_refusal`) that share a :func:`batch_key` side by side, in batches of
+    :data:`MIN_LANES` to :data:`LP` (a group split evenly), the others one by one. Each
+    summary is the single run's, bit for bit; ``wall_time_s`` of a run in lanes is its
+    share of its batch's kernel time."""
+    from smcspo.sim.engine import simulate_summary
+
+    n = len(compileds)
+    still = list(operator_still) if operator_still is not None else [None] * n
+    groups: dict[tuple, list[int]] = {}
+    for i, c in enumerate(compileds):
+        if lanes_refusal(c) is None:
+            groups.setdefault(batch_key(c), []).append(i)
+    out: list[dict[str, Any] | None] = [None] * n
+    for runs in groups.values():
+        for batch in np.array_split(runs, -(-len(runs) // LP)):
+            if len(batch) >= MIN_LANES:
+                for i, summary in zip(batch, _summaries_in_lanes(
+                        [scenarios[i] for i in batch], [compileds[i] for i in batch],
+                        [still[i] for i in batch])):
+                    out[i] = summary
+    return [s if s is not None else
+            simulate_summary(scenarios[i], compiled=compileds[i], operator_still=still[i])
+            for i, s in enumerate(out)]
+
+
+def _summaries_in_lanes(scenarios, compileds, still) -> list[dict[str, Any]]:
+    """The summaries of one batch of runs (at most :data:`LP`, one :func:`batch_key`,
+    covered) from :func:`run_lanes`; a run that diverges is run again alone, for its
+    divergence report and the periods :func:`~smcspo.sim.engine.simulate` keeps."""
     from smcspo.analysis.summary import Metrics, run_summary
     from smcspo.sim.engine import simulate_summary
 
     L = len(compileds)
-    key = batch_key(compileds[0])
-    for i, c in enumerate(compileds):
-        why = lanes_refusal(c)
-        if why is not None or batch_key(c) != key:
-            raise ValueError(f"run {i} cannot share these lanes: "
-                             + (why or "its motion, obstacles, noise draws, period, duration "
-                                "or reference differ from run 0's"))
-    still = list(operator_still) if operator_still is not None else [None] * L
     metrics = [Metrics(sc) for sc in scenarios]
     A, ring, Pw = lane_arrays(compileds, metrics)
     c0 = compileds[0]
@@ -636,15 +653,15 @@ def simulate_summaries(scenarios: Sequence, compileds: Sequence, *,
               w.disturbances, w.noise, c0.dt, c0.nsub, c0.n_steps,
               float(c0.slave["reference"][0]), status, done, *lane_scratch(L, c0.nsub))
     wall = (time.perf_counter() - t0) / L
+    R = A.reshape(N_A, N_JOINTS, LP)[O_R:O_R + N_R]
     out = []
     for r, (sc, mt) in enumerate(zip(scenarios, metrics)):
         if status[r]:
             out.append(simulate_summary(sc, compiled=compileds[r], operator_still=still[r]))
             continue
-        mt.r[:] = A.reshape(N_A, N_JOINTS, LP)[O_R:O_R + N_R, :, r]
+        mt.r[:] = R[:, :, r]
         mt.ring[:] = ring[:, :, :, r]
         mt.n = int(done[r])
         out.append(run_summary(mt, sc, periods=int(done[r]), wall_time_s=wall,
-                               divergence=None, plant_steps=None,
-                               operator_still=still[r]))
+                               divergence=None, plant_steps=None, operator_still=still[r]))
     return out

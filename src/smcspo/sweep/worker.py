@@ -111,10 +111,12 @@ class _Base:
             self.compiled[key] = like  # the latest last
             return compile_mismatched(like, sc)
         compiled = compile_scenario(sc)
-        for kept in self.compiled.values():  # the same draws: the same array, so that
-            # the runs can share a batch of lanes (smcspo.sim.lanes.batch_key)
-            n = kept.world.noise
-            if n.shape == compiled.world.noise.shape and np.array_equal(n, compiled.world.noise):
+        # the same draws as a kept run's: its array, so that the runs can share a batch
+        # of lanes (smcspo.sim.lanes.batch_key); the last row compared first
+        new = compiled.world.noise
+        for n in {id(k.world.noise): k.world.noise for k in self.compiled.values()}.values():
+            if (n.shape == new.shape and np.array_equal(n[-1], new[-1])
+                    and np.array_equal(n, new)):
                 compiled = compiled._replace(world=compiled.world._replace(noise=n))
                 break
         if compiled.world.noise.nbytes + link_bytes(sc) <= KEPT_COMPILE_BYTES:
@@ -186,6 +188,7 @@ def _prepare(base: _Base | None, raw: Mapping[str, Any], source: str, base_dir: 
 
 
 def _summary(sc, compiled, still) -> dict[str, Any]:
+    """:func:`~smcspo.sim.engine.simulate_summary` of one prepared run."""
     from smcspo.sim.engine import simulate_summary
 
     return simulate_summary(sc, operator_still=still, compiled=compiled)
@@ -218,32 +221,16 @@ def run_chunk(raw: Mapping[str, Any], source: str, base_dir: str | None,
     Each row: ``run_id``, the varied values under their dotted names, the metrics
     ``<joint>.<metric>`` and :data:`TAIL_COLUMNS`.
 
-    Runs that :mod:`smcspo.sim.lanes` covers and that share a world (the operator's
-    motion, obstacles, noise draws: runs compiled from one another) go side by side in
-    lanes, ``MIN_LANES`` to ``LP`` at a time (:func:`smcspo.sim.lanes.simulate_summaries`,
-    the same summaries bit for bit); the others one by one.
+    The chunk's runs are validated and compiled first, then summarised together
+    (:func:`smcspo.sim.lanes.simulate_summaries`: the runs the lanes cover side by side,
+    the others one by one; the summaries are the single runs'). Should that fail, each
+    run is summarised alone, with its own error in its row.
     """
-    from smcspo.sim.lanes import LP, MIN_LANES, batch_key, lanes_refusal, simulate_summaries
+    from smcspo.sim.lanes import simulate_summaries
 
     rows: list[dict[str, Any]] = []
-    batches: dict[tuple, list] = {}
+    todo: list[tuple[dict[str, Any], tuple]] = []
     base = _Base.get(raw, source, base_dir)
-
-    def flush(key) -> None:
-        batch = batches.pop(key)
-        if len(batch) < MIN_LANES:  # too few to gain from lanes
-            for row, p in batch:
-                _finish(row, lambda p=p: _summary(*p))
-            return
-        try:
-            summaries = simulate_summaries([p[0] for _, p in batch], [p[1] for _, p in batch],
-                                           operator_still=[p[2] for _, p in batch])
-        except Exception:  # noqa: BLE001 - one by one, each run's own error in its row
-            summaries = [None] * len(batch)
-        for (row, p), summary in zip(batch, summaries):
-            _finish(row, (lambda s=summary: s) if summary is not None
-                    else (lambda p=p: _summary(*p)))
-
     for run_id, values in items:
         overrides = dict(fixed)
         overrides.update(values)
@@ -254,15 +241,18 @@ def run_chunk(raw: Mapping[str, Any], source: str, base_dir: str | None,
         rows.append(row)
         if prepared is None:
             continue
-        if prepared[1] is None or lanes_refusal(prepared[1]) is not None:
+        if prepared[1] is None:  # no base: validated and compiled alone
             _finish(row, lambda p=prepared: _summary(*p))
-            continue
-        key = batch_key(prepared[1])
-        batches.setdefault(key, []).append((row, prepared))
-        if len(batches[key]) == LP:
-            flush(key)
-    for key in list(batches):
-        flush(key)
+        else:
+            todo.append((row, prepared))
+    try:
+        summaries = simulate_summaries([p[0] for _, p in todo], [p[1] for _, p in todo],
+                                       operator_still=[p[2] for _, p in todo])
+    except Exception:  # noqa: BLE001 - one by one, each run's own error in its row
+        summaries = [None] * len(todo)
+    for (row, p), summary in zip(todo, summaries):
+        _finish(row, (lambda s=summary: s) if summary is not None
+                else (lambda p=p: _summary(*p)))
     return rows
 
 

@@ -68,7 +68,7 @@ def sweep_cpu_ms(spec: dict, runs: int, repeats: int) -> float:
     items = list(sw.spec.iter_runs())
     args = (sw.base.raw, sw.base.source_file, str(Path(sw.base.source_file).parent),
             dict(sw.spec.fixed))
-    run_chunk(*args, items[:2])
+    run_chunk(*args, items[:8])  # enough runs for a batch of lanes (smcspo.sim.lanes)
     per = []
     for _ in range(repeats):
         c0 = time.process_time()

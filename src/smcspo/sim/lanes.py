@@ -62,7 +62,7 @@ from smcspo.sim.metrics import (
     R_N_CONTACT, R_N_DIST, R_N_FREE, R_N_SAT, R_N_STOP_M, R_N_STOP_S, R_SQ_ERR, R_SQ_EST,
     R_SQ_EST_CONTACT, R_SQ_EST_FREE, R_SQ_TRANSP_CONTACT,
 )
-from smcspo.sim.params import SLOT_MASTER_OBSERVER, SLOT_SLAVE_OBSERVER
+from smcspo.sim.loop import check_state
 from smcspo.world.environment import wall_torque
 from smcspo.world.identified import integrate_slave_rk4
 from smcspo.world.inputs import world_inputs
@@ -129,7 +129,7 @@ LANES = {"error_model": "numpy", **NO_REFCOUNT}
 
 @njit(cache=True, **LANES)
 def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturbances,
-              noise, dt, nsub, n_steps, ref_kind, status, done, alive, stage, xs):
+              noise, dt, nsub, n_steps, ref_kind, status, done, alive, stage, xs, obs):
     """Run ``L = len(status)`` runs side by side for ``n_steps`` periods from ``t = 0``.
 
     ``A`` (``N_A * ROW``,): every lane's numbers, row ``row`` of lane ``n = j LP + r``
@@ -144,7 +144,7 @@ def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturb
     a run that leaves its bounds gets :func:`smcspo.sim.loop.check_state`'s status and
     the periods done, its last included (its lanes' numbers are then meaningless).
     Scratch (:func:`lane_scratch`): ``alive`` (L,) int ones, ``stage`` (3, 3,
-    2 nsub + 1) zeros, ``xs`` (12,).
+    2 nsub + 1) zeros, ``xs`` (12,), ``obs`` (2, 3, 3).
 
     A period is phases, each a loop over the lanes in a function of its own
     (:func:`_contact`, :func:`_master`, :func:`_slave`, :func:`_world`,
@@ -173,7 +173,7 @@ def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturb
         if _bounds(A, n_lanes):
             for r in range(n_lanes):
                 if alive[r]:
-                    code = _status(A, r)
+                    code = _status(A, Pw, xs, obs, r)
                     if code:
                         status[r] = code
                         done[r] = k + 1
@@ -475,35 +475,27 @@ def _bounds(A, L):
 
 
 @njit(cache=True, **LANES)
-def _status(A, r):
-    """:func:`smcspo.sim.loop.check_state`'s status of run ``r`` from its lanes, in its
-    order (joint by joint: the angles and rates, then the observers)."""
+def _status(A, Pw, xs, obs, r):
+    """:func:`smcspo.sim.loop.check_state`'s status of run ``r``: its lanes' world state
+    and observers gathered into the scalar layout (``xs`` (12,), ``obs`` (2, 3, 3)
+    scratch) and judged by that function itself."""
     for j in range(N_JOINTS):
         n = j * LP + r
-        if A[_at(W_FAIL, n)] == 0.0:
-            continue
-        for slot in range(4):
-            v = A[_at((S_TH_M, S_OM_M, S_TH_S, S_OM_S)[slot], n)]
-            if slot % 2 == 0:
-                if not (A[_at(Q_TH_LO, n)] <= v <= A[_at(Q_TH_HI, n)]):
-                    return 1 + 3 * slot + j
-            elif not (abs(v) <= A[_at(Q_OM_MAX, n)]):
-                return 1 + 3 * slot + j
+        for i, row in enumerate((S_TH_M, S_OM_M, S_TH_S, S_OM_S)):
+            xs[3 * i + j] = A[_at(row, n)]
         for i in range(3):
-            if not (abs(A[_at(S_M1 + i, n)]) < np.inf):
-                return 1 + 3 * SLOT_MASTER_OBSERVER + j
-            if not (abs(A[_at(S_S1 + i, n)]) < np.inf):
-                return 1 + 3 * SLOT_SLAVE_OBSERVER + j
-    return 0
+            obs[0, j, i] = A[_at(S_M1 + i, n)]
+            obs[1, j, i] = A[_at(S_S1 + i, n)]
+    return check_state(Pw[r], xs, obs[0], obs[1])
 
 
 # ----------------------------------------------------------------- Python side
 
 
 def lane_scratch(n_runs: int, nsub: int) -> tuple:
-    """``(alive, stage, xs)``: the scratch arrays of :func:`run_lanes`."""
+    """``(alive, stage, xs, obs)``: the scratch arrays of :func:`run_lanes`."""
     return (np.ones(n_runs, np.int64),
-            np.zeros((3, N_JOINTS, 2 * nsub + 1)), np.zeros(N_X))
+            np.zeros((3, N_JOINTS, 2 * nsub + 1)), np.zeros(N_X), np.zeros((2, N_JOINTS, 3)))
 
 
 def lanes_refusal(compiled) -> str | None:

@@ -61,6 +61,70 @@ def test_exact_step_is_exact_for_a_quadratic_input(K):
 
 
 
+def _free_step_reference(J: float, B: float, dt: float):
+    """The ten entries of :func:`exact_step_matrices` with ``K = 0`` to 120 digits
+    (:mod:`decimal`), from the closed forms in :func:`free_step_entries`."""
+    import decimal
+
+    D = decimal.Decimal
+    with decimal.localcontext(prec=120):  # the closed forms cancel ~z^3 at small z
+        J, B, dt = D(J), D(B), D(dt)
+        z = -B * dt / J
+        if z == 0:
+            b, a = [D(1) / 6, D(2) / 3, D(1) / 6], [D(1) / 6, D(1) / 3, D(0)]
+            f01 = dt
+        else:
+            e = z.exp()
+            b = [(e * (z * z - 3 * z + 4) - z - 4) / z**3,
+                 (e * (4 * z - 8) + 4 * z + 8) / z**3,
+                 (e * (4 - z) - z * z - 3 * z - 4) / z**3]
+            a = [(bk - b0) / z for bk, b0 in zip(b, (D(1) / 6, D(2) / 3, D(1) / 6))]
+            f01 = dt * (e - 1) / z
+        entries = [1, f01, 0, z.exp()] + [dt * dt * ak / J for ak in a] + [dt * bk / J for bk in b]
+    return np.array([float(v) for v in entries])
+
+
+def test_free_step_closed_form_is_the_exponential_to_round_off():
+    """``K = 0`` (the identified slave, eq. 39, 48): the closed form of the exact step's
+    matrices agrees with the exponential computed to 120 digits within a few units of
+    round-off (times ``|z|`` above 1), each row relative to its largest entry, over
+    ``|z| = B dt / J`` from 0 to 50 (both sides of the series' bound). The augmented
+    ``expm`` it replaces for ``K = 0`` is off by up to 7e-10 near ``|z| = 0.01``, where
+    the paper's slave joints are."""
+    from smcspo.world.integrators.exact import FREE_SERIES_BELOW, _van_loan
+
+    rng = np.random.default_rng(3)
+    zs = np.concatenate([[0.0, 1e-12, FREE_SERIES_BELOW * (1 - 1e-9), FREE_SERIES_BELOW],
+                         np.logspace(-9, math.log10(50.0), 120)])
+    worst = worst_expm = 0.0
+    for z in zs:
+        J, dt = rng.uniform(1e-2, 400.0), float(rng.choice([1e-3, 5e-4, 2e-3]))
+        B = z * J / dt
+        F, H = exact_step_matrices(J, B, 0.0, dt)
+        ref = _free_step_reference(J, B, dt)
+        got = np.concatenate([F.ravel(), H.ravel()])
+        rows = [slice(0, 2), slice(2, 4), slice(4, 7), slice(7, 10)]
+        # z's own rounding moves e^z by |z| units of round-off, in both forms
+        worst = max(worst, max(np.max(np.abs(got[r] - ref[r])) / np.max(np.abs(ref[r]))
+                               for r in rows) / max(1.0, z))
+        Fe, He = _van_loan(np.array([J]), np.array([B]), np.array([0.0]), dt)
+        old = np.concatenate([Fe.ravel(), He.ravel()])
+        worst_expm = max(worst_expm, max(np.max(np.abs(old[r] - ref[r]))
+                                         / np.max(np.abs(ref[r])) for r in rows))
+    assert worst < 1e-15, worst
+    assert worst_expm > 1e3 * worst  # the reason for the closed form: the expm's error
+
+
+def test_free_step_matches_the_general_form_where_both_apply():
+    """A stiffness of 1e-300 goes through the augmented exponential; its matrices equal
+    the closed form's (``K = 0``) to that exponential's accuracy."""
+    for J, B, dt in ((2.0, 3.0, 0.05), (355.91, 2214.0, 1e-3), (1.0, 0.0, 1e-3)):
+        F0, H0 = exact_step_matrices(J, B, 0.0, dt)
+        F1, H1 = exact_step_matrices(J, B, 1e-300, dt)
+        np.testing.assert_allclose(F0, F1, rtol=1e-12, atol=1e-15 * dt)
+        np.testing.assert_allclose(H0, H1, rtol=1e-7, atol=1e-12 * np.abs(H0).max())
+
+
 def test_each_joints_matrices_do_not_depend_on_the_others():
     """:func:`smcspo.world.compile.device_steps` computes and keeps one device's three
     joints at a time; the matrices are those of the six joints computed together (the

@@ -94,11 +94,11 @@ def world_params(sc) -> np.ndarray:
 @functools.lru_cache(maxsize=16)
 def device_steps(J: tuple, B: tuple, K: tuple, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """``(F, H)`` of one device's three joints (:func:`exact_step_matrices`, read-only),
-    kept for the next runs: a sweep that varies the slave leaves the master's alone,
-    and the matrix exponential is most of :func:`world_params`. Each joint's matrices
-    are those of the exponential of its own generator, so they are the same, bit for
-    bit, whether the joints are computed together with others or not
-    (tests/test_integrators.py)."""
+    kept for the next runs: a sweep that varies the slave leaves the master's alone
+    (the master's, with the hand's stiffness, is a matrix exponential; the slave's is in
+    closed form). Each joint's matrices are computed from its own ``J, B, K`` alone, so
+    they are the same, bit for bit, whether the joints are computed together with others
+    or not (tests/test_integrators.py)."""
     F, H = exact_step_matrices(np.array(J), np.array(B), np.array(K), dt)
     F.flags.writeable = False
     H.flags.writeable = False

@@ -1,12 +1,13 @@
 """Exact one-period steps of a linear two-state system with an input quadratic over the
-period (the augmented matrix exponential, Van Loan's method).
+period.
 
 ``J th'' + B th' + K th = v(t)``, state ``[th, th']``: :func:`exact_step_matrices` gives
-``x(t + dt) = F x(t) + H [v(t), v(t + dt/2), v(t + dt)]``, computed once per scenario;
-:func:`exact_step` applies it in the loop. It serves the master with the operator's hand
-(eq. 38) and the identified slave clear of contact (eq. 39, 48). A jump of the input
-within a period (an injected torque's start or end) is no quadratic: its part is
-:func:`unit_step_response` (``K = 0``) from the jump on.
+``x(t + dt) = F x(t) + H [v(t), v(t + dt/2), v(t + dt)]``, computed once per scenario
+(the augmented matrix exponential, Van Loan's method; in closed form where ``K = 0``,
+:func:`free_step_entries`); :func:`exact_step` applies it in the loop. It serves the
+master with the operator's hand (eq. 38) and the identified slave clear of contact
+(eq. 39, 48). A jump of the input within a period (an injected torque's start or end) is
+no quadratic: its part is :func:`unit_step_response` (``K = 0``) from the jump on.
 """
 
 from __future__ import annotations
@@ -28,11 +29,42 @@ def exact_step_matrices(J, B, K, dt: float) -> tuple[np.ndarray, np.ndarray]:
     ``p0' = p1, p1' = p2, p2' = 0`` with ``p(0) = [c0, c1, 2 c2]``; the exponential of
     the augmented generator ``[[A, b e1'], [0, N]] dt`` (:func:`scipy.linalg.expm`) holds
     ``F = e^{A dt}`` and the input's response ``G``, and ``H = G T`` maps the three
-    samples to ``p(0)``.
+    samples to ``p(0)``. Where ``K = 0`` (the identified slave, eq. 39, 48: its
+    matrices are computed anew for every drawn plant of a sweep) the entries are the
+    closed form of the same exponential, :func:`free_step_entries`: accurate to
+    round-off, where the exponential of the augmented generator loses up to 7e-10 of
+    the input's response (tests/test_integrators.py), at about a fifteenth of its cost.
+    Each entry's value depends on its own ``J, B, K`` alone.
     """
+    J, B, K = np.broadcast_arrays(*(np.asarray(v, float) for v in (J, B, K)))
+    free = K == 0.0
+    if free.all():
+        F, H = _free_steps(J.ravel(), B.ravel(), float(dt))
+        return F.reshape(J.shape + (2, 2)), H.reshape(J.shape + (2, 3))
+    F = np.empty(J.shape + (2, 2))
+    H = np.empty(J.shape + (2, 3))
+    if free.any():
+        F[free], H[free] = _free_steps(J[free], B[free], float(dt))
+    F[~free], H[~free] = _van_loan(J[~free], B[~free], K[~free], dt)
+    return F, H
+
+
+@njit(cache=True)
+def _free_steps(J, B, dt):
+    """:func:`free_step_entries` of each entry of the 1-d arrays ``J``, ``B`` as the
+    arrays ``F (n, 2, 2)``, ``H (n, 2, 3)``."""
+    F = np.empty((J.size, 2, 2))
+    H = np.empty((J.size, 2, 3))
+    for i in range(J.size):
+        (F[i, 0, 0], F[i, 0, 1], F[i, 1, 0], F[i, 1, 1], H[i, 0, 0], H[i, 0, 1], H[i, 0, 2],
+         H[i, 1, 0], H[i, 1, 1], H[i, 1, 2]) = free_step_entries(J[i], B[i], dt)
+    return F, H
+
+
+def _van_loan(J, B, K, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`exact_step_matrices` by the augmented matrix exponential (1-d arrays)."""
     from scipy.linalg import expm
 
-    J, B, K = np.broadcast_arrays(*(np.asarray(v, float) for v in (J, B, K)))
     M = np.zeros(J.shape + (5, 5))
     M[..., 0, 1] = 1.0
     M[..., 1, 0] = -K / J
@@ -48,7 +80,62 @@ def exact_step_matrices(J, B, K, dt: float) -> tuple[np.ndarray, np.ndarray]:
     with _blas_threads().limit(limits=1, user_api="blas"):
         E = expm(M * dt)
         H = E[..., :2, 2:] @ T
-    return E[..., :2, :2].copy(), H
+    return E[..., :2, :2], H
+
+
+#: Below this ``|z| = B dt / J`` :func:`free_step_entries` sums its series
+#: (:data:`_SERIES_TERMS` terms: the truncation is below 1e-24 relative), above it the
+#: closed form, whose cancellation costs at most a few bits there.
+FREE_SERIES_BELOW = 2.0
+_SERIES_TERMS = 31
+#: Taylor coefficients of ``b_k(z) = sum_j c_kj z^j`` (:func:`free_step_entries`):
+#: ``(j+1)^2/(j+3)!``, ``4 (j+1)/(j+3)!``, ``(1-j)/(j+3)!``, each rounded once
+_B_SERIES = np.array([[(j + 1) ** 2 / math.factorial(j + 3) for j in range(_SERIES_TERMS + 1)],
+                      [4 * (j + 1) / math.factorial(j + 3) for j in range(_SERIES_TERMS + 1)],
+                      [(1 - j) / math.factorial(j + 3) for j in range(_SERIES_TERMS + 1)]])
+
+
+@njit(cache=True)
+def free_step_entries(J, B, dt):
+    """The entries ``F00, F01, F10, F11, H00, H01, H02, H10, H11, H12`` of
+    :func:`exact_step_matrices` for ``K = 0``, in closed form. With ``z = -B dt / J``
+    and ``phi_k(z) = sum_j z^j/(j+k)!``:
+
+    ``F = [[1, dt phi1], [0, e^z]]``; the response to ``p(0) = [c0, c1, 2 c2]`` is
+    ``G = [[dt^2 phi2, dt^3 phi3, dt^4 phi4], [dt phi1, dt^2 phi2, dt^3 phi3]] / J``,
+    and ``H = G T`` has the rows ``dt^2 a_k(z) / J`` and ``dt b_k(z) / J`` with
+
+    ``b_0 = phi1 - 3 phi2 + 4 phi3 = (e^z (z^2 - 3z + 4) - z - 4) / z^3``,
+    ``b_1 = 4 phi2 - 8 phi3 = (e^z (4z - 8) + 4z + 8) / z^3``,
+    ``b_2 = 4 phi3 - phi2 = (e^z (4 - z) - z^2 - 3z - 4) / z^3``,
+    ``a_k = (b_k(z) - b_k(0)) / z``, ``b(0) = [1/6, 2/3, 1/6]``;
+
+    summed as their Taylor series below ``|z| <`` :data:`FREE_SERIES_BELOW`, where the
+    closed forms cancel."""
+    z = -B * dt / J
+    e = math.exp(z)
+    f01 = dt if z == 0.0 else dt * (math.expm1(z) / z)
+    if abs(z) < FREE_SERIES_BELOW:
+        b0 = b1 = b2 = 0.0
+        a0 = a1 = a2 = 0.0
+        for j in range(_SERIES_TERMS - 1, -1, -1):  # Horner; a_k's coefficients are b_k's shifted
+            a0 = _B_SERIES[0, j + 1] + z * a0
+            a1 = _B_SERIES[1, j + 1] + z * a1
+            a2 = _B_SERIES[2, j + 1] + z * a2
+            b0 = _B_SERIES[0, j] + z * b0
+            b1 = _B_SERIES[1, j] + z * b1
+            b2 = _B_SERIES[2, j] + z * b2
+    else:
+        z3 = z * z * z
+        b0 = (e * (z * z - 3.0 * z + 4.0) - z - 4.0) / z3
+        b1 = (e * (4.0 * z - 8.0) + 4.0 * z + 8.0) / z3
+        b2 = (e * (4.0 - z) - z * z - 3.0 * z - 4.0) / z3
+        a0 = (b0 - 1.0 / 6.0) / z
+        a1 = (b1 - 2.0 / 3.0) / z
+        a2 = (b2 - 1.0 / 6.0) / z
+    h1 = dt / J
+    h0 = dt * h1
+    return (1.0, f01, 0.0, e, h0 * a0, h0 * a1, h0 * a2, h1 * b0, h1 * b1, h1 * b2)
 
 
 @functools.cache

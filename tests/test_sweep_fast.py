@@ -206,6 +206,10 @@ OVERRIDES = [
     {"observer.slave.lambda_d": 30.0, "controller.K": 50.0},  # the observer's other form
     {"environment.obstacles.0.stiffness": 2.0e4, "duration_s": 2.0},
     dict(hydraulic_overrides(), **{"hydraulic.cylinder.viscous_friction_Ns_per_m": [800.0, 900.0]}),
+    # inside sections alone: validated section by section (_revalidate_sections)
+    {"impedance.force_scale": [0.5, 0.6, 0.7], "controller.boundary": 0.2},
+    {"slave.model": "hydraulic", "mismatch.slave_inertia": 1.0, "mismatch.slave_damping": 1.0,
+     "environment.obstacles.0.stiffness": 3.0e4},
 ]
 
 
@@ -217,6 +221,37 @@ def test_revalidate_equals_full_validation(overrides):
     want = validate_raw(base.raw, file=base.source_file, overrides=overrides)
     assert got == want and got.raw == want.raw
     assert base.raw == before  # the base is shared, never changed
+
+
+def test_revalidate_validates_only_the_overridden_sections(monkeypatch):
+    """Overrides inside sections (a sweep's ``[mismatch]``, a tuning's gains) validate
+    those sections alone, not the whole schema; a top-level value validates it whole.
+    Both give the full validation's scenario."""
+    from smcspo.config.scenario import Scenario
+
+    base = load_scenario("paper/end-effector")
+    whole = []
+    real = Scenario.model_validate
+    monkeypatch.setattr(Scenario, "model_validate",
+                        classmethod(lambda cls, *a, **k: whole.append(1) or real(*a, **k)))
+    for overrides, schema in (({"mismatch.slave_inertia": [1.3, 1.0, 0.9]}, 0),
+                              ({"observer.master.lambda_d": 25.0, "controller.K": 80.0}, 0),
+                              ({"duration_s": 2.0}, 1)):
+        whole.clear()
+        got = revalidate(base, overrides)
+        assert len(whole) == schema, overrides
+        assert got == validate_raw(base.raw, file=base.source_file, overrides=overrides)
+
+
+def test_revalidate_derives_anew_what_depends_on_an_overridden_section():
+    """The 4-channel coupling bandwidth is derived from the master observer's
+    (``Scenario.derived_from``): a kept ``[impedance]`` would keep the base's."""
+    base = load_scenario("paper/end-effector", overrides={"impedance.architecture": "4-channel"})
+    overrides = {"observer.master.lambda_d": 25.0}
+    got = revalidate(base, overrides)
+    want = validate_raw(base.raw, file=base.source_file, overrides=overrides)
+    assert got == want
+    assert got.impedance.coupling_bandwidth != base.impedance.coupling_bandwidth
 
 
 def test_revalidate_refuses_as_full_validation():

@@ -23,6 +23,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from smcspo.config.control import OBSERVER_DESIGN_KEYS, OBSERVER_FORMS, ObserverConfig
+from smcspo.config.fields import Section
 from smcspo.config.keys import (
     MAX_NESTING,
     allowed_keys,
@@ -164,12 +165,41 @@ def revalidate(sc: Scenario, overrides: Mapping[str, object],
     merged = _copy_paths(raw, overrides)
     try:
         apply_overrides(merged, overrides)
+        fast = _revalidate_sections(sc, merged, overrides, file)
+        if fast is not None:
+            return fast
         data = dict(merged)
         data["source_file"] = file
         data["raw"] = merged
         return Scenario.model_validate(data, context={"file": file})
     except (ScenarioError, ValidationError):
         return validate_raw(raw, file=file, base_dir=base_dir, overrides=overrides)
+
+
+def _revalidate_sections(sc: Scenario, merged: dict[str, Any], overrides: Mapping[str, object],
+                         file: str) -> Scenario | None:
+    """The scenario ``merged`` (``sc.raw`` with ``overrides`` applied) where every
+    override is inside a section (``controller.K``, ``mismatch.slave_inertia``): the
+    overridden sections validated alone, the others kept from ``sc`` (validated from the
+    same values), and the checks that span sections run on the result
+    (:meth:`~smcspo.config.scenario.Scenario.check_sections`), so that it equals the
+    whole schema's validation of ``merged`` (tests/test_sweep_fast.py) at about a third
+    of its cost. None where an override is outside such a section (a top-level value, an
+    optional section, a list of tables): the whole schema validates it. The sections
+    :attr:`Scenario.derived_from` an overridden one are validated anew too."""
+    tops = {str(k).split(".", 1)[0] for k in overrides}
+    tops |= {sec for sec, deps in Scenario.derived_from.items() if deps & tops}
+    update: dict[str, Any] = {}
+    for top in tops:
+        field = Scenario.model_fields.get(top)
+        model = None if field is None else field.annotation
+        if not (isinstance(model, type) and issubclass(model, Section)) or top not in merged:
+            return None
+        update[top] = model.model_validate(merged[top], context={"file": file})
+    update["raw"] = merged
+    new = BaseModel.model_copy(sc, update=update)
+    new.check_sections(file)
+    return new
 
 
 def _copy_paths(raw: dict[str, Any], keys) -> dict[str, Any]:

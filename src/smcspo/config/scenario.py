@@ -52,6 +52,10 @@ class Scenario(Section):
     """
 
     internal_keys: ClassVar[frozenset[str]] = frozenset({"source_file", "raw"})
+    #: The sections whose values :meth:`check_sections` derives from other sections
+    #: (the 4-channel ``impedance.coupling_bandwidth`` from ``observer.master``):
+    #: :func:`smcspo.config.loader.revalidate` validates them anew with those.
+    derived_from: ClassVar[dict[str, frozenset[str]]] = {"impedance": frozenset({"observer"})}
 
     name: Annotated[Str, Field(min_length=1)]
     """The run's name: its output folder is ``runs/<name>`` unless ``--out`` gives
@@ -151,7 +155,14 @@ class Scenario(Section):
 
     @model_validator(mode="after")
     def _check(self, info: ValidationInfo) -> "Scenario":
-        file = (info.context or {}).get("file", self.source_file)
+        self.check_sections((info.context or {}).get("file", self.source_file))
+        return self
+
+    def check_sections(self, file: str) -> None:
+        """The checks that span sections, each refusal a
+        :class:`~smcspo.errors.ScenarioError` blamed on ``file``: validation runs them
+        last, and :func:`smcspo.config.loader.revalidate` runs them on a scenario whose
+        overridden sections it validated alone."""
 
         def fail(key: str, message: str) -> None:
             raise ScenarioError(file, key, message)
@@ -239,7 +250,6 @@ class Scenario(Section):
         self._check_channel(fail)
         self._check_four_channel(fail)
         self._check_runtime(fail)
-        return self
 
     def _check_runtime(self, fail: Any) -> None:
         """Two parts on one host cannot listen on one port."""

@@ -144,6 +144,19 @@ def test_a_diverged_run_is_reported_as_alone(batches):
         _same(got, want)
 
 
+def test_lane_arrays_start_on_a_cache_line():
+    """Every row of ``A`` and of ``ring`` starts on a 32-byte boundary (a four-lane
+    load never straddles two cache lines), whatever address NumPy's allocator gives."""
+    from smcspo.analysis.summary import Metrics
+    from smcspo.sim.lanes import ALIGN, ROW, lane_arrays
+
+    scs, cs = _batch("paper/end-effector", 5, 1.0)
+    for _ in range(8):
+        A, ring, _ = lane_arrays(cs, [Metrics(sc) for sc in scs])
+        assert A.ctypes.data % ALIGN == 0 and ring.ctypes.data % ALIGN == 0
+        assert (ROW * A.itemsize) % 32 == 0 and A.flags.c_contiguous and ring.flags.c_contiguous
+
+
 @pytest.mark.parametrize("name, overrides, reason", [
     ("paper/end-effector", {"channel.delay_s": 0.005}, "channel"),
     ("paper/end-effector", {"controller.kind": "pid", "controller.pid.bandwidth": 10.0},

@@ -95,10 +95,10 @@ N_Q = 57
 #: The summary's accumulators: row ``O_R + R_*`` (:mod:`smcspo.sim.metrics`).
 O_R = N_Q + 12
 #: Scratch of one period: what one phase leaves the next.
-(W_TAUC, W_V0, W_V1, W_V2, W_US, W_TH1, W_REACH, W_FB_M, W_FB_S, W_FAIL, W_YS, W_H1,
+(W_TAUC, W_V0, W_V1, W_V2, W_US, W_TH1, W_REACH, W_FB_M, W_FB_S, W_YS, W_H1,
  W_H2, W_D1, W_D2, W_UM, W_PERT_M, W_TEH0, W_PERT_S, W_TH0_M, W_OM0_M, W_TH0_S,
- W_OM0_S) = range(O_R + N_R, O_R + N_R + 23)
-N_A = O_R + N_R + 23
+ W_OM0_S) = range(O_R + N_R, O_R + N_R + 22)
+N_A = O_R + N_R + 22
 
 #: Lanes of one batch at most: a row of ``A`` has ``N_JOINTS * LP`` entries, so that the
 #: rows' distances are constants to the vectorizer (16 was the fastest of 8-64).
@@ -454,8 +454,9 @@ def _fallbacks(A, Pw, obstacles, stage, xs, alive, dt, h, nsub):
 
 @njit(cache=True, **LANES)
 def _bounds(A, L):
-    """``W_FAIL``: which lanes left their bounds after the period
-    (:func:`smcspo.sim.loop.check_state`'s tests); returns their number."""
+    """The number of lanes that left their bounds after the period
+    (:func:`smcspo.sim.loop.check_state`'s tests; :func:`_status` then judges each
+    run's)."""
     n_fail = 0
     for j in range(N_JOINTS):
         for r in range(L):
@@ -469,7 +470,6 @@ def _bounds(A, L):
                   & (lo <= th_s) & (th_s <= hi) & (abs(A[_at(S_OM_S, n)]) <= om_max))
             for row in (S_M1, S_M2, S_M3, S_S1, S_S2, S_S3):
                 ok &= abs(A[_at(row, n)]) < np.inf
-            A[_at(W_FAIL, n)] = 0.0 if ok else 1.0
             n_fail += 0 if ok else 1
     return n_fail
 
@@ -589,11 +589,27 @@ def lane_arrays(compileds: Sequence, metrics: Sequence) -> tuple:
     for row, f in ((Q_FM, "F_m"), (Q_HM, "H_m"), (Q_FS, "F_s"), (Q_HS, "H_s")):
         flat = Pw[f].reshape(L, N_JOINTS, -1)  # F[0, 0], F[0, 1], F[1, 0], ...
         rows.extend((row + i, flat[:, :, i]) for i in range(flat.shape[2]))
-    A = np.zeros((N_A, N_JOINTS, LP))
+    A = aligned_zeros(N_A * ROW).reshape(N_A, N_JOINTS, LP)
     for row, v in rows:
         A[row, :, :L] = v.T  # (L, 3) by run and joint -> [joint, run]
-    ring = np.zeros((metrics[0].ring.shape[0], 2, N_JOINTS, LP))
+    ring = aligned_zeros(metrics[0].ring.shape[0] * 2 * ROW).reshape(-1, 2, N_JOINTS, LP)
     return A.reshape(-1), ring, Pw
+
+
+#: Where the lanes' arrays start [bytes]: a cache line. A row of ``A`` is 384 bytes, so
+#: every row then starts on a 32-byte boundary and no four-lane load or store straddles
+#: two cache lines; NumPy's own 16 bytes leave it to chance, and the kernel took about
+#: 1.1 times as long when they straddled (docs/performance.md, sixth round).
+ALIGN = 64
+
+
+def aligned_zeros(n: int) -> np.ndarray:
+    """``np.zeros(n)`` starting at a multiple of :data:`ALIGN` bytes (a view into a
+    slightly larger array)."""
+    pad = ALIGN // 8
+    buf = np.zeros(n + pad)
+    start = (-buf.ctypes.data % ALIGN) // 8
+    return buf[start:start + n]
 
 
 def simulate_summaries(scenarios: Sequence, compileds: Sequence, *,

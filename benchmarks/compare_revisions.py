@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -76,8 +77,7 @@ def main(argv=None) -> int:
                                       sweep_only=a.sweep_only))
     rows = {}
     for key in runs["old"][0]:
-        old = statistics.median(m[key] for m in runs["old"])
-        new = statistics.median(m[key] for m in runs["new"])
+        old, new = (_median([m[key] for m in runs[side]]) for side in ("old", "new"))
         rows[key] = {"old": old, "new": new, "new_over_old": new / old}
     width = max(map(len, rows))
     print(f"{'row':{width}s} {'old':>10s} {'new':>10s} {'new/old':>8s}")
@@ -86,6 +86,13 @@ def main(argv=None) -> int:
     if a.out is not None:
         a.out.write_text(json.dumps({"rounds": a.rounds, "rows": rows}, indent=2) + "\n")
     return 0
+
+
+def _median(values: list[float]) -> float:
+    """The median of a row's finite values over the rounds (a sweep pair that gave no
+    rate is NaN, :func:`benchmarks.sweep_rate.sweep_marginal`); NaN if none is."""
+    finite = [v for v in values if math.isfinite(v)]
+    return statistics.median(finite) if finite else math.nan
 
 
 if __name__ == "__main__":

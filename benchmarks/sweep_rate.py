@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -79,7 +80,9 @@ def sweep_cpu_ms(spec: dict, runs: int, repeats: int) -> float:
 
 def sweep_marginal(spec: dict, short: int, long: int, repeats: int) -> float:
     """Runs/s on all cores between a ``short`` and a ``long`` sweep, median of
-    ``repeats`` pairs."""
+    ``repeats`` pairs. A pair whose long sweep took no longer than its short one gives
+    no rate (said on stderr: something else, a compile or the machine's load, took the
+    short one's time); NaN if no pair gives one."""
     from smcspo.sweep import Sweep
 
     rates = []
@@ -89,8 +92,13 @@ def sweep_marginal(spec: dict, short: int, long: int, repeats: int) -> float:
             t0 = time.perf_counter()
             Sweep(dict(spec, runs=n)).run()
             wall[n] = time.perf_counter() - t0
-        rates.append((long - short) / max(wall[long] - wall[short], 1e-9))
-    return statistics.median(rates)
+        if wall[long] <= wall[short]:
+            print(f"sweep_marginal: the {long}-run sweep took {wall[long]:.2f} s, no longer "
+                  f"than the {short}-run one ({wall[short]:.2f} s): no rate from this pair",
+                  file=sys.stderr)
+            continue
+        rates.append((long - short) / (wall[long] - wall[short]))
+    return statistics.median(rates) if rates else math.nan
 
 
 def measure(*, short: int = 400, long: int = 4000, hydraulic_short: int = 40,

@@ -114,3 +114,34 @@ def test_runs_in_lanes_do_the_arithmetic_of_runs_one_after_another():
     assert all(r["max_abs_diff"] == 0.0 for r in rows)
     # the runs went somewhere: the joints follow their references (0.02 rad at 0.4 s)
     assert all(1e-3 < r["max_abs_state"] < 1e3 for r in rows)
+
+
+def test_a_sweep_pair_whose_long_sweep_was_not_longer_gives_no_rate(monkeypatch, capsys):
+    """``sweep_marginal`` leaves out a pair whose long sweep took no longer than its
+    short one (a compile or the machine's load in the short one), says so, and gives
+    NaN if no pair is left, where it used to print a rate of about 1e12 runs/s; the
+    side-by-side table takes the median of the finite rounds."""
+    import math
+
+    import smcspo.sweep
+    from benchmarks import sweep_rate
+    from benchmarks.compare_revisions import _median
+
+    walls = iter([3.0, 2.0, 1.0, 10.0])  # pair 1: long 2 s after short 3 s; pair 2: 1 s, 10 s
+    clock = [0.0]
+
+    class FakeSweep:
+        def __init__(self, spec):
+            pass
+
+        def run(self):
+            clock[0] += next(walls)
+
+    monkeypatch.setattr(smcspo.sweep, "Sweep", FakeSweep)
+    monkeypatch.setattr(sweep_rate.time, "perf_counter", lambda: clock[0])
+    rate = sweep_rate.sweep_marginal({}, 400, 4000, repeats=2)
+    assert rate == pytest.approx(3600 / 9.0)
+    assert "no rate from this pair" in capsys.readouterr().err
+    walls = iter([3.0, 2.0])
+    assert math.isnan(sweep_rate.sweep_marginal({}, 400, 4000, repeats=1))
+    assert _median([math.nan, 500.0, 700.0]) == 600.0 and math.isnan(_median([math.nan]))

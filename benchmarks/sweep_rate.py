@@ -28,7 +28,6 @@ import statistics
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 #: The identified-slave sweep of the issue: the slave's inertia and damping mismatch.
 IDENTIFIED = {"base": "paper/end-effector", "seed": 0, "vary": {

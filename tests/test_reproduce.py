@@ -82,8 +82,8 @@ def regenerate(path: Path = REFERENCE) -> None:
 
 
 def _check(got_all: dict, ref: dict, name: str) -> None:
-    for joint, metrics in ref.items():
-        for key, expected in metrics.items():
+    for joint, by_key in ref.items():
+        for key, expected in by_key.items():
             got = got_all[joint][key]
             if expected is None:
                 assert got is None, (name, joint, key)

@@ -17,7 +17,6 @@ pygame = pytest.importorskip("pygame")
 from smcspo.runtime.devices import check_device  # noqa: E402
 from smcspo.runtime.loop import SimulatedClock  # noqa: E402
 from smcspo.runtime.virtual_master import DEAD_ZONE, VirtualMasterDevice  # noqa: E402
-from smcspo.units import DEG  # noqa: E402
 
 RATE_DEG_S = 30.0
 #: Rounding of the sums of per-period steps [deg].

@@ -38,14 +38,14 @@ import numpy as np
 from smcspo._kernel_cache import entry_point
 from smcspo.control.master import master_period
 from smcspo.control.params import (
-    CTRL_PID, EST_DOB, MASTER_MESSAGE, MASTER_STATE, MASTER_TELEMETRY, SLAVE_COMMANDS,
-    SLAVE_MESSAGE, SLAVE_STATE, SLAVE_TELEMETRY,
+    MASTER_MESSAGE, MASTER_STATE, MASTER_TELEMETRY, SLAVE_COMMANDS, SLAVE_MESSAGE,
+    SLAVE_STATE, SLAVE_TELEMETRY,
 )
 from smcspo.control.slave import slave_period
 from smcspo.errors import SmcspoError
 from smcspo.paper import JOINTS, N_JOINTS
 from smcspo.world.hydraulic import N_WORK, integrate_hydraulic_world
-from smcspo.world.hydraulics import N_Z, Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV
+from smcspo.world.hydraulics import Z_CYL, Z_P1, Z_P2, Z_PS, Z_VV, Z_XV
 from smcspo.world.identified import integrate_world
 from smcspo.world.inputs import world_inputs
 from smcspo.world.params import X_OM_M, X_OM_S, X_TH_M, X_TH_S, X_Z

@@ -29,7 +29,6 @@ import argparse
 import copy
 import json
 import math
-import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
@@ -47,7 +46,7 @@ from smcspo.control.slave import first_message
 from smcspo.control.compile import as_scenario, start_angles
 from smcspo.errors import ScenarioError, SmcspoError
 from smcspo.models.gravity import gravity_torque
-from smcspo.paper import CYLINDER_JOINTS, JOINTS
+from smcspo.paper import JOINTS
 from smcspo.units import DEG
 from smcspo.world.params import X_OM_M, X_OM_S, X_TH_M, X_TH_S
 
@@ -369,7 +368,7 @@ class StabilityAnalysis:
 
     def run(self, *, margins: bool = True) -> JointStability:
         """The analysis of the joint: eigenvalues, flags and (``margins``) the margins."""
-        c, j = self.compiled, self.j
+        c = self.compiled
         z, pieces, iters = self.solve()
         rho, ev = self.radius(pieces, eigenvalues=True)
         signals, flags = self._signals_and_flags(z)
@@ -592,7 +591,7 @@ def format_report(name: str, results: dict[str, JointStability | str]) -> str:
 
 def _cli(args: argparse.Namespace) -> int:
     from smcspo.config import load_scenario
-    from smcspo.sim.cli import parse_sets
+    from smcspo.config.cli import parse_sets
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
     joints = [args.joint] if args.joint else list(JOINTS)

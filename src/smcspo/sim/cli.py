@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from smcspo.analysis.plots import FigurePool, add_figure_options
-from smcspo.config.cli import add_overrides_option, add_set_option, load_with_overrides, parse_sets
+from smcspo.config.cli import add_overrides_option, add_set_option, load_with_overrides
 from smcspo.errors import ScenarioError, SmcspoError
 
 

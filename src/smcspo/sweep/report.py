@@ -15,7 +15,6 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from smcspo.analysis.plots import CYCLE, OKABE_ITO
 from smcspo.io import write_figure, write_json
 from smcspo.paper import JOINTS
 from smcspo.sweep.spec import Grid, SweepSpec

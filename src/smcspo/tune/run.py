@@ -304,7 +304,7 @@ class Tuner:
         """Run the trials the study does not have yet, then write the outputs; returns
         ``summary.json``'s content. ``on_trial(number, score)`` is called after each
         trial is told (an exception there stops the run like a kill)."""
-        optuna = _optuna()
+        _optuna()  # refuses, with the install command, when Optuna is missing
         from optuna.trial import TrialState
 
         spec = self.spec

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 
 #: Where the console serves unless told otherwise: this machine only.

@@ -69,11 +69,16 @@ def test_run_figures_use_the_colour_blind_safe_palette(kind):
 
 
 def test_report_figures_use_the_palette_and_titles_only_on_request():
-    titled, bare = make_figures(_runs()), make_figures(_runs(), titles=False)
-    assert set(titled) == set(bare) == set(FIGURES)
+    plt = plots.pyplot()
+    titled = make_figures(_runs())
+    assert set(titled) == set(FIGURES)
     for stem in FIGURES:
         assert _line_colours(titled[stem]) <= PALETTE, stem
         assert _titles(titled[stem]) == [FIGURES[stem]], stem
+    plt.close("all")  # one set open at a time (pyplot warns past 20 figures)
+    bare = make_figures(_runs(), titles=False)
+    assert set(bare) == set(FIGURES)
+    for stem in FIGURES:
         assert _titles(bare[stem]) == [], stem
 
 

@@ -157,6 +157,25 @@ def test_lane_arrays_start_on_a_cache_line():
         assert (ROW * A.itemsize) % 32 == 0 and A.flags.c_contiguous and ring.flags.c_contiguous
 
 
+def test_the_loops_lanes_past_the_runs_copy_the_first_run():
+    """A batch's phases loop over whole passes of the vectorized body (VEC lanes): the
+    lanes past the runs up to there hold the first run's numbers, so that they compute
+    finite values, and the lanes past the loop are untouched zeros."""
+    from smcspo.analysis.summary import Metrics
+    from smcspo.sim.lanes import N_A, VEC, lane_arrays, loop_lanes
+    from smcspo.world.params import N_JOINTS
+
+    assert [loop_lanes(n) for n in (1, VEC - 1, VEC, VEC + 1, LP)] == [VEC, VEC, VEC, LP, LP]
+    assert LP % VEC == 0
+    scs, cs = _batch("paper/end-effector", 5, 1.0)
+    A, _, _ = lane_arrays(cs, [Metrics(sc) for sc in scs])
+    A = A.reshape(N_A, N_JOINTS, LP)
+    assert not np.array_equal(A[:, :, 0], A[:, :, 1])  # the runs' own numbers differ
+    for r in range(5, VEC):
+        assert np.array_equal(A[:, :, r], A[:, :, 0])
+    assert not A[:, :, VEC:].any()
+
+
 @pytest.mark.parametrize("name, overrides, reason", [
     ("paper/end-effector", {"channel.delay_s": 0.005}, "channel"),
     ("paper/end-effector", {"controller.kind": "pid", "controller.pid.bandwidth": 10.0},

@@ -105,9 +105,26 @@ N_A = O_R + N_R + 22
 LP = 16
 #: Entries of a row of ``A``.
 ROW = N_JOINTS * LP
-#: Fewest runs worth a batch: below, the lanes' loops cost more a run than the scalar
-#: kernel (one lane: about 600 against 310-350 ns a period).
+#: Fewest runs worth a batch. The kernel alone would gain from two (a batch of 1, 2, 3
+#: runs takes 260, 261, 274 ns a period, the scalar kernel with its summary about 204
+#: a run), but a batch's arrays (:func:`lane_arrays`) cost about 1 ms of Python, which
+#: short runs do not earn back.
 MIN_LANES = 4
+#: Lanes of one pass of the vectorized loops' body (four lanes an instruction, two
+#: instructions interleaved): the phases loop over the batch's lanes rounded up to a
+#: multiple of it (:func:`loop_lanes`), since the lanes left over from the body ran as
+#: scalar code, about 170 ns a lane-period against 30 (a batch of 15 runs took 1409 ns a
+#: period, one of 16 runs 478; docs/performance.md, seventh round).
+VEC = 8
+
+
+@njit(cache=True)
+def loop_lanes(n_runs: int) -> int:
+    """The lanes the phases of a batch of ``n_runs`` runs loop over: ``n_runs`` rounded
+    up to a multiple of :data:`VEC` (at most :data:`LP`); :func:`lane_arrays` fills the
+    lanes past the runs with copies of the first run, so that they compute finite
+    numbers nobody reads."""
+    return min(LP, -(-n_runs // VEC) * VEC)
 
 
 @njit(cache=True, inline="always")
@@ -146,7 +163,8 @@ def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturb
     Scratch (:func:`lane_scratch`): ``alive`` (L,) int ones, ``stage`` (3, 3,
     2 nsub + 1) zeros, ``xs`` (12,), ``obs`` (2, 3, 3).
 
-    A period is phases, each a loop over the lanes in a function of its own
+    A period is phases, each a loop over the lanes (:func:`loop_lanes`, the lanes
+    past the runs copies of the first run) in a function of its own
     (:func:`_contact`, :func:`_master`, :func:`_slave`, :func:`_world`,
     :func:`_near_obstacles`, :func:`_bounds`), whose values end with the loop, as the
     vectorizer needs (one loop with values used after it was not vectorized). Each
@@ -154,6 +172,7 @@ def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturb
     wraparound an indirect address, which also stops the vectorizer).
     """
     n_lanes = status.shape[0]
+    n_loop = loop_lanes(n_lanes)
     n_alive = n_lanes
     nz = noise.shape[0]
     m = ring.shape[0]
@@ -163,11 +182,11 @@ def run_lanes(A, ring, Pw, obstacles, knot_t, knot_q, knot_n, knot_kind, disturb
     for k in range(n_steps):
         t = k * dt
         world_inputs(knot_t, knot_q, knot_n, knot_kind, disturbances, t, dt, nsub, stage)
-        _contact(A, ring, obstacles, slot, n_lanes)
-        _master(A, noise[kz], dt, n_lanes)
-        _slave(A, dt, ref_kind, n_lanes)
-        n_fb = _world(A, stage, k, dt, nsub, n_lanes)
-        n_fb += _near_obstacles(A, obstacles, n_lanes)
+        _contact(A, ring, obstacles, slot, n_loop)
+        _master(A, noise[kz], dt, n_loop)
+        _slave(A, dt, ref_kind, n_loop)
+        n_fb = _world(A, stage, k, dt, nsub, n_loop)
+        n_fb += _near_obstacles(A, obstacles, n_loop)
         if n_fb:  # lane by lane: RK4 near the end stops and obstacles
             _fallbacks(A, Pw, obstacles, stage, xs, alive, dt, h, nsub)
         if _bounds(A, n_lanes):
@@ -592,6 +611,7 @@ def lane_arrays(compileds: Sequence, metrics: Sequence) -> tuple:
     A = aligned_zeros(N_A * ROW).reshape(N_A, N_JOINTS, LP)
     for row, v in rows:
         A[row, :, :L] = v.T  # (L, 3) by run and joint -> [joint, run]
+    A[:, :, L:loop_lanes(L)] = A[:, :, :1]  # the loops' lanes past the runs: the first's
     ring = aligned_zeros(metrics[0].ring.shape[0] * 2 * ROW).reshape(-1, 2, N_JOINTS, LP)
     return A.reshape(-1), ring, Pw
 

@@ -141,7 +141,9 @@ class TuneSpec:
         """The sweep (:mod:`smcspo.sweep.spec`, as a dict) that scores ``values`` on one
         scenario: ``[set]`` the spec's fixed overrides and the tuned values, ``[vary]``
         the mismatch distribution, ``draws`` runs with the spec's seed (so every trial
-        sees the same draws)."""
+        sees the same draws), all in one chunk: a trial's sweep runs in one process, and
+        its draws then go side by side in lanes (:mod:`smcspo.sim.lanes`) where they
+        can, instead of one run a chunk."""
         vary: dict[str, Any] = {}
         for k, v in self.mismatch.items():
             if isinstance(v, Grid):
@@ -151,7 +153,8 @@ class TuneSpec:
             else:
                 vary[k] = {"dist": v.dist, "low": v.a, "high": v.b}
         return {"base": scenario, "runs": self.draws, "seed": self.seed,
-                "set": fold_indices({**self.fixed, **values}), "vary": vary}
+                "chunk_size": self.draws, "set": fold_indices({**self.fixed, **values}),
+                "vary": vary}
 
     def fingerprint(self) -> str:
         """A hash of everything that decides a trial's score (not ``trials``: a finished

@@ -107,7 +107,7 @@ LP = 16
 ROW = N_JOINTS * LP
 #: Fewest runs worth a batch. The kernel alone would gain from two (a batch of 1, 2, 3
 #: runs takes 260, 261, 274 ns a period, the scalar kernel with its summary about 204
-#: a run), but a batch's arrays (:func:`lane_arrays`) cost about 1 ms of Python, which
+#: a run), but a batch's arrays (:func:`lane_arrays`) cost up to about 1 ms of Python, which
 #: short runs do not earn back.
 MIN_LANES = 4
 #: Lanes of one pass of the vectorized loops' body (four lanes an instruction, two

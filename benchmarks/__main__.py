@@ -1,7 +1,8 @@
 """``python -m benchmarks [--horizon S] [--repeats N] [--engines a,b] [--out FILE]``:
 smcspo against a plain-Python loop, a NumPy-per-step loop, SciPy ``solve_ivp`` and
 python-control, on the paper's scenarios; then the sweep rate beside the single-run
-rate (:mod:`benchmarks.sweep_rate`, ``--no-sweep`` to skip); prints the tables and writes the results as
+rate (:mod:`benchmarks.sweep_rate`) and where a hydraulic sweep run's time goes
+(:mod:`benchmarks.hydraulic_budget`; ``--no-sweep`` skips both); prints the tables and writes the results as
 JSON to ``--out``, by default a fresh file ``benchmark-results-<UTC time>.json`` in the
 current folder (the tracked ``benchmarks/results.json`` only when given as ``--out``).
 ``--cold-start N`` adds the first run in a fresh kernel cache against the warm run
@@ -71,7 +72,7 @@ def main(argv=None) -> int:
                          "here; give benchmarks/results.json to update the tracked one)")
     ap.add_argument("--sweep", type=int, nargs=2, default=(400, 4000), metavar=("SHORT", "LONG"),
                     help="runs of the short and the long identified-slave sweep (marginal rate)")
-    ap.add_argument("--no-sweep", action="store_true", help="skip the sweep rate")
+    ap.add_argument("--no-sweep", action="store_true", help="skip the sweep rate and the hydraulic budget")
     ap.add_argument("--cold-start", type=int, default=0, metavar="REPEATS",
                     help="also time a first simulate in a fresh kernel cache against the "
                          "warm run, REPEATS times (benchmarks.cold_start; minutes each)")
@@ -92,6 +93,13 @@ def main(argv=None) -> int:
         out.write_text(json.dumps(res, indent=2) + "\n")
         width = max(map(len, res["sweep"]))
         for k, v in res["sweep"].items():
+            print(f"{k:{width}s} {v:10.4g}")
+        from benchmarks import hydraulic_budget
+
+        res["hydraulic_budget"] = hydraulic_budget.measure(progress=True)
+        out.write_text(json.dumps(res, indent=2) + "\n")
+        width = max(map(len, res["hydraulic_budget"]))
+        for k, v in res["hydraulic_budget"].items():
             print(f"{k:{width}s} {v:10.4g}")
     if a.cold_start > 0:
         import json

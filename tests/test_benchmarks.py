@@ -4,6 +4,8 @@ No timing is asserted here."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 import smcspo
@@ -145,3 +147,50 @@ def test_a_sweep_pair_whose_long_sweep_was_not_longer_gives_no_rate(monkeypatch,
     walls = iter([3.0, 2.0])
     assert math.isnan(sweep_rate.sweep_marginal({}, 400, 4000, repeats=1))
     assert _median([math.nan, 500.0, 700.0]) == 600.0 and math.isnan(_median([math.nan]))
+
+
+def test_the_hydraulic_budget_fits_a_line_and_bounds_the_rate():
+    """benchmarks/hydraulic_budget.py's arithmetic on figures made up to be exact: the
+    line through the RK4 kernels, the default's steps in RK4 steps, and the two rates."""
+    from benchmarks.hydraulic_budget import budget, fit_steps
+
+    # kernel = 30 ms + 20 ms per RK4 step a period
+    kernels = {1: 50.0, 2: 70.0, 4: 110.0}
+    a, b = fit_steps(kernels)
+    assert a == pytest.approx(30.0, rel=1e-12) and b == pytest.approx(20.0, rel=1e-12)
+    rows = budget(kernels, adaptive_ms=108.0, python=2.0, cores=2, target=80.0)
+    assert rows["the default's world, in RK4 steps a period"] == pytest.approx(3.9)
+    assert rows["budget for 80 runs/s on 2 cores: ms a run"] == 25.0
+    assert rows["runs/s on 2 cores, the world as it is"] == pytest.approx(2000.0 / 110.0)
+    assert rows["runs/s on 2 cores, a world that cost nothing"] == pytest.approx(2000.0 / 32.0)
+    with pytest.raises(ValueError, match="two step counts"):
+        fit_steps({1: 50.0})
+
+
+def test_the_hydraulic_budget_compares_metrics_as_documented():
+    from benchmarks.hydraulic_budget import metric_difference
+
+    def summ(err, contact=None):
+        row = {"max_abs_error_deg": err, "rms_error_deg": 0.0, "free_tau_e_hat_rms_Nm": 1.0,
+               "rms_tau_e_error_contact_pct": contact, "max_abs_tau_e_contact_Nm": None}
+        return {"link2": dict(row), "end_effector": dict(row)}
+
+    assert metric_difference(summ(1.0), summ(1.0)) == 0.0
+    assert metric_difference(summ(1.01), summ(1.0)) == pytest.approx(0.01)
+    assert metric_difference(summ(1.0, 2.2), summ(1.0, 2.0)) == pytest.approx(0.1)
+    assert metric_difference(summ(1.0, None), summ(1.0, 2.0)) == float("inf")
+    assert metric_difference(summ(1.0, 2.0), summ(1.0, None)) == 0.0
+
+
+def test_the_hydraulic_budget_runs_in_its_bounded_form():
+    """The benchmark on 2.5 s runs (the motion starts at 2 s), one repeat: every row is
+    there and finite, and four RK4 steps a period give the metrics of the 1e-9 reference
+    closely (the world's error is not what moves them)."""
+    from benchmarks.hydraulic_budget import WORLDS, measure
+
+    rows = measure(repeats=1, duration_s=2.5, cores=2)
+    assert all(math.isfinite(v) for v in rows.values())
+    assert all(rows[f"{w}: kernel ms a run"] > 0.0 for w in WORLDS)
+    assert rows["RK4, 4 steps a period: metrics' largest relative difference"] < 1e-3
+    assert rows["RK4, 4 steps a period: the same, in contact"] < 1e-3
+    assert rows["budget for 80 runs/s on 2 cores: ms a run"] == 25.0

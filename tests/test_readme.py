@@ -30,6 +30,8 @@ SKIP = {
                                     "tests/test_benchmarks.py",
     ("python", "-m", "benchmarks.compare_revisions"): "needs two checkouts (OLD, NEW) and "
                                                       "is a timing benchmark",
+    ("python", "-m", "benchmarks.hydraulic_budget"): "a timing benchmark; its bounded form "
+                                                     "is tests/test_benchmarks.py",
     ("smcspo", "view"): "serves the console until stopped; tests/test_view.py starts it on "
                         "a run and drives the page in a browser",
 }

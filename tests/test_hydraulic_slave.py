@@ -158,6 +158,32 @@ def test_bridge_interface_realises_eq48_in_steady_flow():
                 p["cmd_gain"] * u + p["cmd_offset"])
 
 
+def test_the_actuator_range_is_the_steady_bridge_held_at_full_travel():
+    """``actuator_range`` takes the bridge's stall forces from the compiled record
+    (``F_lo``, ``F_hi``, :func:`stall_forces`): its bounds are, to the bit,
+    ``steady_joint_torque`` at zero rate with the spool at either end of its travel
+    (shifted by a believed null) plus eq. 48's ``D_s om``, over the stroke and for a
+    believed supply and null that differ from the plant's."""
+    from smcspo.control.interface import actuator_range, steady_joint_torque
+
+    for extra in ({}, {"hydraulic.interface.model.supply_bar": 190.0,
+                       "hydraulic.interface.model.null_offset": [0.02, -0.03]}):
+        c = compile_scenario(smcspo.load_scenario(
+            "paper/end-effector-contact", overrides=hydraulic_overrides(extra)))
+        for j in (1, 2):
+            p = c.slave["interface"][j]
+            ends = (max(-1.0, p["xv_null"] - 1.0), min(1.0, p["xv_null"] + 1.0))
+            for th in np.linspace(0.1, 1.4, 7):
+                for om in (0.0, 0.3, -0.2):
+                    lo, hi = actuator_range(p, th, om)
+                    held = [steady_joint_torque(p, x, th, 0.0, p["ps"], p["pt"])
+                            + p["D_s"] * om for x in ends]
+                    assert (lo, hi) == (min(held), max(held))
+                    assert lo < hi
+                    if om == 0.0:
+                        assert lo < 0.0 < hi  # a held piston pushes and pulls
+
+
 #: One step of the paper's position transducer (sensors.resolution_deg).
 SENSOR_STEP_DEG = 0.00275
 

@@ -25,6 +25,7 @@ from smcspo.control.params import (
     readonly,
 )
 from smcspo.control.eso import eso_matrices
+from smcspo.control.interface import stall_forces
 from smcspo.control.pid import pid_gains_from_bandwidth
 from smcspo.control.spo import spo_reset
 from smcspo.models.linkage import moment_arm
@@ -275,6 +276,7 @@ def _hydraulic_interface(sc: Scenario, P: np.ndarray) -> None:
         rec["B_p"], rec["F_c"], rec["v_c"] = cy.B_p, cy.F_c, cy.v_c
         rec["a"], rec["b"], rec["phi0"] = g.a, g.b, g.phi0
         rec["ps"], rec["pt"] = ps, pt
+        rec["F_lo"], rec["F_hi"] = stall_forces(rec)
         if itf_cfg.gravity_compensation:
             P[j]["spo"]["g_amp"], P[j]["spo"]["g_phase"] = jp.link.gravity_amp_phase()
         if itf_cfg.command == "pressure":

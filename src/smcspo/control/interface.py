@@ -96,15 +96,20 @@ def actuator_range(itf, y_s, om):
     The slave station limits ``u_s`` to this range before its SPO sees it, so that the
     perturbation estimate, and with it the reaction torque the operator feels, is built
     on a torque the actuator can deliver: a slave pressing harder than its cylinder or
-    motor can push would otherwise report the shortfall as reaction."""
+    motor can push would otherwise report the shortfall as reaction.
+
+    The bridge's stall torques are ``r(y_s)`` times the record's ``F_lo``, ``F_hi``
+    (:func:`stall_forces`, compiled once: with the piston held they depend on neither
+    the angle nor the rate), the very numbers :func:`steady_arm_torque` gives at zero
+    rate, where its friction terms are zero."""
     if itf.kind == ITF_TORQUE or not (itf.u_max > 0.0):
         return -np.inf, np.inf
     if itf.kind == ITF_BRIDGE or itf.kind == ITF_PRESSURE:
         d = itf.D_s * om
-        # the command's +-u_max moves the spool over [-1, 1] shifted by the believed null
+        # the piston held: the stall forces (stall_forces), at the angle's moment arm
         r = moment_arm(itf.a, itf.b, itf.phi0, y_s)
-        a = steady_arm_torque(itf, max(-1.0, itf.xv_null - 1.0), r, 0.0, itf.ps, itf.pt) + d
-        b = steady_arm_torque(itf, min(1.0, itf.xv_null + 1.0), r, 0.0, itf.ps, itf.pt) + d
+        a = r * itf.F_lo + d
+        b = r * itf.F_hi + d
     else:
         g = itf.cmd_gain
         if itf.arm_ref > 0.0:
@@ -112,6 +117,18 @@ def actuator_range(itf, y_s, om):
         a = (-itf.u_max - itf.cmd_offset) / g
         b = (itf.u_max - itf.cmd_offset) / g
     return min(a, b), max(a, b)
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def stall_forces(itf):
+    """``(F_lo, F_hi)``: the steady bridge's piston force [N] with the piston held, the
+    command at ``-u_max`` and ``+u_max``, i.e. the spool at ``max(-1, xv_null - 1)`` and
+    ``min(1, xv_null + 1)`` (the believed null shifts the travel). Stored in the
+    interface record when it is compiled (:data:`smcspo.control.params.INTERFACE_PARAMS`)
+    for :func:`actuator_range`."""
+    lo = steady_bridge_force(itf, max(-1.0, itf.xv_null - 1.0), 0.0, itf.ps, itf.pt)[0]
+    hi = steady_bridge_force(itf, min(1.0, itf.xv_null + 1.0), 0.0, itf.ps, itf.pt)[0]
+    return lo, hi
 
 
 # ------------------------------------------- steady bridge: u_s <-> joint torque

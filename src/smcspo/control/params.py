@@ -60,13 +60,17 @@ ITF_PRESSURE = 3.0  # the bridge plus a load-pressure loop on the measured chamb
 #: the bridge commands ``xv - xv_null``], and the load-pressure loop's gain ``p_gain``
 #: [V per N of piston force error, ``ITF_PRESSURE`` only; a load-pressure gain in V/Pa is
 #: ``p_gain A1``] and its integral action's gain per period ``p_int`` [-, ``w_I dt``: the
-#: force error added to the bridge's force target each period].
+#: force error added to the bridge's force target each period]; and, derived from the
+#: fields above by :func:`smcspo.control.interface.stall_forces` when the record is
+#: compiled, the bridge's steady piston force with the piston held at the spool's full
+#: travel either way ``F_lo``, ``F_hi`` [N] (the actuator's range per metre of moment arm).
 INTERFACE_PARAMS = np.dtype([
     ("kind", "f8"), ("cmd_gain", "f8"), ("cmd_offset", "f8"), ("arm_ref", "f8"),
     ("D_s", "f8"),
     ("k_orifice", "f8"), ("c_leak", "f8"), ("u_max", "f8"), ("A1", "f8"), ("A2", "f8"),
     ("B_p", "f8"), ("F_c", "f8"), ("v_c", "f8"), ("a", "f8"), ("b", "f8"), ("phi0", "f8"),
     ("ps", "f8"), ("pt", "f8"), ("xv_null", "f8"), ("p_gain", "f8"), ("p_int", "f8"),
+    ("F_lo", "f8"), ("F_hi", "f8"),
 ])
 
 #: Torque estimators a station can report (``MASTER_PARAMS.estimator``,

@@ -87,20 +87,16 @@ def main(argv=None) -> int:
     if not a.no_sweep:
         import json
 
-        from benchmarks.sweep_rate import measure
+        from benchmarks.sweep_rate import measure, print_rows
 
         res["sweep"] = measure(short=a.sweep[0], long=a.sweep[1])
         out.write_text(json.dumps(res, indent=2) + "\n")
-        width = max(map(len, res["sweep"]))
-        for k, v in res["sweep"].items():
-            print(f"{k:{width}s} {v:10.4g}")
+        print_rows(res["sweep"])
         from benchmarks import hydraulic_budget
 
         res["hydraulic_budget"] = hydraulic_budget.measure(progress=True)
         out.write_text(json.dumps(res, indent=2) + "\n")
-        width = max(map(len, res["hydraulic_budget"]))
-        for k, v in res["hydraulic_budget"].items():
-            print(f"{k:{width}s} {v:10.4g}")
+        print_rows(res["hydraulic_budget"])
     if a.cold_start > 0:
         import json
 

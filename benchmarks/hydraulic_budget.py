@@ -43,7 +43,7 @@ if __package__ in (None, ""):  # run as a file: python PATH/TO/REPO/benchmarks/h
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     __package__ = "benchmarks"
 
-from benchmarks.sweep_rate import HYDRAULIC, IDENTIFIED  # noqa: E402
+from benchmarks.sweep_rate import HYDRAULIC, IDENTIFIED, print_rows  # noqa: E402
 
 #: The world's integrations measured, by label: overrides on top of the sweep's ``[set]``.
 WORLDS = {
@@ -221,9 +221,7 @@ def main(argv=None) -> int:
     if a.repeats < 1 or a.target <= 0 or (a.cores is not None and a.cores < 1):
         ap.error("--repeats and --cores must be at least 1, --target above 0")
     rows = measure(repeats=a.repeats, target=a.target, cores=a.cores, progress=True)
-    width = max(map(len, rows))
-    for k, v in rows.items():
-        print(f"{k:{width}s} {v:10.4g}")
+    print_rows(rows)
     if a.out is not None:
         a.out.write_text(json.dumps(rows, indent=2) + "\n")
     return 0

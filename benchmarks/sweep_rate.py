@@ -120,6 +120,13 @@ def measure(*, short: int = 400, long: int = 4000, hydraulic_short: int = 40,
     return out
 
 
+def print_rows(rows: dict[str, float]) -> None:
+    """One line a row: the label padded to the longest, the figure to 4 digits."""
+    width = max(map(len, rows))
+    for k, v in rows.items():
+        print(f"{k:{width}s} {v:10.4g}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.sweep_rate",
                                  description=__doc__.split("\n\n")[0])
@@ -136,9 +143,7 @@ def main(argv=None) -> int:
     rows = measure(short=a.short, long=a.long, hydraulic_short=a.hydraulic_short,
                    hydraulic_long=a.hydraulic_long, cpu_runs=a.cpu_runs, repeats=a.repeats,
                    marginal=not a.no_marginal)
-    width = max(map(len, rows))
-    for k, v in rows.items():
-        print(f"{k:{width}s} {v:10.4g}")
+    print_rows(rows)
     if a.out is not None:
         a.out.write_text(json.dumps(rows, indent=2) + "\n")
     return 0

@@ -20,7 +20,8 @@ and, for each, how far the run's metrics are from a reference with ``plant_toler
 sweep's run and on the same motion pressing an obstacle (``paper/end-effector-contact``).
 
 The budget: ``cores / target`` seconds of CPU a run. Two bounds follow: the rate with
-today's world, and the rate if the world cost nothing (``a`` plus a run's Python). Kernel
+today's world, and the rate if the world cost nothing (``a`` plus a run's Python); and
+what the budget leaves the world, also counted in the slave's right-hand sides a period. Kernel
 times are ``wall_time_s`` of the kernel, the least of ``repeats`` (:func:`kernel_ms`); a
 run's Python (validation and compile, as a sweep worker does it for a new base) is CPU
 time, the median. On a shared machine read ratios, not digits.
@@ -152,9 +153,12 @@ def fit_steps(kernel_by_steps: dict[int, float]) -> tuple[float, float]:
 def budget(kernel_by_steps: dict[int, float], adaptive_ms: float, python: float,
            cores: int, target: float) -> dict[str, float]:
     """The budget's rows from the measured figures (module docstring): the line's
-    ``a`` and ``b``, the default's steps in RK4 steps a period, the budget a run, and
-    the rates with today's world and with a world that cost nothing."""
+    ``a`` and ``b``, the default's steps in RK4 steps a period, the budget a run, the
+    rates with today's world and with a world that cost nothing, and what the budget
+    leaves the world (ms a run, and as right-hand sides a period at a quarter of ``b``
+    each; below 1, no integration that evaluates the slave once a period fits)."""
     a, b = fit_steps(kernel_by_steps)
+    left = cores * 1e3 / target - a - python
     return {
         "one RK4 step a period: kernel ms a run": b,
         "all but the world's steps: kernel ms a run": a,
@@ -163,6 +167,8 @@ def budget(kernel_by_steps: dict[int, float], adaptive_ms: float, python: float,
         f"budget for {target:g} runs/s on {cores} cores: ms a run": cores * 1e3 / target,
         f"runs/s on {cores} cores, the world as it is": cores * 1e3 / (adaptive_ms + python),
         f"runs/s on {cores} cores, a world that cost nothing": cores * 1e3 / (a + python),
+        "left of the budget for the world: ms a run": left,
+        "that, in the slave's right-hand sides a period": 4.0 * left / b,
     }
 
 

@@ -163,6 +163,9 @@ def test_the_hydraulic_budget_fits_a_line_and_bounds_the_rate():
     assert rows["budget for 80 runs/s on 2 cores: ms a run"] == 25.0
     assert rows["runs/s on 2 cores, the world as it is"] == pytest.approx(2000.0 / 110.0)
     assert rows["runs/s on 2 cores, a world that cost nothing"] == pytest.approx(2000.0 / 32.0)
+    # 25 - 30 - 2 ms: the budget leaves the world nothing (-7 ms, -1.4 right-hand sides)
+    assert rows["left of the budget for the world: ms a run"] == pytest.approx(-7.0)
+    assert rows["that, in the slave's right-hand sides a period"] == pytest.approx(-1.4)
     with pytest.raises(ValueError, match="two step counts"):
         fit_steps({1: 50.0})
 

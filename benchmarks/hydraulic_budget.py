@@ -30,7 +30,6 @@ time, the median. On a shared machine read ratios, not digits.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import statistics
@@ -227,9 +226,7 @@ def main(argv=None) -> int:
     if a.repeats < 1 or a.target <= 0 or (a.cores is not None and a.cores < 1):
         ap.error("--repeats and --cores must be at least 1, --target above 0")
     rows = measure(repeats=a.repeats, target=a.target, cores=a.cores, progress=True)
-    print_rows(rows)
-    if a.out is not None:
-        a.out.write_text(json.dumps(rows, indent=2) + "\n")
+    print_rows(rows, a.out)
     return 0
 
 

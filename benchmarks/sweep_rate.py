@@ -120,11 +120,14 @@ def measure(*, short: int = 400, long: int = 4000, hydraulic_short: int = 40,
     return out
 
 
-def print_rows(rows: dict[str, float]) -> None:
-    """One line a row: the label padded to the longest, the figure to 4 digits."""
+def print_rows(rows: dict[str, float], out: Path | None = None) -> None:
+    """One line a row: the label padded to the longest, the figure to 4 digits; and the
+    rows as JSON to ``out`` when given."""
     width = max(map(len, rows))
     for k, v in rows.items():
         print(f"{k:{width}s} {v:10.4g}")
+    if out is not None:
+        out.write_text(json.dumps(rows, indent=2) + "\n")
 
 
 def main(argv=None) -> int:
@@ -143,9 +146,7 @@ def main(argv=None) -> int:
     rows = measure(short=a.short, long=a.long, hydraulic_short=a.hydraulic_short,
                    hydraulic_long=a.hydraulic_long, cpu_runs=a.cpu_runs, repeats=a.repeats,
                    marginal=not a.no_marginal)
-    print_rows(rows)
-    if a.out is not None:
-        a.out.write_text(json.dumps(rows, indent=2) + "\n")
+    print_rows(rows, a.out)
     return 0
 
 

@@ -123,8 +123,6 @@ def test_a_sweep_pair_whose_long_sweep_was_not_longer_gives_no_rate(monkeypatch,
     short one (a compile or the machine's load in the short one), says so, and gives
     NaN if no pair is left, where it used to print a rate of about 1e12 runs/s; the
     side-by-side table takes the median of the finite rounds."""
-    import math
-
     import smcspo.sweep
     from benchmarks import sweep_rate
     from benchmarks.compare_revisions import _median
@@ -186,9 +184,9 @@ def test_the_hydraulic_budget_compares_metrics_as_documented():
 
 
 def test_the_hydraulic_budget_runs_in_its_bounded_form():
-    """The benchmark on 2.5 s runs (the motion starts at 2 s), one repeat: every row is
-    there and finite, and four RK4 steps a period give the metrics of the 1e-9 reference
-    closely (the world's error is not what moves them)."""
+    """The benchmark on 2.5 s runs (the paper's motions start at 2 s), one repeat: every
+    row is there and finite, and four RK4 steps a period give the metrics of the
+    ``plant_tolerance = 1e-9`` reference to 1e-3, free and in contact."""
     from benchmarks.hydraulic_budget import WORLDS, measure
 
     rows = measure(repeats=1, duration_s=2.5, cores=2)

@@ -188,8 +188,10 @@ def test_the_live_page_shows_the_arm_the_time_and_passes_the_buttons_on(teleop, 
 #: How far a full jog must move the master's angle shown [deg] (30 deg/s: 0.1 s of it).
 JOG_MOVED_DEG = 3.0
 #: How much the master may still move once the jog is back to 0 and it has settled [deg]
-#: (a full jog moves it 30 deg in the same second).
+#: (the test's jog moves it 6 deg in the same second).
 JOG_HELD_DEG = 0.5
+#: The jog slider's steps of 0.05 the test presses: a fifth of the full rate.
+JOG_STEPS = 4
 
 
 @needs_browser
@@ -208,8 +210,13 @@ def test_a_jog_slider_drives_the_virtual_master(teleop, tmp_path):
         # the sliders: time, then the jog of base, link2, end_effector
         thumb = pg.locator("[role=slider]").nth(2)
         thumb.focus()
-        thumb.press("End")  # +1: the virtual master's full rate
-        assert float(thumb.get_attribute("aria-valuenow")) == 1.0
+        # a fifth of the virtual master's rate (four steps of 0.05), 6 deg/s: slow enough
+        # that the page's latency before the click below cannot carry the master to the
+        # end of link2's range (90 deg), where the hand presses it into the slave's end
+        # stop and it creeps on after the jog is back to 0 (at full rate it got there)
+        for _ in range(JOG_STEPS):
+            thumb.press("ArrowRight")
+        assert float(thumb.get_attribute("aria-valuenow")) == pytest.approx(0.05 * JOG_STEPS)
         pg.wait_for_function(
             f"Number(document.querySelector('.smcspo-master').dataset.link2) > {q0 + JOG_MOVED_DEG}")
         pg.get_by_role("button", name="jog: all to 0", exact=True).click()

@@ -100,7 +100,7 @@ def actuator_range(itf, y_s, om):
 
     The bridge's stall torques are ``r(y_s)`` times the record's ``F_lo``, ``F_hi``
     (:func:`stall_forces`, compiled once: with the piston held they depend on neither
-    the angle nor the rate), the very numbers :func:`steady_arm_torque` gives at zero
+    the angle nor the rate), the very numbers :func:`steady_joint_torque` gives at zero
     rate, where its friction terms are zero."""
     if itf.kind == ITF_TORQUE or not (itf.u_max > 0.0):
         return -np.inf, np.inf
@@ -251,13 +251,7 @@ def steady_joint_torque(cy, xv, th, om, ps, pt):
     """Joint torque [N m] the cylinder joint delivers in steady flow at spool ``xv``,
     angle ``th`` and rate ``om``: ``r (F_bridge - B_p x' - F_c tanh(x'/v_c))`` with
     ``x' = r om`` (:func:`steady_bridge_force`, A8 without the piston's inertia)."""
-    return steady_arm_torque(cy, xv, moment_arm(cy.a, cy.b, cy.phi0, th), om, ps, pt)
-
-
-@njit(cache=True, inline="always")
-def steady_arm_torque(cy, xv, r, om, ps, pt):
-    """:func:`steady_joint_torque` at the moment arm ``r`` [m] of the joint's angle
-    (:func:`smcspo.models.linkage.moment_arm`), for callers that have it."""
+    r = moment_arm(cy.a, cy.b, cy.phi0, th)
     xd = r * om
     F = steady_bridge_force(cy, xv, xd, ps, pt)[0]
     return r * (F - cy.B_p * xd - cy.F_c * smooth_sign(xd / cy.v_c))
